@@ -1,0 +1,293 @@
+"""The closed-loop diagram: arm, velocity filter, controller, hold, visualiser.
+
+    plant state --+--> [low-pass 1/(tau s + 1) on qdot] --> controller
+                  |                                             |
+                  +--> [Coulomb friction] --> plant             v
+                                          [zero-order hold] --> plant actuation
+
+The filter is present when ``implementation.filter_time_constant > 0``, the
+hold when ``implementation.sample_period > 0``, the friction when any
+``implementation.coulomb_friction`` coefficient is non-zero, and the
+MeshcatVisualizer only when a Meshcat is given.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatVisualizer
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    FirstOrderLowPassFilter,
+    LogVectorOutput,
+    MatrixGain,
+    Multiplexer,
+    VectorLogSink,
+    ZeroOrderHold,
+)
+
+from diagrams.scenario import Scenario
+from models import ConfigureParser
+from systems.coulomb_friction import CoulombFriction
+from systems.navigation_function import SphereWorld
+from systems.path_tracking_controller import PathTrackingController
+from systems.reference_path import CirclePath, TwoLinkKinematics
+
+OBSTACLE_HEIGHT = 0.08  # [m], cylinders centred on the arm's plane z = 0
+
+
+@dataclass
+class PathTrackingHandles:
+    """Named parts of the diagram that callers read or set.
+
+    Attributes:
+        plant, scene_graph, controller: the systems.
+        path, world, kinematics: the reference path, the workspace F and the
+            arm's closed-form kinematics the scenario defines.
+        loggers: VectorLogSinks by signal: "state" (plant q, v), "torque"
+            (the torque applied to the plant), "navigation_value",
+            "path_parameter", "reference_state", "g".
+        zero_order_hold: the torque hold, or None.
+        velocity_filter: the low-pass filter, or None.
+        visualizer: the MeshcatVisualizer, or None.
+    """
+
+    plant: MultibodyPlant
+    scene_graph: object
+    controller: object
+    path: CirclePath
+    world: SphereWorld
+    kinematics: TwoLinkKinematics
+    loggers: dict[str, VectorLogSink]
+    zero_order_hold: ZeroOrderHold | None = None
+    velocity_filter: FirstOrderLowPassFilter | None = None
+    visualizer: MeshcatVisualizer | None = None
+
+
+def load_arm(plant: MultibodyPlant, urdf: str) -> None:
+    """Adds the arm from a ``package://`` URL or a file path to `plant`."""
+    parser = Parser(plant)
+    ConfigureParser(parser)
+    if "://" in urdf:
+        parser.AddModelsFromUrl(urdf)
+    else:
+        parser.AddModels(urdf)
+
+
+def register_workspace_geometry(plant: MultibodyPlant, world: SphereWorld) -> None:
+    """Adds the obstacles (cylinders) and the wall (a ring) as visual geometry."""
+    body = plant.world_body()
+    obstacle_color = np.array([0.1, 0.1, 0.1, 1.0])
+    for i, (center, radius) in enumerate(
+        zip(world.obstacle_centers, world.obstacle_radii, strict=True)
+    ):
+        plant.RegisterVisualGeometry(
+            body,
+            RigidTransform([center[0], center[1], 0.0]),
+            Cylinder(radius, OBSTACLE_HEIGHT),
+            f"obstacle_{i}",
+            obstacle_color,
+        )
+    # The wall O_1: a ring of boxes just outside the boundary circle.
+    segments = 120
+    radius = world.boundary_radius
+    thickness = 0.01
+    length = 2.0 * np.pi * (radius + thickness) / segments * 1.02
+    wall_color = np.array([0.2, 0.45, 0.9, 1.0])
+    for j in range(segments):
+        angle = 2.0 * np.pi * j / segments
+        p = world.boundary_center + (radius + thickness / 2) * np.array(
+            [np.cos(angle), np.sin(angle)]
+        )
+        plant.RegisterVisualGeometry(
+            body,
+            RigidTransform(RotationMatrix.MakeZRotation(angle), [p[0], p[1], 0.0]),
+            Box(thickness, length, OBSTACLE_HEIGHT / 2),
+            f"wall_{j}",
+            wall_color,
+        )
+
+
+def make_path_tracking_diagram(
+    scenario: Scenario, *, meshcat: Meshcat | None = None
+) -> tuple[Diagram, PathTrackingHandles]:
+    """Builds the closed loop of the scenario.
+
+    Args:
+        scenario: the scenario (see diagrams/scenario.py).
+        meshcat: when given, a MeshcatVisualizer draws the arm and workspace.
+
+    Returns:
+        (diagram, handles).
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    load_arm(plant, scenario.arm.urdf)
+    world = scenario.workspace.sphere_world()
+    register_workspace_geometry(plant, world)
+    plant.Finalize()
+
+    end_effector = plant.GetFrameByName(scenario.arm.end_effector_frame)
+    elbow = 1 if scenario.initial.elbow == "positive" else -1
+    kinematics = TwoLinkKinematics.from_plant(plant, end_effector, elbow)
+    path_config = scenario.path
+    path = CirclePath(
+        center=path_config.circle.center,
+        radius=path_config.circle.radius,
+        kinematics=kinematics,
+        direction=path_config.direction,
+        speed=path_config.speed,
+        speed_law=path_config.speed_law,
+    )
+    controller = builder.AddNamedSystem(
+        "controller",
+        PathTrackingController(
+            plant,
+            scenario.arm.end_effector_frame,
+            path,
+            world,
+            scenario.controller_parameters(),
+        ),
+    )
+
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    impl = scenario.implementation
+    state = plant.get_state_output_port()
+    velocity_filter = None
+    if impl.filter_time_constant > 0.0:
+        split = builder.AddNamedSystem("state_split", Demultiplexer([nq, nv]))
+        velocity_filter = builder.AddNamedSystem(
+            "velocity_filter",
+            FirstOrderLowPassFilter(impl.filter_time_constant, nv),
+        )
+        join = builder.AddNamedSystem("estimated_state", Multiplexer([nq, nv]))
+        builder.Connect(state, split.get_input_port())
+        builder.Connect(split.get_output_port(0), join.get_input_port(0))
+        builder.Connect(split.get_output_port(1), velocity_filter.get_input_port())
+        builder.Connect(velocity_filter.get_output_port(), join.get_input_port(1))
+        builder.Connect(join.get_output_port(), controller.get_input_port())
+    else:
+        builder.Connect(state, controller.get_input_port())
+
+    torque = controller.GetOutputPort("generalized_force")
+    zero_order_hold = None
+    if impl.sample_period > 0.0:
+        zero_order_hold = builder.AddNamedSystem(
+            "zero_order_hold", ZeroOrderHold(impl.sample_period, nv)
+        )
+        builder.Connect(torque, zero_order_hold.get_input_port())
+        torque = zero_order_hold.get_output_port()
+    actuation = torque
+    B = plant.MakeActuationMatrix()
+    if not np.array_equal(B, np.eye(nv)):
+        to_actuation = builder.AddNamedSystem(
+            "generalized_force_to_actuation", MatrixGain(np.linalg.pinv(B))
+        )
+        builder.Connect(torque, to_actuation.get_input_port())
+        actuation = to_actuation.get_output_port()
+    builder.Connect(actuation, plant.get_actuation_input_port())
+
+    if np.any(np.asarray(impl.coulomb_friction) != 0.0):
+        friction = builder.AddNamedSystem(
+            "coulomb_friction",
+            CoulombFriction(
+                nq, impl.coulomb_friction, impl.friction_smoothing_velocity
+            ),
+        )
+        builder.Connect(state, friction.get_input_port())
+        builder.Connect(
+            friction.get_output_port(), plant.get_applied_generalized_force_input_port()
+        )
+
+    loggers = {"state": LogVectorOutput(state, builder), "torque": LogVectorOutput(torque, builder)}
+    for name in ("navigation_value", "path_parameter", "reference_state", "g"):
+        loggers[name] = LogVectorOutput(controller.GetOutputPort(name), builder)
+    for name, logger in loggers.items():
+        logger.set_name(f"{name}_log")
+
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+
+    diagram = builder.Build()
+    diagram.set_name("path_tracking")
+    handles = PathTrackingHandles(
+        plant=plant,
+        scene_graph=scene_graph,
+        controller=controller,
+        path=path,
+        world=world,
+        kinematics=kinematics,
+        loggers=loggers,
+        zero_order_hold=zero_order_hold,
+        velocity_filter=velocity_filter,
+        visualizer=visualizer,
+    )
+    return diagram, handles
+
+
+def initial_configuration(
+    scenario: Scenario, handles: PathTrackingHandles
+) -> tuple[np.ndarray, float]:
+    """q(0) from ``initial.end_effector`` and r(0) from ``initial.r0``.
+
+    ``r0: nearest`` picks the r in one period that minimises W = kU at q(0)
+    (a 720-point scan refined by golden-section search).
+    """
+    q0 = handles.kinematics.inverse(np.asarray(scenario.initial.end_effector))
+    r0 = scenario.initial.r0
+    if r0 != "nearest":
+        return q0, float(r0)
+    controller = handles.controller
+
+    def cost(r):
+        return controller.potential(q0, r)[0]
+
+    period = handles.path.period or 2.0 * np.pi
+    grid = np.linspace(0.0, period, 720, endpoint=False)
+    best = grid[int(np.argmin([cost(r) for r in grid]))]
+    step = grid[1] - grid[0]
+    lo, hi = best - step, best + step
+    golden = (np.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(60):
+        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        if cost(a) < cost(b):
+            hi = b
+        else:
+            lo = a
+    return q0, float(0.5 * (lo + hi))
+
+
+def set_initial_conditions(
+    diagram: Diagram,
+    handles: PathTrackingHandles,
+    context: Context,
+    q0: np.ndarray,
+    r0: float,
+) -> None:
+    """q(0) = q0, qdot(0) = 0, (g(0), r(0)) = (W(0), r0), the hold primed.
+
+    The filter starts at qdot(0) = 0 and the zero-order hold at the
+    controller's output at t = 0, so no zero torque is applied in the first
+    sample period.
+    """
+    plant, controller = handles.plant, handles.controller
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, q0)
+    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
+    controller.SetInitialState(controller.GetMyMutableContextFromRoot(context), q0, r0)
+    if handles.velocity_filter is not None:
+        handles.velocity_filter.set_initial_output_value(
+            handles.velocity_filter.GetMyMutableContextFromRoot(context),
+            np.zeros(plant.num_velocities()),
+        )
+    if handles.zero_order_hold is not None:
+        u0 = controller.GetOutputPort("generalized_force").Eval(
+            controller.GetMyContextFromRoot(context)
+        )
+        handles.zero_order_hold.SetVectorState(
+            handles.zero_order_hold.GetMyMutableContextFromRoot(context), u0
+        )

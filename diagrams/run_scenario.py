@@ -1,0 +1,294 @@
+"""Simulate a scenario and write its summary.json.
+
+Example:
+    python -m diagrams.run_scenario --scenario models/paper_experiment.yaml \
+        --output out/run
+"""
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from diagrams.path_tracking import (
+    PathTrackingHandles,
+    initial_configuration,
+    make_path_tracking_diagram,
+    set_initial_conditions,
+)
+from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from systems.navigation_function import clearances
+from systems.path_tracking_controller import LAWS
+
+
+@dataclass
+class Trajectory:
+    """The logged signals of a run, one column per integrator step.
+
+    Attributes:
+        t: times [s], shape (N,).
+        q, v: joint positions and velocities, shape (N, n).
+        p_WE, speed: end-effector position (N, 2) [m] and ||xdot|| (N,) [m/s].
+        torque: torque applied to the plant, shape (N, n) [N m].
+        W, g: k U and g, shape (N,).
+        r, rdot, v_path: path parameter, its rate and v(r), shape (N,).
+        phi, phi_dot: reference phi(r) and phi'(r) rdot, shape (N, n).
+        clearance: distance to the wall and each obstacle, shape (N, l) [m].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    p_WE: np.ndarray
+    speed: np.ndarray
+    torque: np.ndarray
+    W: np.ndarray
+    g: np.ndarray
+    r: np.ndarray
+    rdot: np.ndarray
+    v_path: np.ndarray
+    phi: np.ndarray
+    phi_dot: np.ndarray
+    clearance: np.ndarray
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """||q - phi(r)|| [rad], shape (N,)."""
+        return np.linalg.norm(self.q - self.phi, axis=1)
+
+
+@dataclass
+class Result:
+    """A finished run: the summary (the summary.json contract) and the data."""
+
+    scenario: Scenario
+    summary: dict
+    trajectory: Trajectory
+    q0: np.ndarray
+    r0: float
+
+
+class CollisionMonitor:
+    """A Simulator monitor that ends the run when the end effector leaves F.
+
+    After each step it evaluates the clearance of p_WE to every circle; when
+    one is <= 0 it records which, and refines the time and position by linear
+    interpolation between the last two steps (steps are at most 1 ms).
+    """
+
+    def __init__(self, diagram, handles: PathTrackingHandles, frame_name: str):
+        self._diagram = diagram
+        self._plant = handles.plant
+        self._frame = self._plant.GetFrameByName(frame_name)
+        self._world = handles.world
+        self._previous = None
+        self.collision = None
+
+    def _position(self, root_context):
+        context = self._plant.GetMyContextFromRoot(root_context)
+        return self._plant.CalcPointsPositions(
+            context, self._frame, np.zeros(3), self._plant.world_frame()
+        )[:2, 0]
+
+    def __call__(self, root_context):
+        t = root_context.get_time()
+        p = self._position(root_context)
+        c = clearances(p, self._world)
+        if np.min(c) <= 0.0 and self.collision is None:
+            if self._previous is None:
+                t_hit, p_hit, index = t, p, int(np.argmin(c))
+            else:
+                t_prev, p_prev, c_prev = self._previous
+                fractions = np.where(c <= 0.0, c_prev / np.maximum(c_prev - c, 1e-300), np.inf)
+                index = int(np.argmin(fractions))
+                s = float(np.clip(fractions[index], 0.0, 1.0))
+                t_hit = t_prev + s * (t - t_prev)
+                p_hit = p_prev + s * (p - p_prev)
+            self.collision = {
+                "time": float(t_hit),
+                "obstacle": "boundary" if index == 0 else index - 1,
+                "position": [float(x) for x in p_hit],
+            }
+            return EventStatus.ReachedTermination(
+                self._diagram, f"the end effector left F at t = {t_hit:.4f} s"
+            )
+        self._previous = (t, p, c)
+        return EventStatus.DidNothing()
+
+
+def simulate(
+    *,
+    scenario: Scenario,
+    controller: str | None = None,
+    duration: float | None = None,
+) -> Result:
+    """Runs the scenario's closed loop and summarises it.
+
+    Args:
+        scenario: the scenario.
+        controller: overrides ``controller.law`` (proposed, naive, quadratic).
+        duration: overrides ``simulation.duration`` [s].
+
+    Returns:
+        The Result; ``result.summary`` has the summary.json keys.
+    """
+    scenario = scenario.copy()
+    if controller is not None:
+        scenario.controller.law = controller
+    if duration is not None:
+        scenario.simulation.duration = duration
+    diagram, handles = make_path_tracking_diagram(scenario)
+    q0, r0 = initial_configuration(scenario, handles)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulation.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    set_initial_conditions(diagram, handles, context, q0, r0)
+    monitor = CollisionMonitor(diagram, handles, scenario.arm.end_effector_frame)
+    simulator.set_monitor(monitor)
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.simulation.duration)
+    wall_time = time.perf_counter() - start
+    trajectory = _trajectory(handles, context, scenario.arm.end_effector_frame)
+    summary = summarize(
+        trajectory,
+        law=scenario.controller.law,
+        collision=monitor.collision,
+        wall_time_s=wall_time,
+    )
+    return Result(scenario=scenario, summary=summary, trajectory=trajectory, q0=q0, r0=r0)
+
+
+def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Trajectory:
+    logs = {name: logger.FindLog(context) for name, logger in handles.loggers.items()}
+    plant = handles.plant
+    nq = plant.num_positions()
+    t = logs["state"].sample_times()
+    x = logs["state"].data().T
+    q, v = x[:, :nq], x[:, nq:]
+    plant_context = plant.CreateDefaultContext()
+    frame = plant.GetFrameByName(frame_name)
+    world_frame = plant.world_frame()
+    p_WE = np.empty((t.size, 2))
+    speed = np.empty(t.size)
+    for i in range(t.size):
+        plant.SetPositions(plant_context, q[i])
+        p_WE[i] = plant.CalcPointsPositions(plant_context, frame, np.zeros(3), world_frame)[:2, 0]
+        J = plant.CalcJacobianTranslationalVelocity(
+            plant_context, JacobianWrtVariable.kV, frame, np.zeros(3), world_frame, world_frame
+        )
+        speed[i] = np.linalg.norm(J[:2] @ v[i])
+    path_parameter = logs["path_parameter"].data()
+    reference = logs["reference_state"].data().T
+    r = path_parameter[0]
+    return Trajectory(
+        t=t,
+        q=q,
+        v=v,
+        p_WE=p_WE,
+        speed=speed,
+        torque=logs["torque"].data().T,
+        W=logs["navigation_value"].data()[0],
+        g=logs["g"].data()[0],
+        r=r,
+        rdot=path_parameter[1],
+        v_path=np.array([handles.path.evaluate(ri).v for ri in r]),
+        phi=reference[:, :nq],
+        phi_dot=reference[:, nq:],
+        clearance=clearances(p_WE, handles.world),
+    )
+
+
+def summarize(
+    trajectory: Trajectory, *, law: str, collision: dict | None, wall_time_s: float
+) -> dict:
+    """The summary.json contract, from a run's logged data.
+
+    Extremes are over every logged integrator step. speed_last_5s's mean is
+    the time average (trapezoidal rule) over the last 5 s of simulated time.
+    """
+    tr = trajectory
+    t_end = float(tr.t[-1])
+    last = tr.t >= t_end - 5.0
+    t_last, speed_last = tr.t[last], tr.speed[last]
+    if t_last.size >= 2 and t_last[-1] > t_last[0]:
+        mean_speed = float(np.trapezoid(speed_last, t_last) / (t_last[-1] - t_last[0]))
+    else:
+        mean_speed = float(speed_last.mean())
+    v_end = tr.v_path[-1]
+    return {
+        "controller": law,
+        "duration": t_end,
+        "collided": collision is not None,
+        "collision": collision,
+        "min_clearance": {
+            "boundary": float(tr.clearance[:, 0].min()),
+            "obstacles": [float(c) for c in tr.clearance[:, 1:].min(axis=0)],
+        },
+        "max_navigation_value": float(tr.W.max()),
+        "max_g": float(tr.g.max()),
+        "final_tracking_error": float(tr.tracking_error[-1]),
+        "speed_last_5s": {
+            "mean": mean_speed,
+            "min": float(speed_last.min()),
+            "max": float(speed_last.max()),
+        },
+        "max_abs_torque": [float(x) for x in np.abs(tr.torque).max(axis=0)],
+        "path_rate_ratio_final": float(tr.rdot[-1] / v_end) if v_end != 0 else None,
+        "wall_time_s": float(wall_time_s),
+    }
+
+
+def write_json_atomically(data, filename: Path) -> None:
+    """Writes JSON through a temporary file and a rename: never a partial file."""
+    filename = Path(filename)
+    filename.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(dir=filename.parent, prefix=f".{filename.name}.")
+    try:
+        with os.fdopen(fd, "w") as stream:
+            json.dump(data, stream, indent=2)
+            stream.write("\n")
+        os.replace(temporary, filename)
+    except BaseException:
+        os.unlink(temporary)
+        raise
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", required=True, help="scenario YAML file")
+    parser.add_argument(
+        "--controller", choices=LAWS, default=None,
+        help="override the scenario's controller.law",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None,
+        help="override simulation.duration [s]",
+    )
+    parser.add_argument("--output", required=True, help="folder for summary.json")
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.duration is not None and not args.duration > 0:
+            raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    result = simulate(scenario=scenario, controller=args.controller, duration=args.duration)
+    output = Path(args.output) / "summary.json"
+    write_json_atomically(result.summary, output)
+    print(f"wrote {output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

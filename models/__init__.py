@@ -1,0 +1,19 @@
+"""The project's models: URDFs and scenario files, found as ``package://navtrack/``."""
+
+from pathlib import Path
+
+from pydrake.multibody.parsing import Parser
+
+MODELS_DIR = Path(__file__).resolve().parent
+"""The folder that holds ``package.xml`` and every model of the package."""
+
+
+def ConfigureParser(parser: Parser) -> None:
+    """Registers the ``navtrack`` package so ``package://navtrack/...`` resolves.
+
+    Args:
+        parser: the Parser that will load navtrack models.
+    """
+    package_map = parser.package_map()
+    if not package_map.Contains("navtrack"):
+        package_map.AddPackageXml(str(MODELS_DIR / "package.xml"))

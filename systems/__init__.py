@@ -1,0 +1,1 @@
+"""Drake systems and the mathematics of the path-tracking controller."""

@@ -1,0 +1,191 @@
+"""Sphere-world navigation function (26) for a path, scaled by k (Corollary 1).
+
+The obstacles live in task space (the end-effector position ``p_WE``), the
+navigation function in joint space through the forward kinematics
+``p_WE = f(q)``:
+
+    O_1(x) = rho_1^2 - ||x - p_1||^2          (14), the wall around F
+    O_i(x) = ||x - p_i||^2 - rho_i^2           (15), i = 2..l (the paper's
+                                               (15) prints rho_1 for rho_i)
+    Psi(q) = lambda * prod_i O_i(f(q))
+    U(qbar, phi) = s / (s^kappa + Psi(qbar + phi))^(1/kappa),  s = ||qbar||^2
+
+and the controller uses W = k U. With A = s^kappa + Psi the gradients are
+
+    dU/dqbar = 2 qbar A^(-1/kappa) (Psi / A) - (U / kappa) J^T grad_x Psi / A
+    dU/dphi  =                              - (U / kappa) J^T grad_x Psi / A
+
+where J = df/dq is the task-space Jacobian at q = qbar + phi, and
+grad_x Psi / A = sum_i (Psi_{-i} / A) grad_x O_i with Psi_{-i} = lambda
+prod_{j != i} O_j, so no term divides by an O_i that may vanish.
+
+Everything is evaluated in the log domain (log A = logaddexp(kappa log s,
+log Psi)): s^kappa overflows and Psi underflows long before U itself leaves
+[0, 1] when kappa is large. The functions take numpy arrays of float or of
+AutoDiffXd, so one code path serves the controller and its scalar conversions.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SphereWorld:
+    """A workspace bounded by a circle (sphere) with circular (spherical) holes.
+
+    Attributes:
+        boundary_center: centre p_1 of the wall O_1, shape (d,).
+        boundary_radius: radius rho_1 of the wall.
+        obstacle_centers: centres p_2..p_l, shape (l - 1, d).
+        obstacle_radii: radii rho_2..rho_l, shape (l - 1,).
+    """
+
+    boundary_center: np.ndarray
+    boundary_radius: float
+    obstacle_centers: np.ndarray
+    obstacle_radii: np.ndarray
+
+    @staticmethod
+    def make(boundary_center, boundary_radius, obstacle_centers, obstacle_radii):
+        """Builds a SphereWorld from plain sequences."""
+        center = np.asarray(boundary_center, dtype=float)
+        centers = np.asarray(obstacle_centers, dtype=float).reshape(-1, center.size)
+        radii = np.asarray(obstacle_radii, dtype=float).reshape(-1)
+        return SphereWorld(center, float(boundary_radius), centers, radii)
+
+    @property
+    def centers(self) -> np.ndarray:
+        """All centres p_1..p_l, the wall first, shape (l, d)."""
+        return np.vstack([self.boundary_center[np.newaxis, :], self.obstacle_centers])
+
+    @property
+    def radii(self) -> np.ndarray:
+        """All radii rho_1..rho_l, the wall first, shape (l,)."""
+        return np.concatenate([[self.boundary_radius], self.obstacle_radii])
+
+    @property
+    def signs(self) -> np.ndarray:
+        """-1 for the wall (14), +1 for the obstacles (15), shape (l,)."""
+        signs = np.ones(1 + self.obstacle_radii.size)
+        signs[0] = -1.0
+        return signs
+
+
+def obstacle_functions(p, world: SphereWorld):
+    """Evaluates O_i(p) of (14)-(15) and their gradients in task space.
+
+    Args:
+        p: task-space point, shape (d,), float or AutoDiffXd.
+        world: the sphere world.
+
+    Returns:
+        (O, dO_dp): values, shape (l,), and gradients, shape (l, d).
+        O_i > 0 for every i exactly when p is in the interior of F.
+    """
+    offsets = p[np.newaxis, :] - world.centers
+    squared_distances = np.sum(offsets * offsets, axis=1)
+    signs = world.signs
+    values = signs * (squared_distances - world.radii**2)
+    gradients = 2.0 * signs[:, np.newaxis] * offsets
+    return values, gradients
+
+
+def clearances(p, world: SphereWorld) -> np.ndarray:
+    """Euclidean distance of p to each circle, negative inside an obstacle.
+
+    Args:
+        p: task-space point(s), shape (d,) or (n, d).
+        world: the sphere world.
+
+    Returns:
+        Shape (l,) or (n, l): the wall first (rho_1 - ||p - p_1||), then
+        ||p - p_i|| - rho_i for each obstacle.
+    """
+    p = np.asarray(p, dtype=float)
+    distances = np.linalg.norm(p[..., np.newaxis, :] - world.centers, axis=-1)
+    return world.signs * (distances - world.radii)
+
+
+def _log_sum_exp2(a, b):
+    """log(exp(a) + exp(b)) without overflow, for float or AutoDiffXd."""
+    if a > b:
+        return a + np.log(1.0 + np.exp(b - a))
+    return b + np.log(1.0 + np.exp(a - b))
+
+
+def _log_diff_exp2(a, b):
+    """log(exp(a) - exp(b)) for a > b, without overflow."""
+    return a + np.log(1.0 - np.exp(b - a))
+
+
+def navigation_value_and_gradients(
+    qbar, p_WE, J_WE, world: SphereWorld, *, kappa: int, lam: float, k: float
+):
+    """The scaled navigation function W = k U of (26) and its gradients.
+
+    Args:
+        qbar: tracking error q - phi(r), shape (n,).
+        p_WE: end-effector position f(q) at q = qbar + phi, shape (d,).
+        J_WE: its Jacobian df/dq at q, shape (d, n).
+        world: the sphere world F.
+        kappa: the navigation function's exponent (a positive integer).
+        lam: the scale lambda of Psi.
+        k: the gain of Corollary 1.
+
+    Returns:
+        (W, dW_dqbar, dW_dphi): k U, and k dU/dqbar and k dU/dphi, each of
+        shape (n,). On the boundary of F, W = k. Outside F the formula is
+        continued while s^kappa + Psi > 0 (an integrator stage that has
+        just crossed the boundary); beyond that it raises ValueError.
+    """
+    values, gradients = obstacle_functions(p_WE, world)
+    signs = np.where(values < 0.0, -1.0, 1.0)
+    magnitudes = values * signs
+    with np.errstate(divide="ignore"):
+        log_magnitudes = np.log(magnitudes)
+    # log |Psi_{-i}| = log lambda + sum_{j != i} log |O_j|, from a prefix and a
+    # suffix sum so that a vanishing O_i only affects its own term.
+    log_lam = np.log(lam)
+    prefix = np.concatenate([[0.0], np.cumsum(log_magnitudes)[:-1]])
+    suffix = np.concatenate([np.cumsum(log_magnitudes[::-1])[::-1][1:], [0.0]])
+    log_psi_without = log_lam + prefix + suffix
+    log_psi = log_psi_without[0] + log_magnitudes[0]
+    psi_sign = np.prod(signs)
+
+    s = qbar @ qbar
+    if s > 0.0:
+        log_s_kappa = kappa * np.log(s)
+        if psi_sign > 0.0:
+            log_a = _log_sum_exp2(log_s_kappa, log_psi)
+        elif log_s_kappa > log_psi:
+            log_a = _log_diff_exp2(log_s_kappa, log_psi)
+        else:
+            raise ValueError(
+                "the navigation function is undefined here: the end effector is "
+                "outside F and s^kappa + Psi <= 0"
+            )
+    else:
+        # d(s^kappa)/dqbar = 0 at qbar = 0, so dropping s^kappa keeps first
+        # derivatives exact there (AutoDiffXd linearisation at the target).
+        if not psi_sign > 0.0:
+            raise ValueError("the target of the navigation function is outside F")
+        log_a = log_psi
+
+    inv_root = np.exp(-log_a / kappa)  # A^(-1/kappa)
+    u = s * inv_root
+    psi_over_a = psi_sign * np.exp(log_psi - log_a)
+    weights = psi_sign * signs * np.exp(log_psi_without - log_a)  # Psi_{-i}/A
+    grad_psi_over_a = weights @ gradients  # grad_x Psi / A, shape (d,)
+    dphi_term = -(u / kappa) * (J_WE.T @ grad_psi_over_a)
+    dqbar = 2.0 * inv_root * psi_over_a * qbar + dphi_term
+    return k * u, k * dqbar, k * dphi_term
+
+
+def quadratic_value_and_gradients(qbar, *, k: float):
+    """The free-space potential W = k ||qbar||^2 of Section 3.2, as (18).
+
+    Returns:
+        (W, dW_dqbar, dW_dphi) with dW_dphi = 0.
+    """
+    return k * (qbar @ qbar), 2.0 * k * qbar, 0.0 * qbar

@@ -1,0 +1,465 @@
+"""The path-tracking controller with obstacle avoidance of Sakurama & Nakano.
+
+K. Sakurama and K. Nakano, "Path Tracking Control of Lagrange Systems with
+Obstacle Avoidance", International Journal of Control, Automation, and
+Systems. The paper is in ``../shared/paper``; PAPER_NOTES.md lists the
+misprints corrected here.
+
+The mathematics is in pure functions (:func:`beta`, :func:`control_law`,
+:func:`generalized_force`) that tests call without a diagram; the LeafSystem
+only reads its ports, evaluates the plant model and calls them.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from systems.coulomb_friction import coulomb_friction_force
+from systems.navigation_function import (
+    SphereWorld,
+    navigation_value_and_gradients,
+    quadratic_value_and_gradients,
+)
+from systems.reference_path import PathPoint, ReferencePath
+
+LAWS = ("proposed", "naive", "quadratic")
+"""proposed: (33); naive: rdot = v(r) with the navigation function (Section
+4.1, the dashed curve of Fig. 3); quadratic: rdot = v(r) with U = ||qbar||^2,
+the free-space tracking controller of Section 3.2."""
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """Design parameters of the controller (Section 5, eq. (35)).
+
+    Attributes:
+        law: one of :data:`LAWS`.
+        kappa: exponent of the navigation function (26).
+        lam: lambda, the scale of Psi.
+        k: potential gain of Corollary 1 (W = k U).
+        D1: damping gain of (19), shape (n, n).
+        D2: the matrix of (28), with D + D1 > D2 > 0.
+        gamma1, gamma2, gamma3, gamma4: the constants of (33)-(35).
+        friction_coefficients: Coulomb friction per joint [N m] that the
+            controller compensates (zero: no compensation).
+        friction_smoothing_velocity: velocity scale of the smooth sign
+            tanh(v / scale) [rad/s].
+    """
+
+    law: str = "proposed"
+    kappa: int = 8
+    lam: float = 256.0
+    k: float = 10.0
+    D1: np.ndarray = field(default_factory=lambda: np.diag([60.0, 12.0]))
+    D2: np.ndarray = field(default_factory=lambda: np.diag([30.0, 6.0]))
+    gamma1: float = 1.0
+    gamma2: float = 10.0
+    gamma3: float = 0.8
+    gamma4: float = 5.0
+    friction_coefficients: np.ndarray = field(
+        default_factory=lambda: np.zeros(2)
+    )
+    friction_smoothing_velocity: float = 0.01
+
+    def __post_init__(self):
+        if self.law not in LAWS:
+            raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
+
+
+@dataclass
+class ControlTerms:
+    """Everything the controller computes at one context.
+
+    Attributes:
+        W: k U(qbar, phi(r)), the scaled potential.
+        dW_dqbar, dW_dphi: its gradients, shape (n,).
+        qbar, qbar_dot: tracking error q - phi(r) and its rate.
+        rdot, rddot: the path parameter's rate and acceleration.
+        gdot: the right-hand side of (28) (scaled by k, Corollary 1).
+        phi, phi_dot, phi_ddot: the reference and its time derivatives.
+        u: the generalized force (19).
+    """
+
+    W: object = 0.0
+    dW_dqbar: np.ndarray = None
+    dW_dphi: np.ndarray = None
+    qbar: np.ndarray = None
+    qbar_dot: np.ndarray = None
+    rdot: object = 0.0
+    rddot: object = 0.0
+    gdot: object = 0.0
+    phi: np.ndarray = None
+    phi_dot: np.ndarray = None
+    phi_ddot: np.ndarray = None
+    u: np.ndarray = None
+
+
+def beta(W, gamma4: float):
+    """beta of (35) with Corollary 1 (W = kU), and its derivative.
+
+    beta(W) = (W - gamma4)^2 / gamma4^2 for W < gamma4, else 0; it is C^1.
+
+    Returns:
+        (beta, dbeta/dW).
+    """
+    if W < gamma4:
+        return (W - gamma4) ** 2 / gamma4**2, 2.0 * (W - gamma4) / gamma4**2
+    return 0.0 * W, 0.0 * W
+
+
+def control_law(
+    *, t, v, g, point: PathPoint, W, dW_dqbar, dW_dphi, qbar, params
+) -> ControlTerms:
+    """The path-parameter law and the g-dynamics, without the plant terms.
+
+    Corollary 1 is applied throughout: W = kU replaces U, k - g replaces
+    1 - g, and beta vanishes on [gamma4, k].
+
+    proposed (33):
+        rdot = v(r) beta(W) (1 - exp(-gamma1 t)) (k - g) / ((k - g) + gamma2 W^gamma3)
+    naive and quadratic:
+        rdot = v(r)
+    g-dynamics (28):
+        gdot = -qbar_dot^T D2 qbar_dot + dW/dphi . phi'(r) rdot
+    rddot is the exact time derivative of rdot along solutions: (33) depends
+    on (q, r, g, t) only, and gdot and Wdot on qbar_dot = qdot - phi' rdot, so
+    rddot is a function of the state (no algebraic loop; PAPER_NOTES.md):
+        Wdot = dW/dqbar . qbar_dot + dW/dphi . phi' rdot
+
+    Args:
+        t: time [s].
+        v: joint velocities qdot, shape (n,).
+        g, point: the controller state g and the path at the state r.
+        W, dW_dqbar, dW_dphi: the potential and its gradients at
+            (qbar, phi(r)).
+        qbar: q - phi(r).
+        params: ControllerParameters.
+
+    Returns:
+        ControlTerms with every field but u.
+    """
+    p = params
+    if p.law == "proposed":
+        a, da = point.v, point.dv
+        b, db = beta(W, p.gamma4)
+        decay = np.exp(-p.gamma1 * t)
+        e, de = 1.0 - decay, p.gamma1 * decay
+        n = p.k - g
+        if W > 0.0:
+            w_pow = W**p.gamma3
+            w_pow_slope = p.gamma3 * W ** (p.gamma3 - 1.0)
+        else:
+            # W^gamma3 ~ ||qbar||^(2 gamma3) has zero slope at qbar = 0 for
+            # gamma3 > 1/2, and Wdot = 0 there.
+            w_pow, w_pow_slope = 0.0 * W, 0.0 * W
+        den = n + p.gamma2 * w_pow
+        h = n / den if den > 0.0 else 0.0 * den
+        rdot = a * b * e * h
+        qbar_dot = v - point.dphi * rdot
+        gdot = -(qbar_dot @ p.D2 @ qbar_dot) + (dW_dphi @ point.dphi) * rdot
+        W_dot = dW_dqbar @ qbar_dot + (dW_dphi @ point.dphi) * rdot
+        if den > 0.0:
+            n_dot = -gdot
+            P_dot = p.gamma2 * w_pow_slope * W_dot
+            h_dot = (n_dot * p.gamma2 * w_pow - n * P_dot) / den**2
+        else:
+            h_dot = 0.0 * den
+        rddot = (
+            da * rdot * b * e * h
+            + a * db * W_dot * e * h
+            + a * b * de * h
+            + a * b * e * h_dot
+        )
+    else:
+        rdot = point.v
+        rddot = point.dv * rdot
+        qbar_dot = v - point.dphi * rdot
+        gdot = -(qbar_dot @ p.D2 @ qbar_dot) + (dW_dphi @ point.dphi) * rdot
+    phi_dot = point.dphi * rdot
+    phi_ddot = point.ddphi * rdot**2 + point.dphi * rddot
+    return ControlTerms(
+        W=W,
+        dW_dqbar=dW_dqbar,
+        dW_dphi=dW_dphi,
+        qbar=qbar,
+        qbar_dot=qbar_dot,
+        rdot=rdot,
+        rddot=rddot,
+        gdot=gdot,
+        phi=point.phi,
+        phi_dot=phi_dot,
+        phi_ddot=phi_ddot,
+    )
+
+
+def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params):
+    """The input (19), with the sign of the D term corrected, plus friction.
+
+        u = M(q) phi_ddot + C(qdot, q) phi_dot + D phi_dot
+            - dW/dqbar^T - D1 qbar_dot + c tanh(qdot / v_s)
+
+    The paper prints "- D phi_dot"; only "+ D phi_dot" turns (1) into the
+    error system (20) (PAPER_NOTES.md). The last term compensates Coulomb
+    friction (Section 5) and is zero unless coefficients are given.
+    """
+    u = (
+        M @ terms.phi_ddot
+        + C_phi_dot
+        + D @ terms.phi_dot
+        - terms.dW_dqbar
+        - params.D1 @ terms.qbar_dot
+    )
+    if np.any(params.friction_coefficients != 0.0):
+        u = u - coulomb_friction_force(
+            v, params.friction_coefficients, params.friction_smoothing_velocity
+        )
+    return u
+
+
+def joint_damping(plant: MultibodyPlant) -> np.ndarray:
+    """The diagonal damping matrix D of (1), read from the plant's joints."""
+    damping = np.zeros(plant.num_velocities())
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_velocities() > 0:
+            start = joint.velocity_start()
+            damping[start : start + joint.num_velocities()] = (
+                joint.default_damping_vector()
+            )
+    return np.diag(damping)
+
+
+@TemplateSystem.define("PathTrackingController_")
+def PathTrackingController_(T):
+    class Impl(LeafSystem_[T]):
+        """Path tracking with obstacle avoidance (Sakurama & Nakano, Theorem 1).
+
+        K. Sakurama and K. Nakano, "Path Tracking Control of Lagrange Systems
+        with Obstacle Avoidance", International Journal of Control,
+        Automation, and Systems.
+
+        .. pydrake_system::
+
+            name: PathTrackingController
+            input_ports:
+            - estimated_state
+            output_ports:
+            - generalized_force
+            - navigation_value
+            - path_parameter
+            - reference_state
+            - g
+
+        The continuous state is exactly (g, r). With qbar = q - phi(r) and
+        W = k U(qbar, phi(r)) the navigation function (26) scaled by k
+        (Corollary 1), the output is the input (19), sign corrected:
+
+            u = M(q) phi_ddot + C(qdot, q) phi_dot + D phi_dot
+                - dW/dqbar^T - D1 qbar_dot                          (19)
+            phi_dot = phi'(r) rdot,  phi_ddot = phi''(r) rdot^2 + phi'(r) rddot
+            gdot = -qbar_dot^T D2 qbar_dot + dW/dphi phi'(r) rdot   (28)
+            rdot = v(r) beta(W) (1 - e^(-gamma1 t)) (k - g)
+                   / ((k - g) + gamma2 W^gamma3)                    (33)
+            beta(W) = (W - gamma4)^2 / gamma4^2 for W < gamma4, else 0   (35)
+
+        with g(0) = W(0) and rddot the exact time derivative of (33). The
+        ``naive`` law replaces (33) by rdot = v(r) (Section 4.1), the
+        ``quadratic`` law also replaces U by ||qbar||^2 (Section 3.2). A path
+        with v = 0 gives the point-to-point controller (12).
+
+        M(q) and C(qdot, q) phi_dot come from the controller's own copy of
+        the plant: C(q, v) w = (b(v + w) - b(v - w)) / 4 with b(v) =
+        CalcBiasTerm at velocity v (the polarization identity; b is a
+        quadratic form in v). D is read from the plant's joint damping.
+
+        Ports:
+            estimated_state: (q, qdot), nq + nv.
+            generalized_force: u of (1), nv.
+            navigation_value: W = k U, 1.
+            path_parameter: (r, rdot), 2.
+            reference_state: (phi(r), phi'(r) rdot), nq + nv.
+            g: the state g of (28), 1.
+        """
+
+        def _construct(
+            self,
+            plant: MultibodyPlant,
+            end_effector_frame: str,
+            path: ReferencePath,
+            world: SphereWorld,
+            params: ControllerParameters,
+            converter=None,
+        ):
+            """
+            Args:
+                plant: the finalized plant of the arm (double); the controller
+                    keeps its own copy at scalar type T.
+                end_effector_frame: name of the frame whose origin is E.
+                path: the reference path.
+                world: the workspace F, in the task-space plane (X, Y, ...).
+                params: the controller's design parameters.
+            """
+            LeafSystem_[T].__init__(self, converter)
+            nq, nv = plant.num_positions(), plant.num_velocities()
+            if nq != nv:
+                raise ValueError(
+                    "the controller needs qdot = v (revolute or prismatic joints)"
+                )
+            self._init_args = (plant, end_effector_frame, path, world, params)
+            self._plant = plant.Clone() if T == float else plant.ToScalarType[T]()
+            self._plant_context = self._plant.CreateDefaultContext()
+            self._end_effector = self._plant.GetFrameByName(end_effector_frame)
+            self._path = path
+            self._world = world
+            self._params = params
+            self._nq = nq
+            self._dimension = world.boundary_center.size
+            self._D = joint_damping(plant)
+
+            self._state_port = self.DeclareVectorInputPort("estimated_state", nq + nv)
+            self.DeclareContinuousState(2)  # (g, r)
+            self._terms = self.DeclareCacheEntry(
+                description="control terms",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make(ControlTerms()),
+                    calc=self._calc_terms,
+                ),
+                prerequisites_of_calc={
+                    self.time_ticket(),
+                    self._state_port.ticket(),
+                    self.xc_ticket(),
+                },
+            )
+            terms_ticket = {self._terms.ticket()}
+            self.DeclareVectorOutputPort(
+                "generalized_force", nv, self._calc_force, terms_ticket
+            )
+            self.DeclareVectorOutputPort(
+                "navigation_value", 1, self._calc_navigation_value, terms_ticket
+            )
+            self.DeclareVectorOutputPort(
+                "path_parameter", 2, self._calc_path_parameter, terms_ticket
+            )
+            self.DeclareVectorOutputPort(
+                "reference_state", nq + nv, self._calc_reference_state, terms_ticket
+            )
+            self.DeclareVectorOutputPort(
+                "g", 1, self._calc_g, {self.xc_ticket()}
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init_args, converter=converter)
+
+        @property
+        def path(self) -> ReferencePath:
+            return self._path
+
+        @property
+        def world(self) -> SphereWorld:
+            return self._world
+
+        @property
+        def params(self) -> ControllerParameters:
+            return self._params
+
+        def potential(self, q, r):
+            """(W, dW/dqbar, dW/dphi, point) at joint position q and path r."""
+            point = self._path.evaluate(r)
+            qbar = q - point.phi
+            if self._params.law == "quadratic":
+                W, dqbar, dphi = quadratic_value_and_gradients(qbar, k=self._params.k)
+                return W, dqbar, dphi, point
+            plant, context = self._plant, self._plant_context
+            plant.SetPositions(context, q)
+            world_frame = plant.world_frame()
+            d = self._dimension
+            p_WE = plant.CalcPointsPositions(
+                context, self._end_effector, np.zeros(3), world_frame
+            )[:d, 0]
+            J_WE = plant.CalcJacobianTranslationalVelocity(
+                context,
+                JacobianWrtVariable.kV,
+                self._end_effector,
+                np.zeros(3),
+                world_frame,
+                world_frame,
+            )[:d]
+            p = self._params
+            W, dqbar, dphi = navigation_value_and_gradients(
+                qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
+            )
+            return W, dqbar, dphi, point
+
+        def initial_state(self, q, r) -> np.ndarray:
+            """(g(0), r(0)) with g(0) = W(q(0) - phi(r(0)), phi(r(0))), as (28)."""
+            W = self.potential(q, r)[0]
+            return np.array([W, r])
+
+        def SetInitialState(self, context, q, r) -> None:
+            """Sets the state (g, r) of this controller's context for q(0), r(0)."""
+            context.SetContinuousState(self.initial_state(q, r))
+
+        def _calc_terms(self, context, abstract_value):
+            x = self._state_port.Eval(context)
+            q, v = x[: self._nq], x[self._nq :]
+            g, r = context.get_continuous_state_vector().CopyToVector()
+            W, dW_dqbar, dW_dphi, point = self.potential(q, r)
+            terms = control_law(
+                t=context.get_time(),
+                v=v,
+                g=g,
+                point=point,
+                W=W,
+                dW_dqbar=dW_dqbar,
+                dW_dphi=dW_dphi,
+                qbar=q - point.phi,
+                params=self._params,
+            )
+            plant, plant_context = self._plant, self._plant_context
+            plant.SetPositions(plant_context, q)
+            M = plant.CalcMassMatrix(plant_context)
+            w = terms.phi_dot
+            plant.SetVelocities(plant_context, v + w)
+            bias_plus = plant.CalcBiasTerm(plant_context)
+            plant.SetVelocities(plant_context, v - w)
+            bias_minus = plant.CalcBiasTerm(plant_context)
+            terms.u = generalized_force(
+                M=M,
+                C_phi_dot=(bias_plus - bias_minus) / 4.0,
+                D=self._D,
+                v=v,
+                terms=terms,
+                params=self._params,
+            )
+            abstract_value.set_value(terms)
+
+        def _calc_force(self, context, output):
+            output.SetFromVector(self._terms.Eval(context).u)
+
+        def _calc_navigation_value(self, context, output):
+            output.SetFromVector([self._terms.Eval(context).W])
+
+        def _calc_path_parameter(self, context, output):
+            r = context.get_continuous_state_vector()[1]
+            output.SetFromVector([r, self._terms.Eval(context).rdot])
+
+        def _calc_reference_state(self, context, output):
+            terms = self._terms.Eval(context)
+            output.SetFromVector(np.concatenate([terms.phi, terms.phi_dot]))
+
+        def _calc_g(self, context, output):
+            output.SetFromVector([context.get_continuous_state_vector()[0]])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            terms = self._terms.Eval(context)
+            derivatives.get_mutable_vector().SetFromVector([terms.gdot, terms.rdot])
+
+    return Impl
+
+
+PathTrackingController = PathTrackingController_[None]

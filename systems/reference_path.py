@@ -1,0 +1,299 @@
+"""Reference paths phi(r) in joint space and the assigned path rate v(r).
+
+A path is anything that implements :class:`ReferencePath`: at a path
+parameter r it returns phi(r), phi'(r), phi''(r), the assigned rate v(r) and
+its derivative v'(r) (a :class:`PathPoint`). The controller needs nothing else.
+
+:class:`CirclePath` is the paper's path (Section 5): a circle phi_x(r) traced
+by the end effector, mapped to joint space by the closed-form inverse
+kinematics of the two-link arm, phi = f^-1(phi_x), with
+
+    phi'  = J^-1 phi_x'                       (J = df/dq at phi)
+    phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi')
+
+Speed laws (PAPER_NOTES.md, "Speed law"):
+    task  (default): v(r) = v_d / ||phi_x'(r)||, so ||xdot|| -> v_d [m/s],
+                     the paper's stated objective and Fig. 5;
+    joint:           v(r) = v_d / ||phi'(r)||, eq. (11) as printed, so
+                     ||qdot|| -> v_d [rad/s].
+
+All functions accept float or AutoDiffXd scalars.
+"""
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+import pydrake.math as dmath
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+
+
+@dataclass(frozen=True)
+class PathPoint:
+    """The reference at one path parameter r.
+
+    Attributes:
+        phi: phi(r), shape (n,).
+        dphi: dphi/dr, shape (n,).
+        ddphi: d^2phi/dr^2, shape (n,).
+        v: the assigned path rate v(r) (dr/dt once converged).
+        dv: dv/dr.
+    """
+
+    phi: np.ndarray
+    dphi: np.ndarray
+    ddphi: np.ndarray
+    v: object
+    dv: object
+
+
+class ReferencePath(abc.ABC):
+    """The interface the controller needs of a reference path."""
+
+    @property
+    @abc.abstractmethod
+    def num_positions(self) -> int:
+        """The dimension n of phi(r)."""
+
+    @property
+    def period(self) -> float | None:
+        """The period of phi in r, or None for an open path."""
+        return None
+
+    @abc.abstractmethod
+    def evaluate(self, r) -> PathPoint:
+        """phi, phi', phi'', v and v' at r, computed together."""
+
+    def phi(self, r) -> np.ndarray:
+        return self.evaluate(r).phi
+
+    def dphi(self, r) -> np.ndarray:
+        return self.evaluate(r).dphi
+
+    def ddphi(self, r) -> np.ndarray:
+        return self.evaluate(r).ddphi
+
+    def v(self, r):
+        return self.evaluate(r).v
+
+    def dv(self, r):
+        return self.evaluate(r).dv
+
+
+@dataclass(frozen=True)
+class TwoLinkKinematics:
+    """Closed-form kinematics of the planar two-link arm of Example 1.
+
+    Attributes:
+        l1: length of link 1 (joint 1 to joint 2) [m].
+        l2: length of link 2 (joint 2 to the end effector) [m].
+        base: position of joint 1 in the X-Y plane, shape (2,) [m].
+        elbow: +1 for the branch theta_2 > 0, -1 for theta_2 < 0.
+    """
+
+    l1: float
+    l2: float
+    base: np.ndarray
+    elbow: int = 1
+
+    def forward(self, q) -> np.ndarray:
+        """x = f(q), the end-effector position."""
+        c1, s1 = np.cos(q[0]), np.sin(q[0])
+        c12, s12 = np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
+        return self.base + np.array([self.l1 * c1 + self.l2 * c12,
+                                     self.l1 * s1 + self.l2 * s12])
+
+    def jacobian(self, q) -> np.ndarray:
+        """J(q) = df/dq, shape (2, 2)."""
+        s1, c1 = np.sin(q[0]), np.cos(q[0])
+        s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
+        return np.array([
+            [-self.l1 * s1 - self.l2 * s12, -self.l2 * s12],
+            [self.l1 * c1 + self.l2 * c12, self.l2 * c12],
+        ])
+
+    def jacobian_dot(self, q, qdot) -> np.ndarray:
+        """dJ/dt along qdot, shape (2, 2)."""
+        s1, c1 = np.sin(q[0]), np.cos(q[0])
+        s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
+        w1, w12 = qdot[0], qdot[0] + qdot[1]
+        return np.array([
+            [-self.l1 * c1 * w1 - self.l2 * c12 * w12, -self.l2 * c12 * w12],
+            [-self.l1 * s1 * w1 - self.l2 * s12 * w12, -self.l2 * s12 * w12],
+        ])
+
+    def reach_cosine(self, p):
+        """cos(theta_2) needed to reach p; |value| < 1 where f^-1 is smooth."""
+        d = p - self.base
+        return (d @ d - self.l1**2 - self.l2**2) / (2.0 * self.l1 * self.l2)
+
+    def inverse(self, p, reference_angle=None) -> np.ndarray:
+        """q = f^-1(p) on the chosen elbow branch.
+
+        Args:
+            p: end-effector position, shape (2,).
+            reference_angle: a direction (angle about the base) from which the
+                bearing of p is measured, so that theta_1 stays continuous
+                along a path that does not wind around the base. None measures
+                it from +X (theta_1 in (-pi, pi]).
+
+        Raises:
+            ValueError: p is out of reach or on the singular (fully stretched
+                or folded) configuration, where f is not a diffeomorphism.
+        """
+        c2 = self.reach_cosine(p)
+        if not -1.0 < c2 < 1.0:
+            raise ValueError(
+                f"the point {np.asarray(p, dtype=float).round(6).tolist()} is "
+                "out of reach of the arm or on its singular configuration"
+            )
+        theta2 = self.elbow * dmath.acos(c2)
+        d = p - self.base
+        if reference_angle is None:
+            bearing = dmath.atan2(d[1], d[0])
+        else:
+            cr, sr = np.cos(reference_angle), np.sin(reference_angle)
+            bearing = reference_angle + dmath.atan2(
+                cr * d[1] - sr * d[0], cr * d[0] + sr * d[1]
+            )
+        theta1 = bearing - dmath.atan2(
+            self.l2 * np.sin(theta2), self.l1 + self.l2 * np.cos(theta2)
+        )
+        return np.array([theta1, theta2])
+
+    @staticmethod
+    def from_plant(
+        plant: MultibodyPlant, end_effector_frame: Frame, elbow: int = 1
+    ) -> "TwoLinkKinematics":
+        """Reads l1, l2 and the base position off a planar two-link plant.
+
+        Raises:
+            ValueError: the plant is not a two-joint arm whose links lie along
+                +X at q = 0 in the X-Y plane (the convention of Example 1).
+        """
+        if plant.num_positions() != 2 or plant.num_velocities() != 2:
+            raise ValueError(
+                "the closed-form inverse kinematics needs a two-joint planar arm, "
+                f"got {plant.num_positions()} positions"
+            )
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, np.zeros(2))
+        world = plant.world_frame()
+        joints = [
+            plant.get_joint(index)
+            for index in plant.GetJointIndices()
+            if plant.get_joint(index).num_positions() == 1
+        ]
+        joints.sort(key=lambda joint: joint.position_start())
+        points = [
+            plant.CalcPointsPositions(
+                context, joint.frame_on_child(), np.zeros(3), world
+            ).ravel()
+            for joint in joints
+        ]
+        points.append(
+            plant.CalcPointsPositions(
+                context, end_effector_frame, np.zeros(3), world
+            ).ravel()
+        )
+        points = np.array(points)
+        segments = np.diff(points, axis=0)
+        if np.any(np.abs(segments[:, 1:]) > 1e-9) or np.any(segments[:, 0] <= 0.0):
+            raise ValueError(
+                "the arm's links must lie along +X at q = 0 in the X-Y plane, as in "
+                "the paper's Example 1"
+            )
+        return TwoLinkKinematics(
+            l1=float(segments[0, 0]),
+            l2=float(segments[1, 0]),
+            base=points[0, :2].copy(),
+            elbow=elbow,
+        )
+
+
+class CirclePath(ReferencePath):
+    """A circle traced by the end effector, as a joint-space path (Section 5).
+
+    counterclockwise: phi_x(r) = c + R [cos r,  sin r]
+    clockwise:        phi_x(r) = c + R [cos r, -sin r]
+    In both cases r increases along the path and v(r) > 0.
+    """
+
+    def __init__(
+        self,
+        *,
+        center,
+        radius: float,
+        kinematics: TwoLinkKinematics,
+        direction: str = "counterclockwise",
+        speed: float = 0.5,
+        speed_law: str = "task",
+    ):
+        """
+        Args:
+            center: circle centre c in the X-Y plane [m].
+            radius: circle radius R [m].
+            kinematics: the arm's closed-form kinematics and elbow branch.
+            direction: "counterclockwise" or "clockwise".
+            speed: the assigned speed v_d (m/s for "task", rad/s for "joint").
+            speed_law: "task" or "joint" (see the module docstring).
+        """
+        if direction not in ("counterclockwise", "clockwise"):
+            raise ValueError(
+                f"direction must be counterclockwise or clockwise, got {direction!r}"
+            )
+        if speed_law not in ("task", "joint"):
+            raise ValueError(f"speed_law must be task or joint, got {speed_law!r}")
+        self.center = np.asarray(center, dtype=float)
+        self.radius = float(radius)
+        self.kinematics = kinematics
+        self.direction = direction
+        self.speed = float(speed)
+        self.speed_law = speed_law
+        self._sense = 1.0 if direction == "counterclockwise" else -1.0
+        offset = self.center - kinematics.base
+        self._reference_angle = float(np.arctan2(offset[1], offset[0]))
+
+    @property
+    def num_positions(self) -> int:
+        return 2
+
+    @property
+    def period(self) -> float:
+        return 2.0 * np.pi
+
+    def task_space(self, r):
+        """(phi_x, phi_x', phi_x'') at r, each shape (2,)."""
+        c, s = np.cos(r), np.sin(r)
+        radius, sense = self.radius, self._sense
+        phi_x = self.center + radius * np.array([c, sense * s])
+        dphi_x = radius * np.array([-s, sense * c])
+        ddphi_x = radius * np.array([-c, -sense * s])
+        return phi_x, dphi_x, ddphi_x
+
+    def evaluate(self, r) -> PathPoint:
+        phi_x, dphi_x, ddphi_x = self.task_space(r)
+        kin = self.kinematics
+        phi = kin.inverse(phi_x, self._reference_angle)
+        jacobian = kin.jacobian(phi)
+        dphi = _solve2(jacobian, dphi_x)
+        ddphi = _solve2(jacobian, ddphi_x - kin.jacobian_dot(phi, dphi) @ dphi)
+        if self.speed_law == "task":
+            tangent, curvature = dphi_x, ddphi_x
+        else:
+            tangent, curvature = dphi, ddphi
+        norm2 = tangent @ tangent
+        norm = np.sqrt(norm2)
+        v = self.speed / norm
+        dv = -self.speed * (tangent @ curvature) / (norm2 * norm)
+        return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
+
+
+def _solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a^-1 b for a 2x2 a, for float or AutoDiffXd entries."""
+    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    return np.array([
+        (a[1, 1] * b[0] - a[0, 1] * b[1]) / det,
+        (a[0, 0] * b[1] - a[1, 0] * b[0]) / det,
+    ])
