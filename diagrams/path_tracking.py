@@ -202,7 +202,10 @@ def make_path_tracking_diagram(
             friction.get_output_port(), plant.get_applied_generalized_force_input_port()
         )
 
-    loggers = {"state": LogVectorOutput(state, builder), "torque": LogVectorOutput(torque, builder)}
+    loggers = {
+        "state": LogVectorOutput(state, builder),
+        "torque": LogVectorOutput(torque, builder),
+    }
     for name in ("navigation_value", "path_parameter", "reference_state", "g"):
         loggers[name] = LogVectorOutput(controller.GetOutputPort(name), builder)
     for name, logger in loggers.items():

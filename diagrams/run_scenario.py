@@ -108,7 +108,9 @@ class CollisionMonitor:
                 t_hit, p_hit, index = t, p, int(np.argmin(c))
             else:
                 t_prev, p_prev, c_prev = self._previous
-                fractions = np.where(c <= 0.0, c_prev / np.maximum(c_prev - c, 1e-300), np.inf)
+                fractions = np.where(
+                    c <= 0.0, c_prev / np.maximum(c_prev - c, 1e-300), np.inf
+                )
                 index = int(np.argmin(fractions))
                 s = float(np.clip(fractions[index], 0.0, 1.0))
                 t_hit = t_prev + s * (t - t_prev)
@@ -165,7 +167,9 @@ def simulate(
         collision=monitor.collision,
         wall_time_s=wall_time,
     )
-    return Result(scenario=scenario, summary=summary, trajectory=trajectory, q0=q0, r0=r0)
+    return Result(
+        scenario=scenario, summary=summary, trajectory=trajectory, q0=q0, r0=r0
+    )
 
 
 def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Trajectory:
@@ -182,9 +186,16 @@ def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Traje
     speed = np.empty(t.size)
     for i in range(t.size):
         plant.SetPositions(plant_context, q[i])
-        p_WE[i] = plant.CalcPointsPositions(plant_context, frame, np.zeros(3), world_frame)[:2, 0]
+        p_WE[i] = plant.CalcPointsPositions(
+            plant_context, frame, np.zeros(3), world_frame
+        )[:2, 0]
         J = plant.CalcJacobianTranslationalVelocity(
-            plant_context, JacobianWrtVariable.kV, frame, np.zeros(3), world_frame, world_frame
+            plant_context,
+            JacobianWrtVariable.kV,
+            frame,
+            np.zeros(3),
+            world_frame,
+            world_frame,
         )
         speed[i] = np.linalg.norm(J[:2] @ v[i])
     path_parameter = logs["path_parameter"].data()
@@ -267,11 +278,15 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", required=True, help="scenario YAML file")
     parser.add_argument(
-        "--controller", choices=LAWS, default=None,
+        "--controller",
+        choices=LAWS,
+        default=None,
         help="override the scenario's controller.law",
     )
     parser.add_argument(
-        "--duration", type=float, default=None,
+        "--duration",
+        type=float,
+        default=None,
         help="override simulation.duration [s]",
     )
     parser.add_argument("--output", required=True, help="folder for summary.json")
@@ -283,7 +298,9 @@ def main(argv=None) -> int:
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    result = simulate(scenario=scenario, controller=args.controller, duration=args.duration)
+    result = simulate(
+        scenario=scenario, controller=args.controller, duration=args.duration
+    )
     output = Path(args.output) / "summary.json"
     write_json_atomically(result.summary, output)
     print(f"wrote {output}")

@@ -11,7 +11,6 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Union
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
@@ -64,7 +63,7 @@ class PathConfig:
 class Initial:
     end_effector: list[float] = field(default_factory=lambda: [0.0, 0.0])
     elbow: str = "positive"
-    r0: Union[float, str] = 0.0  # a number, or "nearest"
+    r0: float | str = 0.0  # a number, or "nearest"
 
 
 @dataclass
@@ -175,7 +174,9 @@ class Scenario:
         return dataclasses.asdict(
             self,
             dict_factory=lambda items: {
-                key: (_simulator_config_dict(v) if isinstance(v, SimulatorConfig) else v)
+                key: (
+                    _simulator_config_dict(v) if isinstance(v, SimulatorConfig) else v
+                )
                 for key, v in items
             },
         )
@@ -234,45 +235,96 @@ def validate_scenario(scenario: Scenario) -> None:
     """
     _check_finite(scenario.to_dict(), "")
     ws = scenario.workspace
-    _check(len(ws.boundary.center) == 2, "workspace.boundary.center",
-           f"must have 2 entries, got {len(ws.boundary.center)}")
-    _check(ws.boundary.radius > 0, "workspace.boundary.radius",
-           f"must be > 0, got {ws.boundary.radius}")
+    _check(
+        len(ws.boundary.center) == 2,
+        "workspace.boundary.center",
+        f"must have 2 entries, got {len(ws.boundary.center)}",
+    )
+    _check(
+        ws.boundary.radius > 0,
+        "workspace.boundary.radius",
+        f"must be > 0, got {ws.boundary.radius}",
+    )
     for i, obstacle in enumerate(ws.obstacles):
         key = f"workspace.obstacles[{i}]"
-        _check(len(obstacle.center) == 2, f"{key}.center",
-               f"must have 2 entries, got {len(obstacle.center)}")
-        _check(obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}")
+        _check(
+            len(obstacle.center) == 2,
+            f"{key}.center",
+            f"must have 2 entries, got {len(obstacle.center)}",
+        )
+        _check(
+            obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}"
+        )
     p = scenario.path
-    _check(len(p.circle.center) == 2, "path.circle.center",
-           f"must have 2 entries, got {len(p.circle.center)}")
-    _check(p.circle.radius > 0, "path.circle.radius", f"must be > 0, got {p.circle.radius}")
-    _check(p.direction in ("counterclockwise", "clockwise"), "path.direction",
-           f"must be counterclockwise or clockwise, got {p.direction!r}")
+    _check(
+        len(p.circle.center) == 2,
+        "path.circle.center",
+        f"must have 2 entries, got {len(p.circle.center)}",
+    )
+    _check(
+        p.circle.radius > 0, "path.circle.radius", f"must be > 0, got {p.circle.radius}"
+    )
+    _check(
+        p.direction in ("counterclockwise", "clockwise"),
+        "path.direction",
+        f"must be counterclockwise or clockwise, got {p.direction!r}",
+    )
     _check(p.speed >= 0, "path.speed", f"must be >= 0, got {p.speed}")
-    _check(p.speed_law in ("task", "joint"), "path.speed_law",
-           f"must be task or joint, got {p.speed_law!r}")
+    _check(
+        p.speed_law in ("task", "joint"),
+        "path.speed_law",
+        f"must be task or joint, got {p.speed_law!r}",
+    )
     init = scenario.initial
-    _check(len(init.end_effector) == 2, "initial.end_effector",
-           f"must have 2 entries, got {len(init.end_effector)}")
-    _check(init.elbow in ("positive", "negative"), "initial.elbow",
-           f"must be positive or negative, got {init.elbow!r}")
-    _check(not isinstance(init.r0, str) or init.r0 == "nearest", "initial.r0",
-           f"must be a number or 'nearest', got {init.r0!r}")
+    _check(
+        len(init.end_effector) == 2,
+        "initial.end_effector",
+        f"must have 2 entries, got {len(init.end_effector)}",
+    )
+    _check(
+        init.elbow in ("positive", "negative"),
+        "initial.elbow",
+        f"must be positive or negative, got {init.elbow!r}",
+    )
+    _check(
+        not isinstance(init.r0, str) or init.r0 == "nearest",
+        "initial.r0",
+        f"must be a number or 'nearest', got {init.r0!r}",
+    )
     c = scenario.controller
-    _check(c.law in LAWS, "controller.law", f"must be one of {', '.join(LAWS)}, got {c.law!r}")
-    _check(c.kappa >= 1, "controller.kappa", f"must be a positive integer, got {c.kappa}")
+    _check(
+        c.law in LAWS,
+        "controller.law",
+        f"must be one of {', '.join(LAWS)}, got {c.law!r}",
+    )
+    _check(
+        c.kappa >= 1, "controller.kappa", f"must be a positive integer, got {c.kappa}"
+    )
     _check(c.lambda_ > 0, "controller.lambda", f"must be > 0, got {c.lambda_}")
     _check(c.k >= 1, "controller.k", f"must be >= 1 (Corollary 1), got {c.k}")
-    _check(0 < c.gamma4 < c.k, "controller.gamma4",
-           f"must be in (0, k) = (0, {c.k}), got {c.gamma4}")
-    _check(scenario.simulation.duration > 0, "simulation.duration",
-           f"must be > 0, got {scenario.simulation.duration}")
+    _check(
+        0 < c.gamma4 < c.k,
+        "controller.gamma4",
+        f"must be in (0, k) = (0, {c.k}), got {c.gamma4}",
+    )
+    _check(
+        scenario.simulation.duration > 0,
+        "simulation.duration",
+        f"must be > 0, got {scenario.simulation.duration}",
+    )
     impl = scenario.implementation
-    _check(impl.filter_time_constant >= 0, "implementation.filter_time_constant",
-           f"must be >= 0, got {impl.filter_time_constant}")
-    _check(impl.sample_period >= 0, "implementation.sample_period",
-           f"must be >= 0, got {impl.sample_period}")
-    _check(impl.friction_smoothing_velocity > 0,
-           "implementation.friction_smoothing_velocity",
-           f"must be > 0, got {impl.friction_smoothing_velocity}")
+    _check(
+        impl.filter_time_constant >= 0,
+        "implementation.filter_time_constant",
+        f"must be >= 0, got {impl.filter_time_constant}",
+    )
+    _check(
+        impl.sample_period >= 0,
+        "implementation.sample_period",
+        f"must be >= 0, got {impl.sample_period}",
+    )
+    _check(
+        impl.friction_smoothing_velocity > 0,
+        "implementation.friction_smoothing_velocity",
+        f"must be > 0, got {impl.friction_smoothing_velocity}",
+    )

@@ -7,6 +7,7 @@ term is :func:`coulomb_friction_force` with the sign flipped.
 """
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
@@ -26,7 +27,7 @@ def coulomb_friction_force(v, coefficients, smoothing_velocity: float):
     return -np.asarray(coefficients) * np.tanh(v / smoothing_velocity)
 
 
-@TemplateSystem.define("CoulombFriction_")
+@TemplateSystem.define("CoulombFriction_", T_list=[float, AutoDiffXd])
 def CoulombFriction_(T):
     class Impl(LeafSystem_[T]):
         """Joint Coulomb friction tau_f = -c tanh(v / v_s) of the plant state.
@@ -68,9 +69,7 @@ def CoulombFriction_(T):
         def _calc_force(self, context, output):
             v = self._state_port.Eval(context)[self._nq :]
             output.SetFromVector(
-                coulomb_friction_force(
-                    v, self._coefficients, self._smoothing_velocity
-                )
+                coulomb_friction_force(v, self._coefficients, self._smoothing_velocity)
             )
 
     return Impl

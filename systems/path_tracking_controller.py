@@ -13,6 +13,7 @@ only reads its ports, evaluates the plant model and calls them.
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -61,9 +62,7 @@ class ControllerParameters:
     gamma2: float = 10.0
     gamma3: float = 0.8
     gamma4: float = 5.0
-    friction_coefficients: np.ndarray = field(
-        default_factory=lambda: np.zeros(2)
-    )
+    friction_coefficients: np.ndarray = field(default_factory=lambda: np.zeros(2))
     friction_smoothing_velocity: float = 0.01
 
     def __post_init__(self):
@@ -234,7 +233,7 @@ def joint_damping(plant: MultibodyPlant) -> np.ndarray:
     return np.diag(damping)
 
 
-@TemplateSystem.define("PathTrackingController_")
+@TemplateSystem.define("PathTrackingController_", T_list=[float, AutoDiffXd])
 def PathTrackingController_(T):
     class Impl(LeafSystem_[T]):
         """Path tracking with obstacle avoidance (Sakurama & Nakano, Theorem 1).
@@ -311,7 +310,7 @@ def PathTrackingController_(T):
                     "the controller needs qdot = v (revolute or prismatic joints)"
                 )
             self._init_args = (plant, end_effector_frame, path, world, params)
-            self._plant = plant.Clone() if T == float else plant.ToScalarType[T]()
+            self._plant = plant.Clone() if T is float else plant.ToScalarType[T]()
             self._plant_context = self._plant.CreateDefaultContext()
             self._end_effector = self._plant.GetFrameByName(end_effector_frame)
             self._path = path
@@ -348,9 +347,7 @@ def PathTrackingController_(T):
             self.DeclareVectorOutputPort(
                 "reference_state", nq + nv, self._calc_reference_state, terms_ticket
             )
-            self.DeclareVectorOutputPort(
-                "g", 1, self._calc_g, {self.xc_ticket()}
-            )
+            self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, *other._init_args, converter=converter)
@@ -366,6 +363,10 @@ def PathTrackingController_(T):
         @property
         def params(self) -> ControllerParameters:
             return self._params
+
+        def EvalControlTerms(self, context) -> ControlTerms:
+            """The cached ControlTerms (rddot, gdot, qbar, ...) at `context`."""
+            return self._terms.Eval(context)
 
         def potential(self, q, r):
             """(W, dW/dqbar, dW/dphi, point) at joint position q and path r."""

@@ -101,27 +101,32 @@ class TwoLinkKinematics:
         """x = f(q), the end-effector position."""
         c1, s1 = np.cos(q[0]), np.sin(q[0])
         c12, s12 = np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
-        return self.base + np.array([self.l1 * c1 + self.l2 * c12,
-                                     self.l1 * s1 + self.l2 * s12])
+        return self.base + np.array(
+            [self.l1 * c1 + self.l2 * c12, self.l1 * s1 + self.l2 * s12]
+        )
 
     def jacobian(self, q) -> np.ndarray:
         """J(q) = df/dq, shape (2, 2)."""
         s1, c1 = np.sin(q[0]), np.cos(q[0])
         s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
-        return np.array([
-            [-self.l1 * s1 - self.l2 * s12, -self.l2 * s12],
-            [self.l1 * c1 + self.l2 * c12, self.l2 * c12],
-        ])
+        return np.array(
+            [
+                [-self.l1 * s1 - self.l2 * s12, -self.l2 * s12],
+                [self.l1 * c1 + self.l2 * c12, self.l2 * c12],
+            ]
+        )
 
     def jacobian_dot(self, q, qdot) -> np.ndarray:
         """dJ/dt along qdot, shape (2, 2)."""
         s1, c1 = np.sin(q[0]), np.cos(q[0])
         s12, c12 = np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
         w1, w12 = qdot[0], qdot[0] + qdot[1]
-        return np.array([
-            [-self.l1 * c1 * w1 - self.l2 * c12 * w12, -self.l2 * c12 * w12],
-            [-self.l1 * s1 * w1 - self.l2 * s12 * w12, -self.l2 * s12 * w12],
-        ])
+        return np.array(
+            [
+                [-self.l1 * c1 * w1 - self.l2 * c12 * w12, -self.l2 * c12 * w12],
+                [-self.l1 * s1 * w1 - self.l2 * s12 * w12, -self.l2 * s12 * w12],
+            ]
+        )
 
     def reach_cosine(self, p):
         """cos(theta_2) needed to reach p; |value| < 1 where f^-1 is smooth."""
@@ -293,7 +298,9 @@ class CirclePath(ReferencePath):
 def _solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a^-1 b for a 2x2 a, for float or AutoDiffXd entries."""
     det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    return np.array([
-        (a[1, 1] * b[0] - a[0, 1] * b[1]) / det,
-        (a[0, 0] * b[1] - a[1, 0] * b[0]) / det,
-    ])
+    return np.array(
+        [
+            (a[1, 1] * b[0] - a[0, 1] * b[1]) / det,
+            (a[0, 0] * b[1] - a[1, 0] * b[0]) / det,
+        ]
+    )

@@ -1,0 +1,28 @@
+"""Shared test setup: a headless matplotlib and the paper scenario."""
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER_SCENARIO = REPO / "models" / "paper_experiment.yaml"
+
+
+@pytest.fixture
+def paper_scenario():
+    """The paper's Section 5 scenario as shipped (filter and 1 ms hold on)."""
+    from diagrams.scenario import load_scenario
+
+    return load_scenario(PAPER_SCENARIO)
+
+
+@pytest.fixture
+def continuous_scenario(paper_scenario):
+    """The paper scenario without filter and hold (PAPER_NOTES' reference case)."""
+    paper_scenario.implementation.filter_time_constant = 0.0
+    paper_scenario.implementation.sample_period = 0.0
+    return paper_scenario

@@ -1,0 +1,106 @@
+"""The scenario runner: summary.json contract and its command line."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from diagrams.run_scenario import Trajectory, summarize
+from tests.conftest import PAPER_SCENARIO, REPO
+
+SUMMARY_KEYS = {
+    "controller",
+    "duration",
+    "collided",
+    "collision",
+    "min_clearance",
+    "max_navigation_value",
+    "max_g",
+    "final_tracking_error",
+    "speed_last_5s",
+    "max_abs_torque",
+    "path_rate_ratio_final",
+    "wall_time_s",
+}
+
+
+def test_speed_mean_is_a_time_average():
+    # Uneven samples: 1 m/s for 4 s, then 0 m/s sampled densely for 1 s. A
+    # plain average of samples would be ~0.1; the time average is 0.8.
+    t = np.concatenate([[0.0, 4.0], np.linspace(4.001, 5.0, 50)])
+    speed = np.concatenate([[1.0, 1.0], np.zeros(50)])
+    n = t.size
+    trajectory = Trajectory(
+        t=t,
+        q=np.zeros((n, 2)),
+        v=np.zeros((n, 2)),
+        p_WE=np.zeros((n, 2)),
+        speed=speed,
+        torque=np.zeros((n, 2)),
+        W=np.zeros(n),
+        g=np.zeros(n),
+        r=np.zeros(n),
+        rdot=np.zeros(n),
+        v_path=np.ones(n),
+        phi=np.zeros((n, 2)),
+        phi_dot=np.zeros((n, 2)),
+        clearance=np.ones((n, 3)),
+    )
+    summary = summarize(trajectory, law="proposed", collision=None, wall_time_s=0.0)
+    # Exact trapezoid: 4 s at 1, a 1 ms ramp to 0, then 0: (4 + 0.0005) / 5.
+    np.testing.assert_allclose(
+        summary["speed_last_5s"]["mean"], 4.0005 / 5.0, rtol=1e-12
+    )
+    assert set(summary) == SUMMARY_KEYS
+
+
+def test_command_line_smoke(tmp_path):
+    completed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "diagrams.run_scenario",
+            "--scenario",
+            str(PAPER_SCENARIO),
+            "--duration",
+            "0.1",
+            "--output",
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert completed.returncode == 0, completed.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == SUMMARY_KEYS
+    assert summary["controller"] == "proposed" and summary["collided"] is False
+    np.testing.assert_allclose(summary["duration"], 0.1)
+    # max kU = kU(0) = 9.8945 (PAPER_NOTES), reached at t = 0.
+    np.testing.assert_allclose(summary["max_navigation_value"], 9.8945, atol=1e-4)
+
+
+def test_command_line_rejects_a_bad_scenario(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PAPER_SCENARIO.read_text().replace("radius: 0.09", "radius: -0.1"))
+    completed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "diagrams.run_scenario",
+            "--scenario",
+            str(bad),
+            "--output",
+            str(tmp_path / "out"),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert completed.returncode == 2
+    assert "workspace.obstacles[0].radius: must be > 0, got -0.1" in completed.stderr
+    assert "Traceback" not in completed.stderr
+    assert not (tmp_path / "out").exists()
