@@ -77,8 +77,13 @@ class Result:
     r0: float
 
 
-class CollisionMonitor:
-    """A Simulator monitor that ends the run when the end effector leaves F.
+class SimulationError(RuntimeError):
+    """A run that could not go on: a non-finite signal or an integrator failure."""
+
+
+class RunMonitor:
+    """A Simulator monitor: ends the run when the end effector leaves F, and
+    fails it at once when a state becomes NaN or infinite.
 
     After each step it evaluates the clearance of p_WE to every circle; when
     one is <= 0 it records which, and refines the time and position by linear
@@ -90,8 +95,43 @@ class CollisionMonitor:
         self._plant = handles.plant
         self._frame = self._plant.GetFrameByName(frame_name)
         self._world = handles.world
+        self._states = {"plant": handles.plant, "controller": handles.controller}
+        if handles.velocity_filter is not None:
+            self._states["velocity_filter"] = handles.velocity_filter
+        if handles.zero_order_hold is not None:
+            self._states["zero_order_hold"] = handles.zero_order_hold
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the previous run."""
         self._previous = None
         self.collision = None
+
+    def non_finite_signal(self, root_context) -> str | None:
+        """Names the first state entry that is NaN or infinite, or None."""
+        for name, system in self._states.items():
+            context = system.GetMyContextFromRoot(root_context)
+            if name == "plant":
+                q = self._plant.GetPositions(context)
+                v = self._plant.GetVelocities(context)
+                entries = [("positions q", q), ("velocities v", v)]
+            elif name == "controller":
+                g, r = context.get_continuous_state_vector().CopyToVector()
+                entries = [("state g", [g]), ("state r", [r])]
+            elif name == "zero_order_hold":
+                entries = [("held torque", context.get_discrete_state_vector().value())]
+            else:
+                entries = [
+                    (
+                        "filtered velocity",
+                        context.get_continuous_state_vector().CopyToVector(),
+                    )
+                ]
+            for label, values in entries:
+                values = np.asarray(values, dtype=float)
+                if not np.all(np.isfinite(values)):
+                    return f"{name} {label} = {values.tolist()}"
+        return None
 
     def _position(self, root_context):
         context = self._plant.GetMyContextFromRoot(root_context)
@@ -101,6 +141,11 @@ class CollisionMonitor:
 
     def __call__(self, root_context):
         t = root_context.get_time()
+        bad = self.non_finite_signal(root_context)
+        if bad is not None:
+            return EventStatus.Failed(
+                self._diagram, f"a state became non-finite at t = {t:.6g} s: {bad}"
+            )
         p = self._position(root_context)
         c = clearances(p, self._world)
         if np.min(c) <= 0.0 and self.collision is None:
@@ -127,6 +172,89 @@ class CollisionMonitor:
         return EventStatus.DidNothing()
 
 
+class ScenarioSimulation:
+    """A scenario's diagram and Simulator, built once and run many times.
+
+    Drake leaks memory when diagrams are built in a loop; a worker that runs
+    many initial conditions builds one ScenarioSimulation and calls run().
+    """
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario.copy()
+        self.diagram, self.handles = make_path_tracking_diagram(self.scenario)
+        self.simulator = Simulator(self.diagram)
+        ApplySimulatorConfig(self.scenario.simulation.simulator_config, self.simulator)
+        self.monitor = RunMonitor(
+            self.diagram, self.handles, self.scenario.arm.end_effector_frame
+        )
+        self.simulator.set_monitor(self.monitor)
+        self._default_context = self.diagram.CreateDefaultContext()
+
+    def prepare(self, *, end_effector=None, r0=None) -> tuple[np.ndarray, float]:
+        """Resets the context to t = 0 with the given (or the scenario's) start.
+
+        Returns:
+            (q0, r0).
+        """
+        initial = self.scenario.copy()
+        if end_effector is not None:
+            initial.initial.end_effector = [float(x) for x in end_effector]
+        if r0 is not None:
+            initial.initial.r0 = r0
+        context = self.simulator.get_mutable_context()
+        context.SetTimeStateAndParametersFrom(self._default_context)
+        for logger in self.handles.loggers.values():
+            logger.FindMutableLog(context).Clear()
+        self.monitor.reset()
+        q0, r0 = initial_configuration(initial, self.handles)
+        set_initial_conditions(self.diagram, self.handles, context, q0, r0)
+        return q0, r0
+
+    def advance(self, duration: float) -> float:
+        """Initializes and advances the prepared context; returns the wall time.
+
+        Raises:
+            SimulationError: a state became NaN or infinite, or the integrator
+                or the controller failed; the message gives the time and state.
+        """
+        context = self.simulator.get_mutable_context()
+        start = time.perf_counter()
+        try:
+            self.simulator.Initialize()
+            self.simulator.AdvanceTo(duration)
+        except Exception as error:
+            state = context.get_continuous_state_vector().CopyToVector()
+            reason = str(error).strip().splitlines()[0] if str(error) else repr(error)
+            raise SimulationError(
+                f"the simulation stopped at t = {context.get_time():.6g} s: {reason} "
+                f"(continuous state {np.array2string(state, precision=6)})"
+            ) from None
+        return time.perf_counter() - start
+
+    def run(self, *, end_effector=None, r0=None, duration=None) -> Result:
+        """Simulates from the given (or the scenario's) start and summarises.
+
+        Returns:
+            The Result; ``result.summary`` has the summary.json keys.
+        """
+        q0, r0 = self.prepare(end_effector=end_effector, r0=r0)
+        duration = self.scenario.simulation.duration if duration is None else duration
+        wall_time = self.advance(duration)
+        context = self.simulator.get_context()
+        trajectory = _trajectory(
+            self.handles, context, self.scenario.arm.end_effector_frame
+        )
+        summary = summarize(
+            trajectory,
+            law=self.scenario.controller.law,
+            collision=self.monitor.collision,
+            wall_time_s=wall_time,
+        )
+        return Result(
+            scenario=self.scenario, summary=summary, trajectory=trajectory, q0=q0, r0=r0
+        )
+
+
 def simulate(
     *,
     scenario: Scenario,
@@ -142,34 +270,17 @@ def simulate(
 
     Returns:
         The Result; ``result.summary`` has the summary.json keys.
+
+    Raises:
+        SimulationError: a state became NaN or infinite, or the integrator
+            failed.
     """
     scenario = scenario.copy()
     if controller is not None:
         scenario.controller.law = controller
     if duration is not None:
         scenario.simulation.duration = duration
-    diagram, handles = make_path_tracking_diagram(scenario)
-    q0, r0 = initial_configuration(scenario, handles)
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulation.simulator_config, simulator)
-    context = simulator.get_mutable_context()
-    set_initial_conditions(diagram, handles, context, q0, r0)
-    monitor = CollisionMonitor(diagram, handles, scenario.arm.end_effector_frame)
-    simulator.set_monitor(monitor)
-    start = time.perf_counter()
-    simulator.Initialize()
-    simulator.AdvanceTo(scenario.simulation.duration)
-    wall_time = time.perf_counter() - start
-    trajectory = _trajectory(handles, context, scenario.arm.end_effector_frame)
-    summary = summarize(
-        trajectory,
-        law=scenario.controller.law,
-        collision=monitor.collision,
-        wall_time_s=wall_time,
-    )
-    return Result(
-        scenario=scenario, summary=summary, trajectory=trajectory, q0=q0, r0=r0
-    )
+    return ScenarioSimulation(scenario).run()
 
 
 def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Trajectory:
@@ -275,7 +386,9 @@ def write_json_atomically(data, filename: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--scenario", required=True, help="scenario YAML file")
     parser.add_argument(
         "--controller",
@@ -298,9 +411,13 @@ def main(argv=None) -> int:
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    result = simulate(
-        scenario=scenario, controller=args.controller, duration=args.duration
-    )
+    try:
+        result = simulate(
+            scenario=scenario, controller=args.controller, duration=args.duration
+        )
+    except SimulationError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     output = Path(args.output) / "summary.json"
     write_json_atomically(result.summary, output)
     print(f"wrote {output}")

@@ -8,20 +8,35 @@ dataclasses (no arbitrary object construction).
 
 import copy
 import dataclasses
-import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
+from diagrams.validation import (
+    NavigationFunctionWarning,
+    ScenarioError,
+    check_arm,
+    check_structure,
+    check_values,
+    find_spurious_minima,
+)
 from systems.navigation_function import SphereWorld
-from systems.path_tracking_controller import LAWS, ControllerParameters
+from systems.path_tracking_controller import ControllerParameters
 
+__all__ = [
+    "NavigationFunctionWarning",
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "validate_scenario",
+]
 
-class ScenarioError(ValueError):
-    """A scenario that cannot be simulated; the message names the YAML key."""
+REQUIRED = {"required": True}
+"""Field metadata: the key must be present in a scenario file."""
 
 
 @dataclass
@@ -32,13 +47,13 @@ class Arm:
 
 @dataclass
 class Circle:
-    center: list[float] = field(default_factory=lambda: [0.0, 0.0])
-    radius: float = 1.0
+    center: list[float] = field(default_factory=lambda: [0.0, 0.0], metadata=REQUIRED)
+    radius: float = field(default=1.0, metadata=REQUIRED)
 
 
 @dataclass
 class Workspace:
-    boundary: Circle = field(default_factory=Circle)
+    boundary: Circle = field(default_factory=Circle, metadata=REQUIRED)
     obstacles: list[Circle] = field(default_factory=list)
 
     def sphere_world(self) -> SphereWorld:
@@ -53,15 +68,18 @@ class Workspace:
 
 @dataclass
 class PathConfig:
-    circle: Circle = field(default_factory=Circle)
+    circle: Circle = field(default_factory=Circle, metadata=REQUIRED)
     direction: str = "counterclockwise"
-    speed: float = 0.5
+    speed: float = field(default=0.5, metadata=REQUIRED)
     speed_law: str = "task"
+    epsilon: float = 0.005  # (as2): the least clearance of phi_x to F's boundary [m]
 
 
 @dataclass
 class Initial:
-    end_effector: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    end_effector: list[float] = field(
+        default_factory=lambda: [0.0, 0.0], metadata=REQUIRED
+    )
     elbow: str = "positive"
     r0: float | str = 0.0  # a number, or "nearest"
 
@@ -137,9 +155,9 @@ class Simulation:
 @dataclass
 class Scenario:
     arm: Arm = field(default_factory=Arm)
-    workspace: Workspace = field(default_factory=Workspace)
-    path: PathConfig = field(default_factory=PathConfig)
-    initial: Initial = field(default_factory=Initial)
+    workspace: Workspace = field(default_factory=Workspace, metadata=REQUIRED)
+    path: PathConfig = field(default_factory=PathConfig, metadata=REQUIRED)
+    initial: Initial = field(default_factory=Initial, metadata=REQUIRED)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     implementation: Implementation = field(default_factory=Implementation)
     simulation: Simulation = field(default_factory=Simulation)
@@ -186,10 +204,18 @@ def _simulator_config_dict(config: SimulatorConfig) -> dict:
     return {f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__}
 
 
-def load_scenario(filename) -> Scenario:
+def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenario:
     """Loads and checks a scenario file.
 
+    The YAML is read twice by Drake's loaders, never by a constructing one:
+    the plain data (``yaml_load``) is checked against the schema so that an
+    error names its key, then ``yaml_load_typed`` builds the dataclasses.
     A relative ``arm.urdf`` path is taken relative to the scenario file.
+
+    Args:
+        filename: the scenario YAML file.
+        check_navigation_function: search for minima of kU other than the
+            target and warn (NavigationFunctionWarning) when some are found.
 
     Raises:
         ScenarioError: the file cannot be read, or a value is invalid; the
@@ -199,132 +225,68 @@ def load_scenario(filename) -> Scenario:
     if not path.is_file():
         raise ScenarioError(f"{filename}: no such scenario file")
     try:
+        data = yaml_load(filename=str(path))
+    except Exception as error:
+        raise ScenarioError(f"{filename}: not valid YAML: {error}") from None
+    check_structure(data, Scenario)
+    try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path))
-    except RuntimeError as error:
+    except Exception as error:
         raise ScenarioError(f"{filename}: {error}") from None
     urdf = scenario.arm.urdf
     if "://" not in urdf and not Path(urdf).is_absolute():
         scenario.arm.urdf = str((path.parent / urdf).resolve())
-    validate_scenario(scenario)
+    validate_scenario(scenario, check_navigation_function=check_navigation_function)
     return scenario
 
 
-def _check(condition: bool, key: str, message: str) -> None:
-    if not condition:
-        raise ScenarioError(f"{key}: {message}")
-
-
-def _check_finite(value, key: str) -> None:
-    if isinstance(value, bool):
-        return
-    if isinstance(value, (int, float)):
-        _check(math.isfinite(value), key, f"must be a finite number, got {value}")
-    elif isinstance(value, (list, tuple)):
-        for i, item in enumerate(value):
-            _check_finite(item, f"{key}[{i}]")
-    elif isinstance(value, dict):
-        for name, item in value.items():
-            _check_finite(item, f"{key}.{name}" if key else name)
-
-
-def validate_scenario(scenario: Scenario) -> None:
-    """Checks the values the simulation relies on.
+def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = True):
+    """Checks a scenario's values, geometry and arm (see diagrams/validation.py).
 
     Raises:
         ScenarioError: naming the first invalid key and why.
     """
-    _check_finite(scenario.to_dict(), "")
-    ws = scenario.workspace
-    _check(
-        len(ws.boundary.center) == 2,
-        "workspace.boundary.center",
-        f"must have 2 entries, got {len(ws.boundary.center)}",
+    check_structure(scenario.to_dict(), Scenario)
+    check_values(scenario)
+    plant, kinematics = check_arm(scenario)
+    if check_navigation_function and scenario.controller.law != "quadratic":
+        warn_about_spurious_minima(scenario, kinematics)
+
+
+def warn_about_spurious_minima(scenario: Scenario, kinematics) -> list:
+    """Warns when kU has minima other than the target (kappa too small?).
+
+    Returns:
+        The spurious minima found, as (r, p_WE, W).
+    """
+    from systems.reference_path import CirclePath
+
+    p, c = scenario.path, scenario.controller
+    path = CirclePath(
+        center=p.circle.center,
+        radius=p.circle.radius,
+        kinematics=kinematics,
+        direction=p.direction,
     )
-    _check(
-        ws.boundary.radius > 0,
-        "workspace.boundary.radius",
-        f"must be > 0, got {ws.boundary.radius}",
+    found = find_spurious_minima(
+        scenario.workspace.sphere_world(),
+        path,
+        kinematics,
+        kappa=c.kappa,
+        lam=c.lambda_,
+        k=c.k,
     )
-    for i, obstacle in enumerate(ws.obstacles):
-        key = f"workspace.obstacles[{i}]"
-        _check(
-            len(obstacle.center) == 2,
-            f"{key}.center",
-            f"must have 2 entries, got {len(obstacle.center)}",
+    if found:
+        listed = "; ".join(
+            f"x = ({x[0]:.3f}, {x[1]:.3f}) with kU = {W:.3f} "
+            f"for the target at r = {r:.2f}"
+            for r, x, W in found[:5]
         )
-        _check(
-            obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}"
+        more = f" and {len(found) - 5} more" if len(found) > 5 else ""
+        warnings.warn(
+            f"controller.kappa = {c.kappa} may be too small: (26) has minima other "
+            f"than the target at {listed}{more}; the arm can stall there",
+            NavigationFunctionWarning,
+            stacklevel=3,
         )
-    p = scenario.path
-    _check(
-        len(p.circle.center) == 2,
-        "path.circle.center",
-        f"must have 2 entries, got {len(p.circle.center)}",
-    )
-    _check(
-        p.circle.radius > 0, "path.circle.radius", f"must be > 0, got {p.circle.radius}"
-    )
-    _check(
-        p.direction in ("counterclockwise", "clockwise"),
-        "path.direction",
-        f"must be counterclockwise or clockwise, got {p.direction!r}",
-    )
-    _check(p.speed >= 0, "path.speed", f"must be >= 0, got {p.speed}")
-    _check(
-        p.speed_law in ("task", "joint"),
-        "path.speed_law",
-        f"must be task or joint, got {p.speed_law!r}",
-    )
-    init = scenario.initial
-    _check(
-        len(init.end_effector) == 2,
-        "initial.end_effector",
-        f"must have 2 entries, got {len(init.end_effector)}",
-    )
-    _check(
-        init.elbow in ("positive", "negative"),
-        "initial.elbow",
-        f"must be positive or negative, got {init.elbow!r}",
-    )
-    _check(
-        not isinstance(init.r0, str) or init.r0 == "nearest",
-        "initial.r0",
-        f"must be a number or 'nearest', got {init.r0!r}",
-    )
-    c = scenario.controller
-    _check(
-        c.law in LAWS,
-        "controller.law",
-        f"must be one of {', '.join(LAWS)}, got {c.law!r}",
-    )
-    _check(
-        c.kappa >= 1, "controller.kappa", f"must be a positive integer, got {c.kappa}"
-    )
-    _check(c.lambda_ > 0, "controller.lambda", f"must be > 0, got {c.lambda_}")
-    _check(c.k >= 1, "controller.k", f"must be >= 1 (Corollary 1), got {c.k}")
-    _check(
-        0 < c.gamma4 < c.k,
-        "controller.gamma4",
-        f"must be in (0, k) = (0, {c.k}), got {c.gamma4}",
-    )
-    _check(
-        scenario.simulation.duration > 0,
-        "simulation.duration",
-        f"must be > 0, got {scenario.simulation.duration}",
-    )
-    impl = scenario.implementation
-    _check(
-        impl.filter_time_constant >= 0,
-        "implementation.filter_time_constant",
-        f"must be >= 0, got {impl.filter_time_constant}",
-    )
-    _check(
-        impl.sample_period >= 0,
-        "implementation.sample_period",
-        f"must be >= 0, got {impl.sample_period}",
-    )
-    _check(
-        impl.friction_smoothing_velocity > 0,
-        "implementation.friction_smoothing_velocity",
-        f"must be > 0, got {impl.friction_smoothing_velocity}",
-    )
+    return found

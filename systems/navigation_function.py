@@ -189,3 +189,30 @@ def quadratic_value_and_gradients(qbar, *, k: float):
         (W, dW_dqbar, dW_dphi) with dW_dphi = 0.
     """
     return k * (qbar @ qbar), 2.0 * k * qbar, 0.0 * qbar
+
+
+def navigation_values(
+    qbar, p_WE, world: SphereWorld, *, kappa: int, lam: float, k: float
+):
+    """W = k U of (26) at many points at once (float only, no gradients).
+
+    Args:
+        qbar: tracking errors, shape (m, n).
+        p_WE: the end-effector positions f(qbar + phi), shape (m, d).
+
+    Returns:
+        W, shape (m,); +inf where p_WE is outside F.
+    """
+    offsets = p_WE[:, np.newaxis, :] - world.centers[np.newaxis, :, :]
+    values = world.signs * (np.sum(offsets**2, axis=2) - world.radii**2)
+    inside = np.all(values > 0.0, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_psi = np.log(lam) + np.sum(
+            np.log(np.where(inside[:, None], values, 1.0)), axis=1
+        )
+        s = np.sum(qbar**2, axis=1)
+        log_s = np.log(s)
+        log_a = np.logaddexp(kappa * log_s, log_psi)
+        W = k * np.exp(log_s - log_a / kappa)
+    W = np.where(s > 0.0, W, 0.0)
+    return np.where(inside, W, np.inf)

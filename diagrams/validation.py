@@ -1,0 +1,548 @@
+"""Checks a scenario before anything is simulated.
+
+Every problem ends in one :class:`ScenarioError` whose message starts with
+the YAML key path, e.g. ``workspace.obstacles[1].radius: must be > 0, got
+-0.1``. Three layers:
+
+1. :func:`check_structure`: the plain YAML data (read by Drake's safe
+   ``yaml_load``) against the schema: unknown keys, wrong types, missing
+   required keys, NaN or infinite numbers.
+2. :func:`check_values`: the loaded scenario's values and geometry: radii,
+   disjoint obstacles inside the wall, assumption (as2), gains.
+3. :func:`check_arm`: the URDF and what the arm can reach.
+
+:func:`find_spurious_minima` backs a warning when kappa looks too small for
+(26) to be a navigation function.
+"""
+
+import dataclasses
+import math
+import types
+import typing
+from pathlib import Path
+
+import numpy as np
+
+from systems.navigation_function import (
+    SphereWorld,
+    clearances,
+    navigation_value_and_gradients,
+    navigation_values,
+)
+from systems.path_tracking_controller import LAWS
+from systems.reference_path import CirclePath, TwoLinkKinematics
+
+SINGULAR_MARGIN = 0.01
+"""|sin(theta_2)| below this counts as the singular (stretched or folded) arm."""
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be simulated; the message names the YAML key."""
+
+
+class NavigationFunctionWarning(UserWarning):
+    """(26) has a minimum other than the target: kappa may be too small."""
+
+
+def _fail(key: str, message: str):
+    raise ScenarioError(f"{key}: {message}" if key else message)
+
+
+def _describe(value) -> str:
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def _schema_fields(schema):
+    if dataclasses.is_dataclass(schema):
+        return {
+            f.name: (f.type, f.metadata.get("required", False))
+            for f in dataclasses.fields(schema)
+        }
+    return {f.name: (f.type, False) for f in schema.__fields__}
+
+
+def _is_record(schema) -> bool:
+    return dataclasses.is_dataclass(schema) or hasattr(schema, "__fields__")
+
+
+def check_structure(data, schema, key: str = "") -> None:
+    """Checks plain YAML data against a dataclass schema, naming the key.
+
+    The conversions accepted are those of Drake's ``yaml_load_typed``: int to
+    float, integral float to int, numeric strings to numbers.
+
+    Raises:
+        ScenarioError: unknown key, wrong type, missing required key, or a
+            number that is NaN or infinite.
+    """
+    origin = typing.get_origin(schema)
+    if _is_record(schema):
+        if not isinstance(data, dict):
+            _fail(key, f"must be a mapping, got {_describe(data)}")
+        fields = _schema_fields(schema)
+        for name in data:
+            if name not in fields:
+                _fail(
+                    _join(key, name),
+                    f"unknown key (expected one of: {', '.join(fields)})",
+                )
+        for name, (field_type, required) in fields.items():
+            if name in data:
+                check_structure(data[name], field_type, _join(key, name))
+            elif required:
+                _fail(_join(key, name), "missing required key")
+    elif origin is list:
+        (item_type,) = typing.get_args(schema)
+        if not isinstance(data, list):
+            _fail(key, f"must be a list, got {_describe(data)}")
+        for i, item in enumerate(data):
+            check_structure(item, item_type, f"{key}[{i}]")
+    elif origin in (typing.Union, types.UnionType):
+        options = typing.get_args(schema)
+        errors = []
+        for option in options:
+            try:
+                check_structure(data, option, key)
+                return
+            except ScenarioError as error:
+                errors.append(error)
+        names = " or ".join(_type_name(option) for option in options)
+        _fail(key, f"must be {names}, got {_describe(data)}")
+    else:
+        _check_scalar(data, schema, key)
+
+
+def _join(key: str, name: str) -> str:
+    return f"{key}.{name}" if key else name
+
+
+def _type_name(schema) -> str:
+    return {
+        float: "a number",
+        int: "an integer",
+        str: "a string",
+        bool: "true or false",
+    }.get(schema, str(schema))
+
+
+def _check_scalar(data, schema, key: str) -> None:
+    if isinstance(data, (dict, list)) or data is None:
+        _fail(key, f"must be {_type_name(schema)}, got {_describe(data)}")
+    if schema is bool:
+        if not isinstance(data, bool) and data not in ("true", "false"):
+            _fail(key, f"must be true or false, got {_describe(data)}")
+        return
+    if schema is str:
+        if not isinstance(data, str):
+            _fail(key, f"must be a string, got {_describe(data)}")
+        return
+    if isinstance(data, bool):
+        _fail(key, f"must be {_type_name(schema)}, got {_describe(data)}")
+    if isinstance(data, str):
+        try:
+            data = schema(data)
+        except ValueError:
+            _fail(key, f"must be {_type_name(schema)}, got {_describe(data)}")
+    if schema is int and isinstance(data, float):
+        if not data.is_integer():
+            _fail(key, f"must be an integer, got {data}")
+    if not math.isfinite(data):
+        _fail(key, f"must be a finite number, got {data}")
+
+
+def _check(condition, key: str, message: str) -> None:
+    if not condition:
+        _fail(key, message)
+
+
+def _check_point(value, key: str, size: int = 2) -> None:
+    _check(len(value) == size, key, f"must have {size} entries, got {len(value)}")
+
+
+def check_values(scenario) -> None:
+    """Checks the loaded scenario's values and the workspace geometry.
+
+    Raises:
+        ScenarioError: naming the first invalid key and why.
+    """
+    ws = scenario.workspace
+    _check_point(ws.boundary.center, "workspace.boundary.center")
+    _check(
+        ws.boundary.radius > 0,
+        "workspace.boundary.radius",
+        f"must be > 0, got {ws.boundary.radius}",
+    )
+    wall_center = np.asarray(ws.boundary.center, dtype=float)
+    for i, obstacle in enumerate(ws.obstacles):
+        key = f"workspace.obstacles[{i}]"
+        _check_point(obstacle.center, f"{key}.center")
+        _check(
+            obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}"
+        )
+        center = np.asarray(obstacle.center, dtype=float)
+        reach = np.linalg.norm(center - wall_center) + obstacle.radius
+        _check(
+            reach < ws.boundary.radius,
+            key,
+            f"must lie strictly inside the boundary: it reaches {reach:.6g} m "
+            f"from the boundary's centre, whose radius is {ws.boundary.radius}",
+        )
+        for j, other in enumerate(ws.obstacles[:i]):
+            gap = (
+                np.linalg.norm(center - np.asarray(other.center, dtype=float))
+                - obstacle.radius
+                - other.radius
+            )
+            _check(
+                gap > 0,
+                key,
+                f"overlaps workspace.obstacles[{j}] (gap {gap:.6g} m); the "
+                "paper's obstacles are disjoint",
+            )
+
+    p = scenario.path
+    _check_point(p.circle.center, "path.circle.center")
+    _check(
+        p.circle.radius > 0, "path.circle.radius", f"must be > 0, got {p.circle.radius}"
+    )
+    _check(
+        p.direction in ("counterclockwise", "clockwise"),
+        "path.direction",
+        f"must be counterclockwise or clockwise, got {p.direction!r}",
+    )
+    _check(p.speed >= 0, "path.speed", f"must be >= 0, got {p.speed}")
+    _check(
+        p.speed_law in ("task", "joint"),
+        "path.speed_law",
+        f"must be task or joint, got {p.speed_law!r}",
+    )
+    _check(p.epsilon > 0, "path.epsilon", f"must be > 0, got {p.epsilon}")
+    _check_path_clearance(scenario)
+
+    init = scenario.initial
+    _check_point(init.end_effector, "initial.end_effector")
+    _check(
+        init.elbow in ("positive", "negative"),
+        "initial.elbow",
+        f"must be positive or negative, got {init.elbow!r}",
+    )
+    _check(
+        not isinstance(init.r0, str) or init.r0 == "nearest",
+        "initial.r0",
+        f"must be a number or 'nearest', got {init.r0!r}",
+    )
+    x0 = np.asarray(init.end_effector, dtype=float)
+    c0 = clearances(x0, ws.sphere_world())
+    worst = int(np.argmin(c0))
+    _check(
+        c0[worst] > 0,
+        "initial.end_effector",
+        f"{x0.tolist()} is outside F: {-c0[worst]:.6g} m inside {_circle_name(worst)}",
+    )
+
+    c = scenario.controller
+    _check(
+        c.law in LAWS,
+        "controller.law",
+        f"must be one of {', '.join(LAWS)}, got {c.law!r}",
+    )
+    _check(
+        c.kappa >= 1, "controller.kappa", f"must be a positive integer, got {c.kappa}"
+    )
+    _check(c.lambda_ > 0, "controller.lambda", f"must be > 0, got {c.lambda_}")
+    _check(c.k >= 1, "controller.k", f"must be >= 1 (Corollary 1), got {c.k}")
+    _check(c.gamma1 > 0, "controller.gamma1", f"must be > 0, got {c.gamma1}")
+    _check(c.gamma2 > 0, "controller.gamma2", f"must be > 0, got {c.gamma2}")
+    _check(
+        0.5 <= c.gamma3 < 1,
+        "controller.gamma3",
+        f"must be in [0.5, 1) (Theorem 1), got {c.gamma3}",
+    )
+    _check(
+        0 < c.gamma4 < c.k,
+        "controller.gamma4",
+        f"must be in (0, k) = (0, {c.k}), got {c.gamma4}",
+    )
+
+    impl = scenario.implementation
+    _check(
+        impl.filter_time_constant >= 0,
+        "implementation.filter_time_constant",
+        f"must be >= 0, got {impl.filter_time_constant}",
+    )
+    _check(
+        impl.sample_period >= 0,
+        "implementation.sample_period",
+        f"must be >= 0, got {impl.sample_period}",
+    )
+    _check(
+        all(x >= 0 for x in impl.coulomb_friction),
+        "implementation.coulomb_friction",
+        f"must be >= 0, got {impl.coulomb_friction}",
+    )
+    _check(
+        impl.friction_smoothing_velocity > 0,
+        "implementation.friction_smoothing_velocity",
+        f"must be > 0, got {impl.friction_smoothing_velocity}",
+    )
+    _check(
+        scenario.simulation.duration > 0,
+        "simulation.duration",
+        f"must be > 0, got {scenario.simulation.duration}",
+    )
+
+
+def _circle_name(index: int) -> str:
+    return "the boundary" if index == 0 else f"workspace.obstacles[{index - 1}]"
+
+
+def _path_points(scenario, count: int = 3600):
+    """(r, phi_x(r)) on a grid over one lap of the reference circle."""
+    p = scenario.path
+    r = np.linspace(0.0, 2.0 * np.pi, count, endpoint=False)
+    sense = 1.0 if p.direction == "counterclockwise" else -1.0
+    center = np.asarray(p.circle.center, dtype=float)
+    points = center + p.circle.radius * np.stack([np.cos(r), sense * np.sin(r)], axis=1)
+    return r, points
+
+
+def _check_path_clearance(scenario) -> None:
+    """Assumption (as2): phi_x stays at least epsilon inside F."""
+    r, points = _path_points(scenario)
+    c = clearances(points, scenario.workspace.sphere_world())
+    i, j = np.unravel_index(np.argmin(c), c.shape)
+    epsilon = scenario.path.epsilon
+    _check(
+        c[i, j] >= epsilon,
+        "path",
+        f"the reference circle comes within {c[i, j]:.6g} m of {_circle_name(j)} "
+        f"at r = {r[i]:.4f} (x = {points[i].round(4).tolist()}); assumption (as2) "
+        f"needs at least path.epsilon = {epsilon} m",
+    )
+
+
+def check_arm(scenario):
+    """Loads the URDF and checks the arm against the scenario.
+
+    Returns:
+        (plant, kinematics): the finalized plant and its two-link kinematics.
+
+    Raises:
+        ScenarioError: the URDF is missing, does not parse, has a joint without
+            an actuator, lacks the end-effector frame, or the path or initial
+            position is out of reach or crosses the singular configuration;
+            D1 or D2 has the wrong size or D + D1 > D2 > 0 fails.
+    """
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from diagrams.path_tracking import load_arm
+
+    urdf = scenario.arm.urdf
+    if "://" not in urdf and not Path(urdf).is_file():
+        _fail("arm.urdf", f"no such file: {urdf}")
+    plant = MultibodyPlant(0.0)
+    try:
+        load_arm(plant, urdf)
+        plant.Finalize()
+    except Exception as error:  # Drake's parser raises RuntimeError or worse
+        first_line = (
+            str(error).strip().splitlines()[0] if str(error) else type(error).__name__
+        )
+        _fail("arm.urdf", f"cannot be loaded: {first_line}")
+    moving = [
+        plant.get_joint(i)
+        for i in plant.GetJointIndices()
+        if plant.get_joint(i).num_velocities() > 0
+    ]
+    _check(
+        plant.num_actuators() == len(moving),
+        "arm.urdf",
+        f"has {len(moving)} joints but {plant.num_actuators()} actuated joints; "
+        "every joint needs an actuator (<transmission>)",
+    )
+    frame = scenario.arm.end_effector_frame
+    _check(
+        plant.HasFrameNamed(frame),
+        "arm.end_effector_frame",
+        f"the URDF has no frame named {frame!r}",
+    )
+    elbow = 1 if scenario.initial.elbow == "positive" else -1
+    try:
+        kinematics = TwoLinkKinematics.from_plant(
+            plant, plant.GetFrameByName(frame), elbow
+        )
+    except ValueError as error:
+        _fail("arm.urdf", str(error))
+
+    nv = plant.num_velocities()
+    c = scenario.controller
+    for name in ("D1", "D2"):
+        value = getattr(c, name)
+        _check(
+            len(value) == nv,
+            f"controller.{name}",
+            f"must have {nv} entries (one per joint), got {len(value)}",
+        )
+    _check(
+        len(scenario.implementation.coulomb_friction) == nv,
+        "implementation.coulomb_friction",
+        f"must have {nv} entries (one per joint), "
+        f"got {len(scenario.implementation.coulomb_friction)}",
+    )
+    from systems.path_tracking_controller import joint_damping
+
+    D = joint_damping(plant)
+    D1, D2 = np.diag(c.D1), np.diag(c.D2)
+    _check(
+        np.min(np.linalg.eigvalsh(D2)) > 0,
+        "controller.D2",
+        f"must be positive definite (D2 > 0), got {c.D2}",
+    )
+    margin = np.min(np.linalg.eigvalsh(D + D1 - D2))
+    _check(
+        margin > 0,
+        "controller.D1",
+        f"D + D1 > D2 fails (smallest eigenvalue of D + D1 - D2 is {margin:.6g}); "
+        f"D = {np.diag(D).tolist()} from the URDF's joint damping",
+    )
+
+    _check_reach(
+        kinematics,
+        np.asarray(scenario.initial.end_effector, dtype=float),
+        "initial.end_effector",
+    )
+    r, points = _path_points(scenario)
+    for i, point in enumerate(points):
+        _check_reach(kinematics, point, "path.circle", f" (at r = {r[i]:.4f})")
+    base_offset = np.linalg.norm(
+        np.asarray(scenario.path.circle.center) - kinematics.base
+    )
+    _check(
+        base_offset > scenario.path.circle.radius,
+        "path.circle",
+        "must not enclose the arm's base: theta_1 would not return after a lap",
+    )
+    return plant, kinematics
+
+
+def _check_reach(kinematics: TwoLinkKinematics, point, key: str, where: str = ""):
+    cosine = kinematics.reach_cosine(point)
+    if abs(cosine) >= 1.0:
+        _fail(
+            key,
+            f"{point.round(4).tolist()}{where} is out of the arm's reach "
+            f"({kinematics.l1 + kinematics.l2} m)",
+        )
+    if 1.0 - cosine**2 < SINGULAR_MARGIN**2:
+        _fail(
+            key,
+            f"{point.round(4).tolist()}{where} is at the singular (fully "
+            "stretched or folded) configuration, where the inverse kinematics "
+            "is not a diffeomorphism",
+        )
+
+
+def find_spurious_minima(
+    world: SphereWorld,
+    path: CirclePath,
+    kinematics: TwoLinkKinematics,
+    *,
+    kappa: int,
+    lam: float,
+    k: float,
+    targets: int = 24,
+    grid: int = 200,
+):
+    """Minima of W = kU other than the target, for targets along the path.
+
+    For each of `targets` points phi(r) on the path, W(q - phi, phi) is
+    evaluated on a task-space grid over F (mapped to joint space by the
+    inverse kinematics, a diffeomorphism there, so minima correspond); the
+    grid's local minima away from the target are refined by gradient descent
+    in joint space and kept if they converge to a critical point inside F.
+
+    Returns:
+        A list of (r, p_WE, W) for each spurious minimum found.
+    """
+    center, radius = world.boundary_center, world.boundary_radius
+    xs = np.linspace(center[0] - radius, center[0] + radius, grid)
+    ys = np.linspace(center[1] - radius, center[1] + radius, grid)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    P = np.stack([X.ravel(), Y.ravel()], axis=1)
+    d = P - kinematics.base
+    l1, l2 = kinematics.l1, kinematics.l2
+    cosine = (np.sum(d**2, axis=1) - l1**2 - l2**2) / (2 * l1 * l2)
+    reachable = 1.0 - cosine**2 > SINGULAR_MARGIN**2
+    theta2 = kinematics.elbow * np.arccos(np.clip(cosine, -1.0, 1.0))
+    theta1 = np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(
+        l2 * np.sin(theta2), l1 + l2 * np.cos(theta2)
+    )
+    Q = np.stack([theta1, theta2], axis=1)
+    found = []
+    for r in np.linspace(0.0, path.period, targets, endpoint=False):
+        phi = path.phi(r)
+        # Joint-space errors wrapped to (-pi, pi] where the grid's theta_1
+        # branch differs from the path's by a full turn.
+        qbar = Q - phi
+        qbar[:, 0] = (qbar[:, 0] + np.pi) % (2 * np.pi) - np.pi
+        W = navigation_values(qbar, P, world, kappa=kappa, lam=lam, k=k)
+        W = np.where(reachable, W, np.inf).reshape(grid, grid)
+        inner = W[1:-1, 1:-1]
+        is_min = np.isfinite(inner)
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                if di or dj:
+                    is_min &= inner < W[1 + di : grid - 1 + di, 1 + dj : grid - 1 + dj]
+        for i, j in np.argwhere(is_min):
+            index = (i + 1) * grid + (j + 1)
+            if np.linalg.norm(qbar[index]) < 0.05:
+                continue  # the target itself
+            q = phi + qbar[index]
+            result = _descend(q, phi, world, kinematics, kappa, lam, k)
+            if result is not None:
+                p, value = result
+                if all(np.linalg.norm(p - f[1]) > 1e-3 or f[0] != r for f in found):
+                    found.append((float(r), p, float(value)))
+    return found
+
+
+def _descend(q, phi, world, kinematics, kappa, lam, k, iterations: int = 400):
+    """Gradient descent on W(q - phi) from q; (p_WE, W) of a spurious minimum."""
+    step = 1e-2
+    W, grad, _ = _potential(q, phi, world, kinematics, kappa, lam, k)
+    for _ in range(iterations):
+        if np.linalg.norm(grad) < 1e-9 * k:
+            break
+        trial = q - step * grad / max(1.0, np.linalg.norm(grad))
+        try:
+            W_trial, grad_trial, _ = _potential(
+                trial, phi, world, kinematics, kappa, lam, k
+            )
+        except ValueError:
+            W_trial = np.inf
+        if W_trial < W:
+            q, W, grad = trial, W_trial, grad_trial
+            step *= 1.5
+        else:
+            step *= 0.3
+            if step < 1e-14:
+                break
+    p = kinematics.forward(q)
+    converged_elsewhere = (
+        np.linalg.norm(q - phi) > 1e-3 and np.min(clearances(p, world)) > 0
+    )
+    if converged_elsewhere and np.linalg.norm(grad) < 1e-6 * k:
+        return p, W
+    return None
+
+
+def _potential(q, phi, world, kinematics, kappa, lam, k):
+    return navigation_value_and_gradients(
+        q - phi,
+        kinematics.forward(q),
+        kinematics.jacobian(q),
+        world,
+        kappa=kappa,
+        lam=lam,
+        k=k,
+    )
