@@ -223,11 +223,14 @@ class ScenarioSimulation:
             self.simulator.Initialize()
             self.simulator.AdvanceTo(duration)
         except Exception as error:
-            state = context.get_continuous_state_vector().CopyToVector()
+            bad = self.monitor.non_finite_signal(context)
             reason = str(error).strip().splitlines()[0] if str(error) else repr(error)
+            if bad is not None:
+                reason = f"a state is non-finite: {bad} ({reason})"
+            state = context.get_continuous_state_vector().CopyToVector()
             raise SimulationError(
-                f"the simulation stopped at t = {context.get_time():.6g} s: {reason} "
-                f"(continuous state {np.array2string(state, precision=6)})"
+                f"the simulation stopped at t = {context.get_time():.6g} s: {reason}; "
+                f"continuous state {np.array2string(state, precision=6)}"
             ) from None
         return time.perf_counter() - start
 

@@ -49,7 +49,8 @@ def _fail(key: str, message: str):
 
 
 def _describe(value) -> str:
-    return repr(value) if isinstance(value, str) else str(value)
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _schema_fields(schema):
@@ -112,7 +113,9 @@ def check_structure(data, schema, key: str = "") -> None:
         _check_scalar(data, schema, key)
 
 
-def _join(key: str, name: str) -> str:
+def _join(key: str, name) -> str:
+    if not (isinstance(name, str) and name.isidentifier()):
+        name = repr(name)  # a stray key such as "\n" or 3 stays on one line
     return f"{key}.{name}" if key else name
 
 
@@ -357,7 +360,7 @@ def check_arm(scenario):
     _check(
         plant.num_actuators() == len(moving),
         "arm.urdf",
-        f"has {len(moving)} joints but {plant.num_actuators()} actuated joints; "
+        f"has {len(moving)} joint(s) but {plant.num_actuators()} actuated; "
         "every joint needs an actuator (<transmission>)",
     )
     frame = scenario.arm.end_effector_frame

@@ -10,6 +10,7 @@ The mathematics is in pure functions (:func:`beta`, :func:`control_law`,
 only reads its ports, evaluates the plant model and calls them.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -111,13 +112,14 @@ def beta(W, gamma4: float):
     return 0.0 * W, 0.0 * W
 
 
-def control_law(
+def path_rate(
     *, t, v, g, point: PathPoint, W, dW_dqbar, dW_dphi, qbar, params
 ) -> ControlTerms:
-    """The path-parameter law and the g-dynamics, without the plant terms.
+    """The path parameter's rate (33) and the g-dynamics (28).
 
-    Corollary 1 is applied throughout: W = kU replaces U, k - g replaces
-    1 - g, and beta vanishes on [gamma4, k].
+    These are all the controller's time derivatives need; the input (19)
+    also needs :func:`path_acceleration`. Corollary 1 is applied throughout:
+    W = kU replaces U, k - g replaces 1 - g, and beta vanishes on [gamma4, k].
 
     proposed (33):
         rdot = v(r) beta(W) (1 - exp(-gamma1 t)) (k - g) / ((k - g) + gamma2 W^gamma3)
@@ -125,10 +127,134 @@ def control_law(
         rdot = v(r)
     g-dynamics (28):
         gdot = -qbar_dot^T D2 qbar_dot + dW/dphi . phi'(r) rdot
-    rddot is the exact time derivative of rdot along solutions: (33) depends
-    on (q, r, g, t) only, and gdot and Wdot on qbar_dot = qdot - phi' rdot, so
-    rddot is a function of the state (no algebraic loop; PAPER_NOTES.md):
+
+    Args:
+        t: time [s].
+        v: joint velocities qdot, shape (n,).
+        g, point: the controller state g and the path at the state r.
+        W, dW_dqbar, dW_dphi: the potential and its gradients at
+            (qbar, phi(r)).
+        qbar: q - phi(r).
+        params: ControllerParameters.
+
+    Returns:
+        ControlTerms without rddot, phi_ddot and u.
+    """
+    p = params
+    if p.law == "proposed":
+        factors = _rate_factors(t=t, g=g, W=W, point=point, params=p)
+        rdot = point.v * factors.b * factors.e * factors.h
+    else:
+        rdot = point.v
+    qbar_dot = v - point.dphi * rdot
+    gdot = -(qbar_dot @ p.D2 @ qbar_dot) + (dW_dphi @ point.dphi) * rdot
+    return ControlTerms(
+        W=W,
+        dW_dqbar=dW_dqbar,
+        dW_dphi=dW_dphi,
+        qbar=qbar,
+        qbar_dot=qbar_dot,
+        rdot=rdot,
+        gdot=gdot,
+        phi=point.phi,
+        phi_dot=point.dphi * rdot,
+    )
+
+
+@dataclass(frozen=True)
+class _RateFactors:
+    """rdot = v(r) b e h of (33), and the slopes its time derivative needs.
+
+    b = beta(W), e = 1 - exp(-gamma1 t), h = n / den with n = k - g and
+    den = n + gamma2 W^gamma3; db = dbeta/dW, de = de/dt, w_pow = W^gamma3
+    and w_pow_slope = d(W^gamma3)/dW.
+    """
+
+    b: object
+    db: object
+    e: object
+    de: object
+    n: object
+    den: object
+    h: object
+    w_pow: object
+    w_pow_slope: object
+
+
+def _rate_factors(*, t, g, W, point: PathPoint, params) -> _RateFactors:
+    p = params
+    b, db = beta(W, p.gamma4)
+    decay = np.exp(-p.gamma1 * t)
+    n = p.k - g
+    if W > 0.0:
+        w_pow = W**p.gamma3
+        w_pow_slope = p.gamma3 * W ** (p.gamma3 - 1.0)
+    else:
+        # W^gamma3 ~ ||qbar||^(2 gamma3) has zero slope at qbar = 0 for
+        # gamma3 > 1/2, and Wdot = 0 there.
+        w_pow, w_pow_slope = 0.0 * W, 0.0 * W
+    den = n + p.gamma2 * w_pow
+    return _RateFactors(
+        b=b,
+        db=db,
+        e=1.0 - decay,
+        de=p.gamma1 * decay,
+        n=n,
+        den=den,
+        h=n / den if den > 0.0 else 0.0 * den,
+        w_pow=w_pow,
+        w_pow_slope=w_pow_slope,
+    )
+
+
+def path_acceleration(*, t, g, point: PathPoint, terms: ControlTerms, params):
+    """rddot, the exact time derivative of rdot along solutions.
+
+    (33) depends on (q, r, g, t) only, and gdot and Wdot on qbar_dot = qdot -
+    phi' rdot, so rddot is a function of the state (no algebraic loop;
+    PAPER_NOTES.md):
+
         Wdot = dW/dqbar . qbar_dot + dW/dphi . phi' rdot
+        rddot = v' rdot b e h + v b' Wdot e h + v b e' h + v b e h'
+
+    with the factors of :func:`path_rate`, and rddot = v'(r) rdot for the
+    naive and quadratic laws.
+
+    Args:
+        t, g, point: time, the state g and the path at the state r.
+        terms: the result of :func:`path_rate` at this state.
+        params: ControllerParameters.
+    """
+    p = params
+    rdot = terms.rdot
+    if p.law != "proposed":
+        return point.dv * rdot
+    f = _rate_factors(t=t, g=g, W=terms.W, point=point, params=p)
+    a, da = point.v, point.dv
+    W_dot = terms.dW_dqbar @ terms.qbar_dot + (terms.dW_dphi @ point.dphi) * rdot
+    if f.den > 0.0:
+        n_dot = -terms.gdot
+        P_dot = p.gamma2 * f.w_pow_slope * W_dot
+        h_dot = (n_dot * p.gamma2 * f.w_pow - f.n * P_dot) / f.den**2
+    else:
+        h_dot = 0.0 * f.den
+    return (
+        da * rdot * f.b * f.e * f.h
+        + a * f.db * W_dot * f.e * f.h
+        + a * f.b * f.de * f.h
+        + a * f.b * f.e * h_dot
+    )
+
+
+def control_law(
+    *, t, v, g, point: PathPoint, W, dW_dqbar, dW_dphi, qbar, params
+) -> ControlTerms:
+    """The path-parameter law and the g-dynamics, without the plant terms.
+
+    :func:`path_rate` (rdot (33), gdot (28)) followed by
+    :func:`path_acceleration` (rddot) and the reference's acceleration
+
+        phi_ddot = phi''(r) rdot^2 + phi'(r) rddot
 
     Args:
         t: time [s].
@@ -142,57 +268,27 @@ def control_law(
     Returns:
         ControlTerms with every field but u.
     """
-    p = params
-    if p.law == "proposed":
-        a, da = point.v, point.dv
-        b, db = beta(W, p.gamma4)
-        decay = np.exp(-p.gamma1 * t)
-        e, de = 1.0 - decay, p.gamma1 * decay
-        n = p.k - g
-        if W > 0.0:
-            w_pow = W**p.gamma3
-            w_pow_slope = p.gamma3 * W ** (p.gamma3 - 1.0)
-        else:
-            # W^gamma3 ~ ||qbar||^(2 gamma3) has zero slope at qbar = 0 for
-            # gamma3 > 1/2, and Wdot = 0 there.
-            w_pow, w_pow_slope = 0.0 * W, 0.0 * W
-        den = n + p.gamma2 * w_pow
-        h = n / den if den > 0.0 else 0.0 * den
-        rdot = a * b * e * h
-        qbar_dot = v - point.dphi * rdot
-        gdot = -(qbar_dot @ p.D2 @ qbar_dot) + (dW_dphi @ point.dphi) * rdot
-        W_dot = dW_dqbar @ qbar_dot + (dW_dphi @ point.dphi) * rdot
-        if den > 0.0:
-            n_dot = -gdot
-            P_dot = p.gamma2 * w_pow_slope * W_dot
-            h_dot = (n_dot * p.gamma2 * w_pow - n * P_dot) / den**2
-        else:
-            h_dot = 0.0 * den
-        rddot = (
-            da * rdot * b * e * h
-            + a * db * W_dot * e * h
-            + a * b * de * h
-            + a * b * e * h_dot
-        )
-    else:
-        rdot = point.v
-        rddot = point.dv * rdot
-        qbar_dot = v - point.dphi * rdot
-        gdot = -(qbar_dot @ p.D2 @ qbar_dot) + (dW_dphi @ point.dphi) * rdot
-    phi_dot = point.dphi * rdot
-    phi_ddot = point.ddphi * rdot**2 + point.dphi * rddot
-    return ControlTerms(
+    terms = path_rate(
+        t=t,
+        v=v,
+        g=g,
+        point=point,
         W=W,
         dW_dqbar=dW_dqbar,
         dW_dphi=dW_dphi,
         qbar=qbar,
-        qbar_dot=qbar_dot,
-        rdot=rdot,
+        params=params,
+    )
+    return _with_acceleration(t=t, g=g, point=point, terms=terms, params=params)
+
+
+def _with_acceleration(*, t, g, point, terms, params) -> ControlTerms:
+    """A copy of `terms` (from path_rate) with rddot and phi_ddot filled in."""
+    rddot = path_acceleration(t=t, g=g, point=point, terms=terms, params=params)
+    return dataclasses.replace(
+        terms,
         rddot=rddot,
-        gdot=gdot,
-        phi=point.phi,
-        phi_dot=phi_dot,
-        phi_ddot=phi_ddot,
+        phi_ddot=point.ddphi * terms.rdot**2 + point.dphi * rddot,
     )
 
 
@@ -409,6 +505,13 @@ def PathTrackingController_(T):
             x = self._state_port.Eval(context)
             q, v = x[: self._nq], x[self._nq :]
             g, r = context.get_continuous_state_vector().CopyToVector()
+            if T is float and not (np.all(np.isfinite(x)) and np.isfinite(g + r)):
+                # The plant model asserts (and aborts the process) on
+                # non-finite positions or velocities: fail here, in Python.
+                raise ValueError(
+                    f"non-finite controller input at t = {context.get_time():.6g} s: "
+                    f"estimated_state = {x.tolist()}, (g, r) = ({g}, {r})"
+                )
             W, dW_dqbar, dW_dphi, point = self.potential(q, r)
             terms = control_law(
                 t=context.get_time(),

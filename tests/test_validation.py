@@ -1,0 +1,351 @@
+"""Every validation rule: a bad scenario ends in one ScenarioError naming the key."""
+
+import copy
+import warnings
+
+import pytest
+from pydrake.common.yaml import yaml_dump, yaml_load
+
+from diagrams.scenario import NavigationFunctionWarning, ScenarioError, load_scenario
+from tests.conftest import PAPER_SCENARIO
+
+BASE = yaml_load(filename=str(PAPER_SCENARIO))
+
+LINK_URDF = """<?xml version="1.0"?>
+<robot name="one">
+  <link name="a"><inertial><mass value="1"/>
+    <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+  <link name="b"><inertial><origin xyz="0.25 0 0"/><mass value="1"/>
+    <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+  <joint name="weld" type="fixed"><parent link="world"/><child link="a"/></joint>
+  <joint name="j" type="revolute"><parent link="a"/><child link="b"/>
+    <axis xyz="0 0 1"/></joint>
+</robot>
+"""
+
+
+def load(tmp_path, mutate):
+    data = copy.deepcopy(BASE)
+    mutate(data)
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml_dump(data))
+    return load_scenario(path)
+
+
+def setter(*keys, value):
+    def mutate(data):
+        node = data
+        for key in keys[:-1]:
+            node = node[key]
+        node[keys[-1]] = value
+
+    return mutate
+
+
+def deleter(*keys):
+    def mutate(data):
+        node = data
+        for key in keys[:-1]:
+            node = node[key]
+        del node[keys[-1]]
+
+    return mutate
+
+
+def big_workspace(**path_changes):
+    """A wall larger than the arm's reach (1 m), so reach is what fails."""
+
+    def mutate(data):
+        data["workspace"]["boundary"]["radius"] = 0.7
+        data["path"]["circle"].update(path_changes)
+
+    return mutate
+
+
+CASES = [
+    # (rule, mutation, expected message start)
+    ("unknown key", setter("path", "bogus", value=1), "path.bogus: unknown key"),
+    ("unknown top key", setter("extra", value={}), "extra: unknown key"),
+    (
+        "wrong type int",
+        setter("controller", "kappa", value="abc"),
+        "controller.kappa: must be an integer",
+    ),
+    (
+        "wrong type float",
+        setter("workspace", "obstacles", value=[{"center": [0.5, 0.0], "radius": [1]}]),
+        "workspace.obstacles[0].radius: must be a number",
+    ),
+    (
+        "wrong type list",
+        setter("initial", "end_effector", value=3),
+        "initial.end_effector: must be a list",
+    ),
+    (
+        "wrong type bool",
+        setter("implementation", "friction_compensation", value=2),
+        "implementation.friction_compensation: must be true or false",
+    ),
+    (
+        "missing required",
+        deleter("path", "circle"),
+        "path.circle: missing required key",
+    ),
+    (
+        "missing required nested",
+        deleter("workspace", "boundary", "radius"),
+        "workspace.boundary.radius: missing required key",
+    ),
+    ("missing section", deleter("initial"), "initial: missing required key"),
+    (
+        "nan",
+        setter("controller", "k", value=float("nan")),
+        "controller.k: must be a finite number",
+    ),
+    (
+        "inf in list",
+        setter("controller", "D1", value=[float("inf"), 12.0]),
+        "controller.D1[0]: must be a finite number",
+    ),
+    (
+        "radius <= 0",
+        setter(
+            "workspace", "obstacles", value=[{"center": [0.5, 0.0], "radius": -0.1}]
+        ),
+        "workspace.obstacles[0].radius: must be > 0, got -0.1",
+    ),
+    (
+        "boundary radius",
+        setter("workspace", "boundary", "radius", value=0.0),
+        "workspace.boundary.radius: must be > 0",
+    ),
+    (
+        "obstacle outside boundary",
+        setter(
+            "workspace", "obstacles", value=[{"center": [0.98, 0.0], "radius": 0.05}]
+        ),
+        "workspace.obstacles[0]: must lie strictly",
+    ),
+    (
+        "obstacles overlap",
+        setter(
+            "workspace",
+            "obstacles",
+            value=[
+                {"center": [0.5, 0.0], "radius": 0.09},
+                {"center": [0.55, 0.0], "radius": 0.09},
+            ],
+        ),
+        "workspace.obstacles[1]: overlaps workspace.obstacles[0]",
+    ),
+    (
+        "(as2)",
+        setter("path", "circle", "radius", value=0.42),
+        "path: the reference circle comes within",
+    ),
+    ("epsilon", setter("path", "epsilon", value=0.0), "path.epsilon: must be > 0"),
+    (
+        "path out of reach",
+        big_workspace(radius=0.55),
+        "path.circle: [1.05, 0.0] (at r = 0.0000) is out of the arm's reach",
+    ),
+    (
+        "path singular",
+        big_workspace(radius=0.49999),
+        "path.circle: [1.0, 0.0] (at r = 0.0000) is at the singular",
+    ),
+    (
+        "initial out of reach",
+        lambda d: (big_workspace()(d), d["initial"].update(end_effector=[1.1, 0.0])),
+        "initial.end_effector: [1.1, 0.0] is out",
+    ),
+    (
+        "initial singular",
+        lambda d: (
+            big_workspace()(d),
+            d["initial"].update(end_effector=[0.999999, 0.0]),
+        ),
+        "initial.end_effector: [1.0, 0.0] is at",
+    ),
+    (
+        "initial outside F",
+        setter("initial", "end_effector", value=[0.5, 0.05]),
+        "initial.end_effector: [0.5, 0.05] is outside F",
+    ),
+    (
+        "kappa zero",
+        setter("controller", "kappa", value=0),
+        "controller.kappa: must be a positive integer",
+    ),
+    (
+        "kappa fraction",
+        setter("controller", "kappa", value=2.5),
+        "controller.kappa: must be an integer",
+    ),
+    (
+        "lambda",
+        setter("controller", "lambda", value=-1.0),
+        "controller.lambda: must be > 0",
+    ),
+    ("k < 1", setter("controller", "k", value=0.5), "controller.k: must be >= 1"),
+    (
+        "D1 size",
+        setter("controller", "D1", value=[60.0]),
+        "controller.D1: must have 2 entries",
+    ),
+    (
+        "D2 size",
+        setter("controller", "D2", value=[1.0, 2.0, 3.0]),
+        "controller.D2: must have 2 entries",
+    ),
+    (
+        "D + D1 > D2",
+        setter("controller", "D1", value=[1.0, 1.0]),
+        "controller.D1: D + D1 > D2 fails",
+    ),
+    (
+        "D2 > 0",
+        setter("controller", "D2", value=[0.0, 6.0]),
+        "controller.D2: must be positive definite",
+    ),
+    (
+        "gamma1",
+        setter("controller", "gamma1", value=0.0),
+        "controller.gamma1: must be > 0",
+    ),
+    (
+        "gamma2",
+        setter("controller", "gamma2", value=-2.0),
+        "controller.gamma2: must be > 0",
+    ),
+    (
+        "gamma3 low",
+        setter("controller", "gamma3", value=0.4),
+        "controller.gamma3: must be in [0.5, 1)",
+    ),
+    (
+        "gamma3 high",
+        setter("controller", "gamma3", value=1.0),
+        "controller.gamma3: must be in [0.5, 1)",
+    ),
+    (
+        "gamma4 zero",
+        setter("controller", "gamma4", value=0.0),
+        "controller.gamma4: must be in (0, k)",
+    ),
+    (
+        "gamma4 = k",
+        setter("controller", "gamma4", value=10.0),
+        "controller.gamma4: must be in (0, k)",
+    ),
+    (
+        "law",
+        setter("controller", "law", value="clever"),
+        "controller.law: must be one of",
+    ),
+    ("speed < 0", setter("path", "speed", value=-0.5), "path.speed: must be >= 0"),
+    ("direction", setter("path", "direction", value="up"), "path.direction: must be"),
+    ("speed_law", setter("path", "speed_law", value="fast"), "path.speed_law: must be"),
+    ("elbow", setter("initial", "elbow", value="up"), "initial.elbow: must be"),
+    ("r0", setter("initial", "r0", value="soon"), "initial.r0: must be"),
+    (
+        "duration",
+        setter("simulation", "duration", value=0.0),
+        "simulation.duration: must be > 0",
+    ),
+    (
+        "filter",
+        setter("implementation", "filter_time_constant", value=-0.005),
+        "implementation.filter_time_constant: must be >= 0",
+    ),
+    (
+        "sample period",
+        setter("implementation", "sample_period", value=-0.001),
+        "implementation.sample_period: must be >= 0",
+    ),
+    (
+        "friction length",
+        setter("implementation", "coulomb_friction", value=[0.1]),
+        "implementation.coulomb_friction: must have 2 entries",
+    ),
+    (
+        "friction sign",
+        setter("implementation", "coulomb_friction", value=[-0.1, 0.0]),
+        "implementation.coulomb_friction: must be >= 0",
+    ),
+    (
+        "simulator config",
+        setter("simulation", "simulator_config", value={"accuracy": [1]}),
+        "simulation.simulator_config.accuracy: must be a number",
+    ),
+    (
+        "urdf missing",
+        setter("arm", "urdf", value="/nonexistent/arm.urdf"),
+        "arm.urdf: no such file",
+    ),
+    (
+        "frame missing",
+        setter("arm", "end_effector_frame", value="tip"),
+        "arm.end_effector_frame: the URDF has no frame named 'tip'",
+    ),
+]
+
+
+@pytest.mark.parametrize("rule, mutate, message", CASES, ids=[c[0] for c in CASES])
+def test_rule(tmp_path, rule, mutate, message):
+    with pytest.raises(ScenarioError) as raised:
+        load(tmp_path, mutate)
+    assert str(raised.value).startswith(message), str(raised.value)
+    assert "\n" not in str(raised.value)
+
+
+def test_paper_scenario_is_valid_and_has_no_spurious_minimum(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load(tmp_path, lambda data: None)
+
+
+def test_urdf_that_does_not_parse(tmp_path):
+    urdf = tmp_path / "broken.urdf"
+    urdf.write_text("<robot name='x'><link name='a'>")
+    with pytest.raises(ScenarioError, match=r"^arm.urdf: cannot be loaded"):
+        load(tmp_path, setter("arm", "urdf", value=str(urdf)))
+
+
+def test_urdf_with_unactuated_joint(tmp_path):
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(LINK_URDF)
+    with pytest.raises(
+        ScenarioError, match=r"^arm.urdf: has 1 joint\(s\) but 0 actuated"
+    ):
+        load(tmp_path, setter("arm", "urdf", value=str(urdf)))
+
+
+def test_relative_urdf_is_found_next_to_the_scenario(tmp_path):
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(LINK_URDF)
+    with pytest.raises(ScenarioError, match="has 1 joint"):
+        load(tmp_path, setter("arm", "urdf", value="one.urdf"))
+
+
+def test_not_yaml(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("controller: {law: [")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(path)
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        load_scenario(tmp_path / "absent.yaml")
+
+
+@pytest.mark.parametrize("kappa", [8, 16])
+def test_warns_about_a_spurious_minimum(tmp_path, kappa):
+    # A small obstacle between the path and the wall leaves a minimum of kU
+    # behind it (seen from targets near r = 0), at kappa = 8 and still at 16.
+    def mutate(data):
+        data["workspace"]["obstacles"][1] = {"center": [0.83, -0.1], "radius": 0.038}
+        data["controller"]["kappa"] = kappa
+
+    with pytest.warns(
+        NavigationFunctionWarning, match=f"kappa = {kappa} may be too small"
+    ):
+        load(tmp_path, mutate)
