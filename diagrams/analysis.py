@@ -28,12 +28,13 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Linearize, LinearSystem
 
+from diagrams.atomic_files import write_json_atomically
 from diagrams.path_tracking import (
     PathTrackingHandles,
     make_path_tracking_diagram,
     set_initial_conditions,
 )
-from diagrams.run_scenario import simulate, write_json_atomically
+from diagrams.run_scenario import simulate
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from systems.navigation_function import obstacle_functions
 from systems.path_tracking_controller import joint_damping

@@ -6,10 +6,7 @@ Example:
 """
 
 import argparse
-import json
-import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +16,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
+from diagrams.atomic_files import write_json_atomically
 from diagrams.path_tracking import (
     PathTrackingHandles,
     initial_configuration,
@@ -201,6 +199,9 @@ class ScenarioSimulation:
             initial.initial.end_effector = [float(x) for x in end_effector]
         if r0 is not None:
             initial.initial.r0 = r0
+        # A fresh integrator too: its step-size history would otherwise carry
+        # over and make a run depend (at 1e-13) on the one before it.
+        ApplySimulatorConfig(self.scenario.simulation.simulator_config, self.simulator)
         context = self.simulator.get_mutable_context()
         context.SetTimeStateAndParametersFrom(self._default_context)
         for logger in self.handles.loggers.values():
@@ -371,21 +372,6 @@ def summarize(
         "path_rate_ratio_final": float(tr.rdot[-1] / v_end) if v_end != 0 else None,
         "wall_time_s": float(wall_time_s),
     }
-
-
-def write_json_atomically(data, filename: Path) -> None:
-    """Writes JSON through a temporary file and a rename: never a partial file."""
-    filename = Path(filename)
-    filename.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(dir=filename.parent, prefix=f".{filename.name}.")
-    try:
-        with os.fdopen(fd, "w") as stream:
-            json.dump(data, stream, indent=2)
-            stream.write("\n")
-        os.replace(temporary, filename)
-    except BaseException:
-        os.unlink(temporary)
-        raise
 
 
 def main(argv=None) -> int:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.validation import (
@@ -183,6 +183,15 @@ class Scenario:
             friction_smoothing_velocity=impl.friction_smoothing_velocity,
         )
 
+    def __reduce__(self):
+        # Picklable (process pools, Dask) through its YAML text: Drake's
+        # SimulatorConfig does not pickle.
+        return (scenario_from_yaml, (self.to_yaml(),))
+
+    def to_yaml(self) -> str:
+        """The scenario as YAML text that scenario_from_yaml reads back."""
+        return yaml_dump(self.to_dict())
+
     def copy(self) -> "Scenario":
         """A deep copy (dataclasses.replace cannot rebuild the `lambda` field)."""
         return copy.deepcopy(self)
@@ -202,6 +211,11 @@ class Scenario:
 
 def _simulator_config_dict(config: SimulatorConfig) -> dict:
     return {f.name: getattr(config, f.name) for f in SimulatorConfig.__fields__}
+
+
+def scenario_from_yaml(text: str) -> Scenario:
+    """A Scenario from YAML text, unchecked (for text that Scenario.to_yaml wrote)."""
+    return yaml_load_typed(schema=Scenario, data=text)
 
 
 def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenario:

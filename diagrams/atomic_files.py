@@ -1,0 +1,36 @@
+"""Output files written atomically: a run killed half-way leaves no partial file.
+
+Each writer writes a temporary file in the destination's folder and renames
+it over the destination (``os.replace`` is atomic on POSIX and Windows).
+"""
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+def write_bytes_atomically(data: bytes, filename) -> None:
+    """Writes `data` to `filename` through a temporary file and a rename."""
+    filename = Path(filename)
+    filename.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(dir=filename.parent, prefix=f".{filename.name}.")
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, filename)
+    except BaseException:
+        os.unlink(temporary)
+        raise
+
+
+def write_text_atomically(text: str, filename) -> None:
+    """Writes `text` (UTF-8) to `filename` atomically."""
+    write_bytes_atomically(text.encode("utf-8"), filename)
+
+
+def write_json_atomically(data, filename) -> None:
+    """Writes `data` as indented JSON to `filename` atomically."""
+    write_text_atomically(json.dumps(data, indent=2) + "\n", filename)

@@ -1,0 +1,438 @@
+"""Monte Carlo over the workspace: start anywhere in F, does the arm avoid and converge?
+
+The paper proves avoidance and tracking "for almost every initial position"
+(Theorem 1). This samples initial end-effector positions uniformly in F (the
+elbow branch drawn at random among the branches that reach them), starts at
+rest with r(0) = nearest, and runs the proposed law and, on the same samples,
+the naive law.
+
+Runs in parallel on the local cores (one process per core, each building its
+diagrams once and resetting the context per sample), or on a Dask cluster
+with --dask-scheduler. Finished samples are saved as they come in; after an
+interruption (Ctrl-C), --resume continues where the run stopped.
+
+Drake's MonteCarloSimulation / RandomSimulation are not used: they draw the
+initial state through each system's SetRandomContext distributions, which
+cannot express "uniform in F in task space, then the inverse kinematics", and
+they run serially in the Python bindings.
+
+Example:
+    python -m diagrams.monte_carlo --scenario models/paper_experiment.yaml \
+        --samples 200 --output out/monte_carlo
+"""
+
+import argparse
+import hashlib
+import json
+import multiprocessing
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from diagrams.atomic_files import write_json_atomically
+from diagrams.figures import draw_workspace, save_figure
+from diagrams.run_scenario import ScenarioSimulation
+from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.validation import SINGULAR_MARGIN, check_arm
+from systems.navigation_function import clearances
+
+CONVERGED_ERROR = 1e-3  # [rad], "converged": ||q - phi(r)|| below this for good
+LAWS = ("proposed", "naive")
+PARTIAL_NAME = "monte_carlo.partial.jsonl"
+
+
+def sample_initial_positions(scenario: Scenario, samples: int, seed: int) -> list:
+    """Initial end-effector positions uniform in F, each with an elbow branch.
+
+    Rejection sampling over the wall's bounding box; points within the
+    singular margin of the stretched or folded arm are rejected too (the
+    inverse kinematics is not a diffeomorphism there), as is anything within
+    1 mm of an obstacle (q(0) must lie in the interior of F).
+
+    Returns:
+        A list of {"index", "initial_end_effector": [x, y], "elbow"}.
+    """
+    _, kinematics = check_arm(scenario)
+    world = scenario.workspace.sphere_world()
+    rng = np.random.default_rng(seed)
+    center, radius = world.boundary_center, world.boundary_radius
+    result = []
+    while len(result) < samples:
+        p = center + rng.uniform(-radius, radius, 2)
+        cosine = kinematics.reach_cosine(p)
+        if np.min(clearances(p, world)) <= 1e-3 or 1.0 - cosine**2 < SINGULAR_MARGIN**2:
+            continue
+        # Both branches reach every such point of a two-link arm without
+        # joint limits.
+        elbow = "positive" if rng.random() < 0.5 else "negative"
+        result.append(
+            {"index": len(result), "initial_end_effector": p.tolist(), "elbow": elbow}
+        )
+    return result
+
+
+def time_to_converge(trajectory, summary: dict) -> float | None:
+    """First time after which ||q - phi(r)|| stays below CONVERGED_ERROR, or None."""
+    if summary["collided"]:
+        return None
+    above = np.nonzero(trajectory.tracking_error >= CONVERGED_ERROR)[0]
+    if above.size == 0:
+        return 0.0
+    if above[-1] == trajectory.t.size - 1:
+        return None
+    return float(trajectory.t[above[-1] + 1])
+
+
+# Each worker process (or Dask worker thread) keeps its simulations: Drake
+# leaks memory when diagrams are built in a loop.
+_local = threading.local()
+
+
+def _simulation(scenario: Scenario, law: str, elbow: str) -> ScenarioSimulation:
+    cache = getattr(_local, "cache", None)
+    if cache is None:
+        cache = _local.cache = {}
+    key = (_scenario_digest(scenario), law, elbow)
+    if key not in cache:
+        variant = scenario.copy()
+        variant.controller.law = law
+        variant.initial.elbow = elbow
+        variant.initial.r0 = "nearest"
+        cache[key] = ScenarioSimulation(variant)
+    return cache[key]
+
+
+def _scenario_digest(scenario: Scenario) -> str:
+    text = json.dumps(scenario.to_dict(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def run_sample(scenario: Scenario, sample: dict) -> dict:
+    """Runs both laws from one initial position; the monte_carlo.json entry."""
+    entry = dict(sample)
+    for law in LAWS:
+        simulation = _simulation(scenario, law, sample["elbow"])
+        result = simulation.run(end_effector=sample["initial_end_effector"])
+        summary = dict(result.summary)
+        summary["time_to_converge"] = time_to_converge(result.trajectory, summary)
+        summary["r0"] = result.r0
+        entry[law] = summary
+    return entry
+
+
+def totals(entries: list) -> dict:
+    """Per law: samples, collisions, converged."""
+    return {
+        law: {
+            "samples": len(entries),
+            "collisions": sum(e[law]["collided"] for e in entries),
+            "converged": sum(e[law]["time_to_converge"] is not None for e in entries),
+        }
+        for law in LAWS
+    }
+
+
+_worker_scenario = None
+
+
+def _init_worker(scenario: Scenario) -> None:
+    global _worker_scenario
+    _worker_scenario = scenario
+
+
+def _pool_task(sample: dict) -> dict:
+    return run_sample(_worker_scenario, sample)
+
+
+def _run_local(scenario, pending, workers):
+    """Yields finished entries, in completion order, from a process pool."""
+    if workers == 1:
+        for sample in pending:
+            yield run_sample(scenario, sample)
+        return
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(workers, initializer=_init_worker, initargs=(scenario,)) as pool:
+        try:
+            yield from pool.imap_unordered(_pool_task, pending)
+        except BaseException:
+            pool.terminate()
+            raise
+
+
+def _run_dask(scenario, pending, address):
+    """Yields finished entries from a Dask cluster at `address`."""
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise RuntimeError(
+            "--dask-scheduler needs dask.distributed: pip install 'navtrack[cluster]'"
+        ) from None
+    with Client(address) as client:
+        remote_scenario = client.scatter(scenario, broadcast=True)
+        futures = [
+            client.submit(run_sample, remote_scenario, s, pure=False) for s in pending
+        ]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            client.cancel(futures)
+            raise
+
+
+def _header(scenario: Scenario, samples: int, seed: int) -> dict:
+    return {
+        "scenario_digest": _scenario_digest(scenario),
+        "samples": samples,
+        "seed": seed,
+    }
+
+
+def _read_partial(path: Path, header: dict) -> dict:
+    """Finished entries by index from a partial file written by the same run."""
+    if not path.exists():
+        return {}
+    lines = path.read_text().splitlines()
+    if not lines or json.loads(lines[0]) != header:
+        raise ScenarioError(
+            f"--resume: {path} belongs to a different run (scenario, samples or seed "
+            "differ); remove it or run without --resume"
+        )
+    finished = {}
+    for line in lines[1:]:
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            break  # a line cut short when the run was killed
+        finished[entry["index"]] = entry
+    return finished
+
+
+def run(
+    *,
+    scenario: Scenario,
+    samples: int,
+    output_dir: Path,
+    seed: int = 0,
+    workers: int | None = None,
+    dask_scheduler: str | None = None,
+    resume: bool = False,
+    progress=None,
+) -> dict:
+    """Runs the Monte Carlo study and writes monte_carlo.json and monte_carlo.png.
+
+    Args:
+        scenario: the scenario; its initial position, elbow and r0 are replaced
+            by the samples (r0 = nearest).
+        samples: number of initial positions.
+        output_dir: where the results go.
+        seed: seed of the sampler; the same seed gives the same samples and
+            results on any number of workers or on a cluster.
+        workers: local processes, default one per core.
+        dask_scheduler: address of a Dask scheduler to run on instead.
+        resume: continue from the finished samples of an interrupted run.
+        progress: called as progress(done, total, entry, eta_seconds).
+
+    Returns:
+        The content of monte_carlo.json.
+    """
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    partial_path = output_dir / PARTIAL_NAME
+    header = _header(scenario, samples, seed)
+    finished = _read_partial(partial_path, header) if resume else {}
+    all_samples = sample_initial_positions(scenario, samples, seed)
+    pending = [s for s in all_samples if s["index"] not in finished]
+    if not resume or not partial_path.exists():
+        partial_path.write_text(json.dumps(header) + "\n")
+    if dask_scheduler is not None:
+        stream = _run_dask(scenario, pending, dask_scheduler)
+    else:
+        stream = _run_local(scenario, pending, workers or os.cpu_count() or 1)
+    start = time.perf_counter()
+    with open(partial_path, "a") as partial:
+        for count, entry in enumerate(stream, start=1):
+            partial.write(json.dumps(entry) + "\n")
+            partial.flush()
+            os.fsync(partial.fileno())
+            finished[entry["index"]] = entry
+            if progress is not None:
+                elapsed = time.perf_counter() - start
+                eta = elapsed / count * (len(pending) - count)
+                progress(len(finished), samples, entry, eta)
+    entries = [finished[i] for i in range(samples)]
+    result = {
+        "scenario": scenario.to_dict(),
+        "seed": seed,
+        "samples": entries,
+        "totals": totals(entries),
+    }
+    write_json_atomically(result, output_dir / "monte_carlo.json")
+    save_figure(figure_monte_carlo(scenario, result), output_dir / "monte_carlo.png")
+    partial_path.unlink()
+    return result
+
+
+def figure_monte_carlo(scenario: Scenario, result: dict):
+    """The workspace with each start coloured by the proposed law's time to converge.
+
+    Circles: elbow positive, triangles: elbow negative; grey: did not converge
+    within the duration; red crosses: the naive law left F from there; black
+    crosses: the proposed law left F (none are expected).
+    """
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.5, 7.5))
+    ax = fig.add_subplot()
+    draw_workspace(ax, scenario)
+    entries = result["samples"]
+    duration = scenario.simulation.duration
+    norm = Normalize(0.0, duration)
+    cmap = colormaps["viridis"]
+    for elbow, marker in (("positive", "o"), ("negative", "^")):
+        chosen = [e for e in entries if e["elbow"] == elbow]
+        if not chosen:
+            continue
+        xy = np.array([e["initial_end_effector"] for e in chosen])
+        times = [e["proposed"]["time_to_converge"] for e in chosen]
+        colors = ["0.55" if t is None else cmap(norm(t)) for t in times]
+        ax.scatter(
+            *xy.T,
+            c=colors,
+            marker=marker,
+            s=22,
+            edgecolors="k",
+            linewidths=0.3,
+            zorder=4,
+            label=f"start, elbow {elbow}",
+        )
+    for law, color, label in (
+        ("naive", "C3", "naive law leaves F"),
+        ("proposed", "k", "proposed law leaves F"),
+    ):
+        hits = np.array(
+            [e["initial_end_effector"] for e in entries if e[law]["collided"]]
+        )
+        if hits.size:
+            ax.scatter(
+                *hits.T,
+                marker="x",
+                color=color,
+                s=40,
+                linewidths=1.2,
+                zorder=5,
+                label=f"{label} ({len(hits)})",
+            )
+    colorbar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.8)
+    colorbar.set_label(
+        f"proposed: time to stay below 1e-3 rad [s] (grey: not within {duration:g} s)"
+    )
+    t = result["totals"]
+    ax.set_title(
+        f"{t['proposed']['samples']} starts: proposed {t['proposed']['collisions']} "
+        f"collisions, {t['proposed']['converged']} converged; naive "
+        f"{t['naive']['collisions']} collisions"
+    )
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    return fig
+
+
+def _print_progress(done, total, entry, eta):
+    p, n = entry["proposed"], entry["naive"]
+    converge = p["time_to_converge"]
+    print(
+        f"[{done}/{total}] x0 = ({entry['initial_end_effector'][0]:.3f}, "
+        f"{entry['initial_end_effector'][1]:.3f}) {entry['elbow']:>8}: proposed "
+        f"{'COLLIDED' if p['collided'] else 'ok'}, converged "
+        f"{'never' if converge is None else f'at {converge:.1f} s'}; naive "
+        f"{'left F' if n['collided'] else 'ok'}; about {eta / 60:.1f} min left",
+        flush=True,
+    )
+
+
+def format_totals(result: dict) -> str:
+    lines = []
+    for law, t in result["totals"].items():
+        lines.append(
+            f"{law:>9}: {t['samples']} samples, {t['collisions']} collisions "
+            f"({t['collisions'] / t['samples']:.1%}), {t['converged']} converged "
+            f"({t['converged'] / t['samples']:.1%})"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenario", required=True, help="scenario YAML file")
+    parser.add_argument("--samples", type=int, required=True, help="number of samples")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local processes (default: cores)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sampler")
+    parser.add_argument(
+        "--dask-scheduler", default=None, help="run on the Dask scheduler at ADDRESS"
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="override simulation.duration [s]"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue an interrupted run in --output"
+    )
+    parser.add_argument("--output", required=True, help="folder for the results")
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.samples < 1:
+            raise ScenarioError(f"--samples: must be >= 1, got {args.samples}")
+        if args.workers is not None and args.workers < 1:
+            raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+        if args.duration is not None:
+            if not args.duration > 0:
+                raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
+            scenario.simulation.duration = args.duration
+        if args.resume:
+            _read_partial(
+                Path(args.output) / PARTIAL_NAME,
+                _header(scenario, args.samples, args.seed),
+            )
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    try:
+        result = run(
+            scenario=scenario,
+            samples=args.samples,
+            output_dir=Path(args.output),
+            seed=args.seed,
+            workers=args.workers,
+            dask_scheduler=args.dask_scheduler,
+            resume=args.resume,
+            progress=_print_progress,
+        )
+    except KeyboardInterrupt:
+        partial = Path(args.output) / PARTIAL_NAME
+        done = (
+            max(0, len(partial.read_text().splitlines()) - 1) if partial.exists() else 0
+        )
+        print(
+            f"\ninterrupted: {done} of {args.samples} samples are saved in {partial}; "
+            "run the same command with --resume to continue",
+            file=sys.stderr,
+        )
+        return 130
+    print(format_totals(result))
+    print(f"wrote {Path(args.output) / 'monte_carlo.json'} and monte_carlo.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
