@@ -16,6 +16,11 @@ def write_bytes_atomically(data: bytes, filename) -> None:
     filename.parent.mkdir(parents=True, exist_ok=True)
     fd, temporary = tempfile.mkstemp(dir=filename.parent, prefix=f".{filename.name}.")
     try:
+        # mkstemp creates the file private (0600); give it the mode an
+        # ordinary open() would.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as stream:
             stream.write(data)
             stream.flush()

@@ -44,10 +44,11 @@ def draw_workspace(ax, scenario: Scenario) -> None:
                 zorder=1,
             )
         )
+        # The label just outside the circle's upper right, clear of a small one.
         ax.annotate(
-            f"O_{i + 2}",
-            center,
-            xytext=(4, 4),
+            f"$O_{i + 2}$",
+            center + radius * np.sqrt(0.5),
+            xytext=(2, 2),
             textcoords="offset points",
             fontsize=9,
             zorder=5,
