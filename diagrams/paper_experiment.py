@@ -44,12 +44,12 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.geometry import Meshcat, MeshcatParams, Rgba
+from pydrake.geometry import Meshcat, Rgba
 
 from diagrams.atomic_files import write_bytes_atomically, write_json_atomically
 from diagrams.figures import draw_workspace, save_figure
 from diagrams.path_tracking import initial_configuration, make_path_tracking_diagram
-from diagrams.playback import ArmStyle, Playback, PlaybackRun
+from diagrams.playback import ArmStyle, Playback, PlaybackRun, start_meshcat
 from diagrams.run_scenario import ScenarioSimulation, Trajectory
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from models import MODELS_DIR
@@ -912,7 +912,7 @@ def run(
     if playback:
         viewer = Playback(
             scenario,
-            meshcat or Meshcat(MeshcatParams(host="localhost")),
+            meshcat or start_meshcat(),
             [
                 ArmStyle("proposed", Rgba(0.1, 0.35, 0.8, 1.0)),
                 ArmStyle(
@@ -1227,6 +1227,19 @@ def main(argv=None) -> int:
         action="store_true",
         help="start no Meshcat server: no live view and no playback.html",
     )
+    parser.add_argument(
+        "--meshcat-host",
+        default="localhost",
+        help="interface the Meshcat server listens on (default localhost only; "
+        "0.0.0.0 exposes it to the network)",
+    )
+    parser.add_argument(
+        "--meshcat-port",
+        type=int,
+        default=None,
+        help="first port to try for Meshcat (default 7000; the next free one "
+        "is used when it is taken)",
+    )
     args = parser.parse_args(argv)
     duration = args.duration or (QUICK_DURATION if args.quick else None)
     study_points = args.study_points or (
@@ -1258,8 +1271,17 @@ def main(argv=None) -> int:
 
     meshcat = None
     if not args.no_meshcat:
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        progress(f"live Meshcat (localhost only): {meshcat.web_url()}")
+        try:
+            meshcat = start_meshcat(
+                host=args.meshcat_host, port=args.meshcat_port, notify=progress
+            )
+        except RuntimeError as error:
+            print(f"error: --meshcat-port: {error}", file=sys.stderr)
+            return 2
+        where = (
+            "localhost only" if args.meshcat_host == "localhost" else args.meshcat_host
+        )
+        progress(f"live Meshcat ({where}): {meshcat.web_url()}")
     result = run(
         scenario=scenario,
         output_dir=Path(args.output),

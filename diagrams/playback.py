@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.geometry import (
     Meshcat,
+    MeshcatParams,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     Rgba,
@@ -397,3 +398,36 @@ def _sample(run: PlaybackRun, time: float) -> np.ndarray:
     return np.array(
         [np.interp(time, run.t, run.q[:, j]) for j in range(run.q.shape[1])]
     )
+
+
+DEFAULT_MESHCAT_PORT = 7000  # Drake's first choice
+
+
+def start_meshcat(
+    *, host: str = "localhost", port: int | None = None, notify=None
+) -> Meshcat:
+    """Starts a Meshcat server, on the loopback interface unless told otherwise.
+
+    Drake's own default listens on all interfaces, which exposes the
+    visualiser and its control channel to the network; exposing it here takes
+    an explicit `host` (e.g. "0.0.0.0").
+
+    Args:
+        host: the interface to listen on.
+        port: the port to try first (default 7000); when it is taken, the next
+            free one up to 99 ports above is used, and `notify` is told.
+        notify: called with one line of text for the user, or None.
+
+    Raises:
+        RuntimeError: no port is free in that range.
+    """
+    first = DEFAULT_MESHCAT_PORT if port is None else int(port)
+    for candidate in range(first, first + 100):
+        try:
+            meshcat = Meshcat(MeshcatParams(host=host, port=candidate))
+        except RuntimeError:
+            continue
+        if candidate != first and notify is not None:
+            notify(f"Meshcat port {first} is taken; using port {candidate}")
+        return meshcat
+    raise RuntimeError(f"no free port for Meshcat in {first} to {first + 99}")
