@@ -385,6 +385,12 @@ def main(argv=None) -> int:
         "--duration", type=float, default=None, help="override simulation.duration [s]"
     )
     parser.add_argument(
+        "--continuous",
+        action="store_true",
+        help="drop the scenario's velocity filter and zero-order hold (the "
+        "analysis configuration)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="continue an interrupted run in --output"
     )
     parser.add_argument("--output", required=True, help="folder for the results")
@@ -399,6 +405,9 @@ def main(argv=None) -> int:
             if not args.duration > 0:
                 raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
             scenario.simulation.duration = args.duration
+        if args.continuous:
+            scenario.implementation.filter_time_constant = 0.0
+            scenario.implementation.sample_period = 0.0
         if args.resume:
             _read_partial(
                 Path(args.output) / PARTIAL_NAME,
