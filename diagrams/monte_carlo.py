@@ -385,6 +385,18 @@ def main(argv=None) -> int:
         "--duration", type=float, default=None, help="override simulation.duration [s]"
     )
     parser.add_argument(
+        "--accuracy",
+        type=float,
+        default=None,
+        help="override simulation.simulator_config.accuracy (error control)",
+    )
+    parser.add_argument(
+        "--max-step",
+        type=float,
+        default=None,
+        help="override simulation.simulator_config.max_step_size [s]",
+    )
+    parser.add_argument(
         "--continuous",
         action="store_true",
         help="drop the scenario's velocity filter and zero-order hold (the "
@@ -405,6 +417,15 @@ def main(argv=None) -> int:
             if not args.duration > 0:
                 raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
             scenario.simulation.duration = args.duration
+        config = scenario.simulation.simulator_config
+        for flag, value, name in (
+            ("--accuracy", args.accuracy, "accuracy"),
+            ("--max-step", args.max_step, "max_step_size"),
+        ):
+            if value is not None:
+                if not value > 0:
+                    raise ScenarioError(f"{flag}: must be > 0, got {value}")
+                setattr(config, name, value)
         if args.continuous:
             scenario.implementation.filter_time_constant = 0.0
             scenario.implementation.sample_period = 0.0
