@@ -157,6 +157,7 @@ def linearize_frozen_path(
             (pi/3 for the paper scenario; "nearest" is resolved at q(0)).
     """
     frozen = scenario.copy()
+    frozen.controller.law = "proposed"  # the navigation function (26)
     frozen.path.speed = 0.0
     if k is not None:
         frozen.controller.k = float(k)
@@ -260,7 +261,9 @@ def error_system_rates(scenario: Scenario, *, steps: int = 4000) -> ErrorSystemR
     fundamental matrix over one lap (RK4, `steps` steps) is the monodromy
     matrix; the exponents ln|mu| / T are the local rates Theorem 2 is about.
     """
-    diagram, handles = make_analysis_diagram(scenario)
+    if not scenario.path.speed > 0:
+        raise ValueError("the error system along the path needs path.speed > 0")
+    _, handles = make_analysis_diagram(scenario)
     path, plant = handles.path, handles.plant
     context = plant.CreateDefaultContext()
     c = scenario.controller
@@ -315,7 +318,7 @@ def error_system_rates(scenario: Scenario, *, steps: int = 4000) -> ErrorSystemR
 def measured_rate(trajectory, t_start: float, t_end: float) -> float:
     """-slope of the least-squares line through log ||q - phi(r)|| on a window."""
     window = (trajectory.t >= t_start) & (trajectory.t <= t_end)
-    log_error = np.log(trajectory.tracking_error[window])
+    log_error = np.log(np.maximum(trajectory.tracking_error[window], 1e-300))
     return float(-np.polyfit(trajectory.t[window], log_error, 1)[0])
 
 

@@ -1,13 +1,17 @@
 """Output files written atomically: a run killed half-way leaves no partial file.
 
 Each writer writes a temporary file in the destination's folder and renames
-it over the destination (``os.replace`` is atomic on POSIX and Windows).
+it over the destination (``os.replace`` is atomic on POSIX).
 """
 
 import json
 import os
 import tempfile
 from pathlib import Path
+
+# The process's umask, read once (reading it means setting it).
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def write_bytes_atomically(data: bytes, filename) -> None:
@@ -16,12 +20,10 @@ def write_bytes_atomically(data: bytes, filename) -> None:
     filename.parent.mkdir(parents=True, exist_ok=True)
     fd, temporary = tempfile.mkstemp(dir=filename.parent, prefix=f".{filename.name}.")
     try:
-        # mkstemp creates the file private (0600); give it the mode an
-        # ordinary open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as stream:
+            # mkstemp creates the file private (0600); give it the mode an
+            # ordinary open() would.
+            os.chmod(temporary, 0o666 & ~_UMASK)
             stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())

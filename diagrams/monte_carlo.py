@@ -26,6 +26,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -33,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from diagrams.atomic_files import write_json_atomically
+from diagrams.atomic_files import write_json_atomically, write_text_atomically
 from diagrams.figures import draw_workspace, save_figure
-from diagrams.run_scenario import ScenarioSimulation
+from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from diagrams.validation import SINGULAR_MARGIN, check_arm
 from systems.navigation_function import clearances
@@ -116,7 +117,16 @@ def run_sample(scenario: Scenario, sample: dict) -> dict:
     entry = dict(sample)
     for law in LAWS:
         simulation = _simulation(scenario, law, sample["elbow"])
-        result = simulation.run(end_effector=sample["initial_end_effector"])
+        try:
+            result = simulation.run(end_effector=sample["initial_end_effector"])
+        except SimulationError as error:
+            # Recorded, not raised: one failing start must not end the study.
+            entry[law] = {
+                "failed": str(error),
+                "collided": False,
+                "time_to_converge": None,
+            }
+            continue
         summary = dict(result.summary)
         summary["time_to_converge"] = time_to_converge(result.trajectory, summary)
         summary["r0"] = result.r0
@@ -131,6 +141,7 @@ def totals(entries: list) -> dict:
             "samples": len(entries),
             "collisions": sum(e[law]["collided"] for e in entries),
             "converged": sum(e[law]["time_to_converge"] is not None for e in entries),
+            "failed": sum("failed" in e[law] for e in entries),
         }
         for law in LAWS
     }
@@ -142,6 +153,9 @@ _worker_scenario = None
 def _init_worker(scenario: Scenario) -> None:
     global _worker_scenario
     _worker_scenario = scenario
+    # Ctrl-C reaches the whole process group: the parent stops the pool and
+    # reports; the workers stay quiet instead of each printing a traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _pool_task(sample: dict) -> dict:
@@ -165,12 +179,8 @@ def _run_local(scenario, pending, workers):
 
 def _run_dask(scenario, pending, address):
     """Yields finished entries from a Dask cluster at `address`."""
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise RuntimeError(
-            "--dask-scheduler needs dask.distributed: pip install 'navtrack[cluster]'"
-        ) from None
+    from dask.distributed import Client, as_completed
+
     with Client(address) as client:
         remote_scenario = client.scatter(scenario, broadcast=True)
         futures = [
@@ -184,32 +194,64 @@ def _run_dask(scenario, pending, address):
             raise
 
 
+def _code_digest() -> str:
+    """A fingerprint of the code that computes a sample (systems/, diagrams/)."""
+    digest = hashlib.sha256()
+    for package in ("systems", "diagrams"):
+        folder = Path(__file__).resolve().parent.parent / package
+        for source in sorted(folder.glob("*.py")):
+            digest.update(source.name.encode())
+            digest.update(source.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def _header(scenario: Scenario, samples: int, seed: int) -> dict:
     return {
         "scenario_digest": _scenario_digest(scenario),
+        "code_digest": _code_digest(),
+        "converged_error": CONVERGED_ERROR,
         "samples": samples,
         "seed": seed,
     }
 
 
 def _read_partial(path: Path, header: dict) -> dict:
-    """Finished entries by index from a partial file written by the same run."""
+    """Finished entries by index from a partial file written by the same run.
+
+    Raises:
+        ScenarioError: the file is from a different run (scenario, code,
+            samples or seed) or its header is unreadable.
+    """
     if not path.exists():
         return {}
     lines = path.read_text().splitlines()
-    if not lines or json.loads(lines[0]) != header:
+    try:
+        same = bool(lines) and json.loads(lines[0]) == header
+    except json.JSONDecodeError:
+        same = False
+    if not same:
         raise ScenarioError(
-            f"--resume: {path} belongs to a different run (scenario, samples or seed "
-            "differ); remove it or run without --resume"
+            f"--resume: {path} belongs to a different run (the scenario, the code, "
+            "--samples or --seed differ); remove it or run without --resume"
         )
     finished = {}
     for line in lines[1:]:
         try:
             entry = json.loads(line)
         except json.JSONDecodeError:
-            break  # a line cut short when the run was killed
+            continue  # a line cut short when the run was killed
         finished[entry["index"]] = entry
     return finished
+
+
+def _start_partial(path: Path, header: dict, finished: dict) -> None:
+    """(Re)writes the partial file: the header and each finished entry once.
+
+    Rewriting drops a line that a killed run left cut short, so entries
+    appended after it stay readable.
+    """
+    lines = [json.dumps(header)] + [json.dumps(finished[i]) for i in sorted(finished)]
+    write_text_atomically("\n".join(lines) + "\n", path)
 
 
 def run(
@@ -240,6 +282,14 @@ def run(
     Returns:
         The content of monte_carlo.json.
     """
+    if dask_scheduler is not None:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ScenarioError(
+                "--dask-scheduler: needs dask.distributed (pip install "
+                "'navtrack[cluster]')"
+            ) from None
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     partial_path = output_dir / PARTIAL_NAME
@@ -247,23 +297,25 @@ def run(
     finished = _read_partial(partial_path, header) if resume else {}
     all_samples = sample_initial_positions(scenario, samples, seed)
     pending = [s for s in all_samples if s["index"] not in finished]
-    if not resume or not partial_path.exists():
-        partial_path.write_text(json.dumps(header) + "\n")
     if dask_scheduler is not None:
         stream = _run_dask(scenario, pending, dask_scheduler)
     else:
         stream = _run_local(scenario, pending, workers or os.cpu_count() or 1)
+    _start_partial(partial_path, header, finished)
     start = time.perf_counter()
-    with open(partial_path, "a") as partial:
-        for count, entry in enumerate(stream, start=1):
-            partial.write(json.dumps(entry) + "\n")
-            partial.flush()
-            os.fsync(partial.fileno())
-            finished[entry["index"]] = entry
-            if progress is not None:
-                elapsed = time.perf_counter() - start
-                eta = elapsed / count * (len(pending) - count)
-                progress(len(finished), samples, entry, eta)
+    try:
+        with open(partial_path, "a") as partial:
+            for count, entry in enumerate(stream, start=1):
+                partial.write(json.dumps(entry) + "\n")
+                partial.flush()
+                os.fsync(partial.fileno())
+                finished[entry["index"]] = entry
+                if progress is not None:
+                    elapsed = time.perf_counter() - start
+                    eta = elapsed / count * (len(pending) - count)
+                    progress(len(finished), samples, entry, eta)
+    finally:
+        stream.close()  # stops the pool or cancels the cluster's futures
     entries = [finished[i] for i in range(samples)]
     result = {
         "scenario": scenario.to_dict(),
@@ -332,7 +384,8 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
             )
     colorbar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.8)
     colorbar.set_label(
-        f"proposed: time to stay below 1e-3 rad [s] (grey: not within {duration:g} s)"
+        f"proposed: time to stay below {CONVERGED_ERROR:g} rad [s] "
+        f"(grey: not within {duration:g} s)"
     )
     t = result["totals"]
     ax.set_title(
@@ -364,6 +417,7 @@ def format_totals(result: dict) -> str:
             f"{law:>9}: {t['samples']} samples, {t['collisions']} collisions "
             f"({t['collisions'] / t['samples']:.1%}), {t['converged']} converged "
             f"({t['converged'] / t['samples']:.1%})"
+            + (f", {t['failed']} failed" if t["failed"] else "")
         )
     return "\n".join(lines)
 
@@ -423,8 +477,10 @@ def main(argv=None) -> int:
             ("--max-step", args.max_step, "max_step_size"),
         ):
             if value is not None:
-                if not value > 0:
-                    raise ScenarioError(f"{flag}: must be > 0, got {value}")
+                if not 0 < value < float("inf"):
+                    raise ScenarioError(
+                        f"{flag}: must be a finite number > 0, got {value}"
+                    )
                 setattr(config, name, value)
         if args.continuous:
             scenario.implementation.filter_time_constant = 0.0
@@ -448,11 +504,12 @@ def main(argv=None) -> int:
             resume=args.resume,
             progress=_print_progress,
         )
+    except (ScenarioError, OSError, RuntimeError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2 if isinstance(error, ScenarioError) else 1
     except KeyboardInterrupt:
         partial = Path(args.output) / PARTIAL_NAME
-        done = (
-            max(0, len(partial.read_text().splitlines()) - 1) if partial.exists() else 0
-        )
+        done = len(_read_partial(partial, _header(scenario, args.samples, args.seed)))
         print(
             f"\ninterrupted: {done} of {args.samples} samples are saved in {partial}; "
             "run the same command with --resume to continue",

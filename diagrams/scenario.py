@@ -241,7 +241,14 @@ def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenar
     try:
         data = yaml_load(filename=str(path))
     except Exception as error:
-        raise ScenarioError(f"{filename}: not valid YAML: {error}") from None
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise ScenarioError(f"{filename}: not valid YAML{where}: {problem}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"{filename}: must be a mapping of the scenario's keys, got {data!r:.60}"
+        )
     check_structure(data, Scenario)
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path))

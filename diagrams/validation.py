@@ -22,6 +22,7 @@ import typing
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.analysis import GetIntegrationSchemes
 
 from systems.navigation_function import (
     SphereWorld,
@@ -100,13 +101,12 @@ def check_structure(data, schema, key: str = "") -> None:
             check_structure(item, item_type, f"{key}[{i}]")
     elif origin in (typing.Union, types.UnionType):
         options = typing.get_args(schema)
-        errors = []
         for option in options:
             try:
                 check_structure(data, option, key)
                 return
-            except ScenarioError as error:
-                errors.append(error)
+            except ScenarioError:
+                pass
         names = " or ".join(_type_name(option) for option in options)
         _fail(key, f"must be {names}, got {_describe(data)}")
     else:
@@ -149,8 +149,12 @@ def _check_scalar(data, schema, key: str) -> None:
     if schema is int and isinstance(data, float):
         if not data.is_integer():
             _fail(key, f"must be an integer, got {data}")
-    if not math.isfinite(data):
-        _fail(key, f"must be a finite number, got {data}")
+    try:
+        finite = math.isfinite(data)
+    except OverflowError:  # an integer beyond the double range
+        finite = False
+    if not finite:
+        _fail(key, f"must be a finite number, got {_describe(data)}")
 
 
 def _check(condition, key: str, message: str) -> None:
@@ -292,6 +296,23 @@ def check_values(scenario) -> None:
         scenario.simulation.duration > 0,
         "simulation.duration",
         f"must be > 0, got {scenario.simulation.duration}",
+    )
+    config = scenario.simulation.simulator_config
+    schemes = GetIntegrationSchemes()
+    _check(
+        config.integration_scheme in schemes,
+        "simulation.simulator_config.integration_scheme",
+        f"must be one of {', '.join(schemes)}, got {config.integration_scheme!r}",
+    )
+    _check(
+        0 < config.max_step_size < math.inf,
+        "simulation.simulator_config.max_step_size",
+        f"must be a finite number > 0 [s], got {config.max_step_size}",
+    )
+    _check(
+        0 < config.accuracy < math.inf,
+        "simulation.simulator_config.accuracy",
+        f"must be a finite number > 0, got {config.accuracy}",
     )
 
 

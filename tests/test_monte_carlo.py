@@ -134,6 +134,79 @@ def test_interrupted_run_resumes_to_the_same_totals(scenario, serial, tmp_path):
     assert without_wall_time(resumed) == without_wall_time(serial)
 
 
+def test_resume_survives_a_line_cut_short(scenario, serial, tmp_path):
+    # A run killed while writing leaves a fragment; resuming must not glue the
+    # next entry onto it (which would lose every later entry on the next resume).
+    def interrupt_after_one(done, total, entry, eta):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run(
+            scenario=scenario,
+            samples=SAMPLES,
+            seed=SEED,
+            workers=1,
+            output_dir=tmp_path,
+            progress=interrupt_after_one,
+        )
+    partial = tmp_path / PARTIAL_NAME
+    with open(partial, "a") as stream:
+        stream.write('{"index": 2, "proposed": {"contr')
+    with pytest.raises(KeyboardInterrupt):
+        run(
+            scenario=scenario,
+            samples=SAMPLES,
+            seed=SEED,
+            workers=1,
+            output_dir=tmp_path,
+            resume=True,
+            progress=interrupt_after_one,
+        )
+    lines = partial.read_text().splitlines()
+    assert len(lines) == 3 and all(json.loads(line) for line in lines)
+    resumed = run(
+        scenario=scenario,
+        samples=SAMPLES,
+        seed=SEED,
+        workers=1,
+        output_dir=tmp_path,
+        resume=True,
+    )
+    assert without_wall_time(resumed) == without_wall_time(serial)
+
+
+def test_ctrl_c_with_worker_processes_is_quiet(tmp_path):
+    scenario_file = tmp_path / "s.yaml"
+    text = (REPO / "models" / "paper_experiment.yaml").read_text()
+    scenario_file.write_text(text.replace("duration: 20.0", "duration: 0.5"))
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "diagrams.monte_carlo",
+            "--scenario",
+            str(scenario_file),
+            "--samples",
+            "6",
+            "--workers",
+            "2",
+            "--output",
+            str(tmp_path / "out"),
+        ],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    line = process.stdout.readline()
+    assert line.startswith("[1/6]"), line + process.stderr.read()
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert "interrupted:" in stderr
+
+
 def test_command_line_ctrl_c_saves_and_resumes(tmp_path):
     scenario_file = tmp_path / "s.yaml"
     text = (REPO / "models" / "paper_experiment.yaml").read_text()

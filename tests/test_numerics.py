@@ -77,7 +77,7 @@ def sample_points(rng, n):
         for depth in (1e-3, 1e-6, 1e-9, 1e-12):
             for angle in rng.uniform(0, 2 * np.pi, 3):
                 # Inward: towards the wall's centre, away from an obstacle's.
-                p = center + (radius + sign * -depth) * np.array(
+                p = center + (radius + sign * depth) * np.array(
                     [np.cos(angle), np.sin(angle)]
                 )
                 if np.min(_clearance(p)) > 0 and abs(ARM.reach_cosine(p)) < 0.99:
@@ -92,7 +92,10 @@ def _clearance(p):
 @pytest.mark.parametrize("kappa", [1, 2, 8, 20, 50, 100])
 def test_navigation_function_against_high_precision(kappa):
     rng = np.random.default_rng(kappa)
-    for p in sample_points(rng, 40):
+    points = sample_points(rng, 40)
+    near = [p for p in points if np.min(np.abs(_clearance(p))) < 2e-3]
+    assert len(near) >= 20  # most of the 3 x 3 x 4 near-boundary points are reachable
+    for p in points:
         q = ARM.inverse(p)
         J = ARM.jacobian(q)
         # Errors from 1e-3 rad to far from the target (||qbar|| up to ~7 rad).
@@ -106,12 +109,27 @@ def test_navigation_function_against_high_precision(kappa):
             np.isfinite(W) and np.all(np.isfinite(dqbar)) and np.all(np.isfinite(dphi))
         )
         # Relative error < 1e-9: of the value, and of each gradient relative
-        # to its norm (a component can cancel to far below the others).
-        assert abs(W - W_ref) <= 1e-9 * abs(W_ref)
+        # to its norm (a component can cancel to far below the others). Within
+        # ~1e-8 m of a circle the data alone limit any double evaluation:
+        # O_i = +-(||p - p_i||^2 - rho_i^2) cancels, so rounding p - p_i costs
+        # a relative error of about eps (rho_i^2 + ||p - p_i||^2) / |O_i| in
+        # O_i and in the gradient terms it dominates; that bound is added.
+        distances2 = np.sum((p - WORLD.centers) ** 2, axis=1)
+        values = np.abs(distances2 - WORLD.radii**2)
+        conditioning = (
+            4 * np.finfo(float).eps * np.max((WORLD.radii**2 + distances2) / values)
+        )
+        tolerance = 1e-9 + conditioning
+        assert abs(W - W_ref) <= tolerance * abs(W_ref)
         for got, want in ((dqbar, dqbar_ref), (dphi, dphi_ref)):
             scale = np.linalg.norm(want)
             if scale > 1e-300:  # representable
-                assert np.linalg.norm(got - want) <= 1e-9 * scale, (p, qbar, got, want)
+                assert np.linalg.norm(got - want) <= tolerance * scale, (
+                    p,
+                    qbar,
+                    got,
+                    want,
+                )
 
 
 @pytest.fixture(scope="module")

@@ -279,6 +279,61 @@ CASES = [
         "simulation.simulator_config.accuracy: must be a number",
     ),
     (
+        "path radius",
+        setter("path", "circle", "radius", value=-0.3),
+        "path.circle.radius: must be > 0",
+    ),
+    (
+        "path center size",
+        setter("path", "circle", "center", value=[0.5]),
+        "path.circle.center: must have 2 entries",
+    ),
+    (
+        "obstacle center size",
+        setter(
+            "workspace",
+            "obstacles",
+            value=[{"center": [0.5, 0.0, 0.0], "radius": 0.09}],
+        ),
+        "workspace.obstacles[0].center: must have 2 entries",
+    ),
+    (
+        "friction smoothing",
+        setter("implementation", "friction_smoothing_velocity", value=0.0),
+        "implementation.friction_smoothing_velocity: must be > 0",
+    ),
+    (
+        "huge integer",
+        setter("workspace", "boundary", "radius", value=10**400),
+        "workspace.boundary.radius: must be a finite number",
+    ),
+    (
+        "integration scheme",
+        setter("simulation", "simulator_config", value={"integration_scheme": "magic"}),
+        "simulation.simulator_config.integration_scheme: must be one of",
+    ),
+    (
+        "max step",
+        setter("simulation", "simulator_config", value={"max_step_size": 0.0}),
+        "simulation.simulator_config.max_step_size: must be a finite number > 0",
+    ),
+    (
+        "accuracy",
+        setter("simulation", "simulator_config", value={"accuracy": -1.0}),
+        "simulation.simulator_config.accuracy: must be a finite number > 0",
+    ),
+    (
+        "path encloses base",
+        lambda d: (
+            d["workspace"].update(
+                boundary={"center": [0.0, 0.0], "radius": 0.9}, obstacles=[]
+            ),
+            d["path"].update(circle={"center": [0.1, 0.0], "radius": 0.5}),
+            d["initial"].update(end_effector=[0.3, 0.3]),
+        ),
+        "path.circle: must not enclose the arm's base",
+    ),
+    (
         "urdf missing",
         setter("arm", "urdf", value="/nonexistent/arm.urdf"),
         "arm.urdf: no such file",
@@ -331,7 +386,13 @@ def test_relative_urdf_is_found_next_to_the_scenario(tmp_path):
 def test_not_yaml(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text("controller: {law: [")
-    with pytest.raises(ScenarioError, match="not valid YAML"):
+    with pytest.raises(
+        ScenarioError, match="not valid YAML at line 1, column 20"
+    ) as raised:
+        load_scenario(path)
+    assert "\n" not in str(raised.value)
+    path.write_text("")
+    with pytest.raises(ScenarioError, match="must be a mapping of the scenario's keys"):
         load_scenario(path)
     with pytest.raises(ScenarioError, match="no such scenario file"):
         load_scenario(tmp_path / "absent.yaml")

@@ -15,6 +15,7 @@ BASE = yaml_load(filename=str(PAPER_SCENARIO))
 SCALARS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-(10**6), max_value=10**6),
+    st.sampled_from([10**400, -(10**400)]),
     st.booleans(),
     st.none(),
     st.text(max_size=8),
