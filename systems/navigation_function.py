@@ -23,9 +23,14 @@ Everything is evaluated in the log domain (log A = logaddexp(kappa log s,
 log Psi)): s^kappa overflows and Psi underflows long before U itself leaves
 [0, 1] when kappa is large. The functions take numpy arrays of float or of
 AutoDiffXd, so one code path serves the controller and its scalar conversions.
+For float arrays in the interior of F, navigation_value_and_gradients takes a
+shorter path with the same formulas (the tests check that both agree to
+1e-12): the controller evaluates it at every integrator stage.
 """
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -54,22 +59,39 @@ class SphereWorld:
         radii = np.asarray(obstacle_radii, dtype=float).reshape(-1)
         return SphereWorld(center, float(boundary_radius), centers, radii)
 
-    @property
+    # The derived arrays are computed once (the world is frozen) and read-only.
+
+    @cached_property
     def centers(self) -> np.ndarray:
         """All centres p_1..p_l, the wall first, shape (l, d)."""
-        return np.vstack([self.boundary_center[np.newaxis, :], self.obstacle_centers])
+        return _read_only(
+            np.vstack([self.boundary_center[np.newaxis, :], self.obstacle_centers])
+        )
 
-    @property
+    @cached_property
     def radii(self) -> np.ndarray:
         """All radii rho_1..rho_l, the wall first, shape (l,)."""
-        return np.concatenate([[self.boundary_radius], self.obstacle_radii])
+        return _read_only(np.concatenate([[self.boundary_radius], self.obstacle_radii]))
 
-    @property
+    @cached_property
     def signs(self) -> np.ndarray:
         """-1 for the wall (14), +1 for the obstacles (15), shape (l,)."""
         signs = np.ones(1 + self.obstacle_radii.size)
         signs[0] = -1.0
-        return signs
+        return _read_only(signs)
+
+    @cached_property
+    def _squared_radii(self) -> np.ndarray:
+        return _read_only(self.radii**2)
+
+    @cached_property
+    def _twice_signs(self) -> np.ndarray:
+        return _read_only(2.0 * self.signs)
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
 
 def obstacle_functions(p, world: SphereWorld):
@@ -86,7 +108,7 @@ def obstacle_functions(p, world: SphereWorld):
     offsets = p[np.newaxis, :] - world.centers
     squared_distances = np.sum(offsets * offsets, axis=1)
     signs = world.signs
-    values = signs * (squared_distances - world.radii**2)
+    values = signs * (squared_distances - world._squared_radii)
     gradients = 2.0 * signs[:, np.newaxis] * offsets
     return values, gradients
 
@@ -139,6 +161,41 @@ def navigation_value_and_gradients(
         continued while s^kappa + Psi > 0 (an integrator stage that has
         just crossed the boundary); beyond that it raises ValueError.
     """
+    if qbar.dtype == p_WE.dtype == J_WE.dtype == np.float64:
+        result = _interior_value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k)
+        if result is not None:
+            return result
+    return _value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k)
+
+
+def _interior_value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):
+    """The float path of navigation_value_and_gradients, or None.
+
+    It applies where every O_i > 0 (the interior of F) and qbar != 0, which
+    is where the controller spends its time. There log |Psi_{-i}| = log Psi -
+    log O_i needs no prefix and suffix sums, no sign bookkeeping, and the
+    scalars are Python floats; the formulas are those of the general path.
+    """
+    offsets = p_WE - world.centers
+    values = world.signs * ((offsets * offsets).sum(axis=1) - world._squared_radii)
+    s = float(qbar.dot(qbar))
+    # min() and sum() of a short list cost less than numpy's reductions.
+    if not (min(values.tolist()) > 0.0 and s > 0.0):
+        return None
+    log_values = np.log(values)
+    log_psi = math.log(lam) + sum(log_values.tolist())
+    log_a = _log_sum_exp2(kappa * math.log(s), log_psi)
+    inv_root = math.exp(-log_a / kappa)  # A^(-1/kappa)
+    u = s * inv_root
+    weights = np.exp((log_psi - log_a) - log_values)  # Psi_{-i} / A
+    grad_psi_over_a = (weights * world._twice_signs).dot(offsets)  # grad_x Psi / A
+    dW_dphi = (-k * u / kappa) * grad_psi_over_a.dot(J_WE)
+    psi_over_a = math.exp(log_psi - log_a)
+    return k * u, (2.0 * k * inv_root * psi_over_a) * qbar + dW_dphi, dW_dphi
+
+
+def _value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):
+    """navigation_value_and_gradients for float or AutoDiffXd, anywhere."""
     values, gradients = obstacle_functions(p_WE, world)
     signs = np.where(values < 0.0, -1.0, 1.0)
     magnitudes = values * signs

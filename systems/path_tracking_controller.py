@@ -5,13 +5,22 @@ Obstacle Avoidance", International Journal of Control, Automation, and
 Systems. The paper is in ``../shared/paper``; PAPER_NOTES.md lists the
 misprints corrected here.
 
-The mathematics is in pure functions (:func:`beta`, :func:`control_law`,
-:func:`generalized_force`) that tests call without a diagram; the LeafSystem
-only reads its ports, evaluates the plant model and calls them.
+The mathematics is in pure functions (:func:`beta`, :func:`path_rate`,
+:func:`path_acceleration`, :func:`control_law`, :func:`generalized_force`)
+that tests call without a diagram; the LeafSystem only reads its ports,
+evaluates the plant model and calls them.
+
+They run at every integrator stage on vectors of a few elements, where
+numpy's fixed cost per operation dominates: they use ``a.dot(b)``, which
+costs about half of ``a @ b`` on such arrays, and the LeafSystem computes
+what one context needs once (see its docstring).
 """
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -70,6 +79,33 @@ class ControllerParameters:
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
 
+    @cached_property
+    def compensates_friction(self) -> bool:
+        """Whether any friction coefficient is non-zero."""
+        return bool(np.any(self.friction_coefficients != 0.0))
+
+
+class ControllerInputs(NamedTuple):
+    """What the controller reads from a context.
+
+    Attributes:
+        t: time [s].
+        q, v: the estimated joint positions and velocities, shape (n,).
+        g, r: the continuous state.
+        values: (t, g, r, q, v) as one tuple of floats, to recognise unchanged
+            inputs; None for AutoDiffXd (it would miss the derivatives).
+    """
+
+    t: object
+    q: np.ndarray
+    v: np.ndarray
+    g: object
+    r: object
+    values: tuple | None
+
+
+_NO_INPUTS = ControllerInputs(None, None, None, None, None, None)
+
 
 @dataclass
 class ControlTerms:
@@ -83,6 +119,8 @@ class ControlTerms:
         gdot: the right-hand side of (28) (scaled by k, Corollary 1).
         phi, phi_dot, phi_ddot: the reference and its time derivatives.
         u: the generalized force (19).
+        point: the path at the state r.
+        inputs: the ControllerInputs these terms were computed from.
     """
 
     W: object = 0.0
@@ -97,6 +135,8 @@ class ControlTerms:
     phi_dot: np.ndarray = None
     phi_ddot: np.ndarray = None
     u: np.ndarray = None
+    point: PathPoint = None
+    inputs: ControllerInputs = _NO_INPUTS
 
 
 def beta(W, gamma4: float):
@@ -142,12 +182,13 @@ def path_rate(
     """
     p = params
     if p.law == "proposed":
-        factors = _rate_factors(t=t, g=g, W=W, point=point, params=p)
+        factors = _rate_factors(t=t, g=g, W=W, params=p)
         rdot = point.v * factors.b * factors.e * factors.h
     else:
         rdot = point.v
-    qbar_dot = v - point.dphi * rdot
-    gdot = -(qbar_dot @ p.D2 @ qbar_dot) + (dW_dphi @ point.dphi) * rdot
+    phi_dot = point.dphi * rdot
+    qbar_dot = v - phi_dot
+    gdot = -qbar_dot.dot(p.D2.dot(qbar_dot)) + dW_dphi.dot(point.dphi) * rdot
     return ControlTerms(
         W=W,
         dW_dqbar=dW_dqbar,
@@ -157,12 +198,12 @@ def path_rate(
         rdot=rdot,
         gdot=gdot,
         phi=point.phi,
-        phi_dot=point.dphi * rdot,
+        phi_dot=phi_dot,
+        point=point,
     )
 
 
-@dataclass(frozen=True)
-class _RateFactors:
+class _RateFactors(NamedTuple):
     """rdot = v(r) b e h of (33), and the slopes its time derivative needs.
 
     b = beta(W), e = 1 - exp(-gamma1 t), h = n / den with n = k - g and
@@ -181,7 +222,7 @@ class _RateFactors:
     w_pow_slope: object
 
 
-def _rate_factors(*, t, g, W, point: PathPoint, params) -> _RateFactors:
+def _rate_factors(*, t, g, W, params) -> _RateFactors:
     p = params
     b, db = beta(W, p.gamma4)
     decay = np.exp(-p.gamma1 * t)
@@ -229,9 +270,9 @@ def path_acceleration(*, t, g, point: PathPoint, terms: ControlTerms, params):
     rdot = terms.rdot
     if p.law != "proposed":
         return point.dv * rdot
-    f = _rate_factors(t=t, g=g, W=terms.W, point=point, params=p)
+    f = _rate_factors(t=t, g=g, W=terms.W, params=p)
     a, da = point.v, point.dv
-    W_dot = terms.dW_dqbar @ terms.qbar_dot + (terms.dW_dphi @ point.dphi) * rdot
+    W_dot = terms.dW_dqbar.dot(terms.qbar_dot) + terms.dW_dphi.dot(point.dphi) * rdot
     if f.den > 0.0:
         n_dot = -terms.gdot
         P_dot = p.gamma2 * f.w_pow_slope * W_dot
@@ -303,13 +344,13 @@ def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params):
     friction (Section 5) and is zero unless coefficients are given.
     """
     u = (
-        M @ terms.phi_ddot
+        M.dot(terms.phi_ddot)
         + C_phi_dot
-        + D @ terms.phi_dot
+        + D.dot(terms.phi_dot)
         - terms.dW_dqbar
-        - params.D1 @ terms.qbar_dot
+        - params.D1.dot(terms.qbar_dot)
     )
-    if np.any(params.friction_coefficients != 0.0):
+    if params.compensates_friction:
         u = u - coulomb_friction_force(
             v, params.friction_coefficients, params.friction_smoothing_velocity
         )
@@ -372,6 +413,15 @@ def PathTrackingController_(T):
         CalcBiasTerm at velocity v (the polarization identity; b is a
         quadratic form in v). D is read from the plant's joint damping.
 
+        Two cache entries, both depending on time, the input and the state,
+        hold what one context needs. The rate terms (:func:`path_rate`: the
+        navigation function and its gradients, rdot, gdot) serve the time
+        derivatives and every output but generalized_force. The control
+        terms add what only the force needs (M, the bias terms, rddot, u):
+        behind a zero-order hold they are computed once per sample period,
+        not at every integrator stage. For T = float both keep their value
+        when the inputs are unchanged in value (see _calc_rate_terms).
+
         Ports:
             estimated_state: (q, qdot), nq + nv.
             generalized_force: u of (1), nv.
@@ -408,7 +458,10 @@ def PathTrackingController_(T):
             self._init_args = (plant, end_effector_frame, path, world, params)
             self._plant = plant.Clone() if T is float else plant.ToScalarType[T]()
             self._plant_context = self._plant.CreateDefaultContext()
+            self._plant_positions = None  # q in _plant_context, see _set_positions
             self._end_effector = self._plant.GetFrameByName(end_effector_frame)
+            self._origin = np.zeros(3)  # E is the frame's origin
+            self._world_frame = self._plant.world_frame()
             self._path = path
             self._world = world
             self._params = params
@@ -418,30 +471,35 @@ def PathTrackingController_(T):
 
             self._state_port = self.DeclareVectorInputPort("estimated_state", nq + nv)
             self.DeclareContinuousState(2)  # (g, r)
+            inputs = {self.time_ticket(), self._state_port.ticket(), self.xc_ticket()}
+            self._rate_terms = self.DeclareCacheEntry(
+                description="path rate terms",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make(ControlTerms()),
+                    calc=self._calc_rate_terms,
+                ),
+                prerequisites_of_calc=inputs,
+            )
             self._terms = self.DeclareCacheEntry(
                 description="control terms",
                 value_producer=ValueProducer(
                     allocate=lambda: AbstractValue.Make(ControlTerms()),
                     calc=self._calc_terms,
                 ),
-                prerequisites_of_calc={
-                    self.time_ticket(),
-                    self._state_port.ticket(),
-                    self.xc_ticket(),
-                },
+                prerequisites_of_calc=inputs | {self._rate_terms.ticket()},
             )
-            terms_ticket = {self._terms.ticket()}
+            rate_ticket = {self._rate_terms.ticket()}
             self.DeclareVectorOutputPort(
-                "generalized_force", nv, self._calc_force, terms_ticket
+                "generalized_force", nv, self._calc_force, {self._terms.ticket()}
             )
             self.DeclareVectorOutputPort(
-                "navigation_value", 1, self._calc_navigation_value, terms_ticket
+                "navigation_value", 1, self._calc_navigation_value, rate_ticket
             )
             self.DeclareVectorOutputPort(
-                "path_parameter", 2, self._calc_path_parameter, terms_ticket
+                "path_parameter", 2, self._calc_path_parameter, rate_ticket
             )
             self.DeclareVectorOutputPort(
-                "reference_state", nq + nv, self._calc_reference_state, terms_ticket
+                "reference_state", nq + nv, self._calc_reference_state, rate_ticket
             )
             self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
 
@@ -466,31 +524,46 @@ def PathTrackingController_(T):
 
         def potential(self, q, r):
             """(W, dW/dqbar, dW/dphi, point) at joint position q and path r."""
+            q = np.asarray(q)
             point = self._path.evaluate(r)
-            qbar = q - point.phi
-            if self._params.law == "quadratic":
-                W, dqbar, dphi = quadratic_value_and_gradients(qbar, k=self._params.k)
-                return W, dqbar, dphi, point
+            return (*self._potential_at(q, q - point.phi), point)
+
+        def _potential_at(self, q, qbar):
+            """(W, dW/dqbar, dW/dphi) at q, with qbar = q - phi(r)."""
+            p = self._params
+            if p.law == "quadratic":
+                return quadratic_value_and_gradients(qbar, k=p.k)
             plant, context = self._plant, self._plant_context
-            plant.SetPositions(context, q)
-            world_frame = plant.world_frame()
-            d = self._dimension
+            self._set_positions(q)
+            world_frame, origin, d = self._world_frame, self._origin, self._dimension
             p_WE = plant.CalcPointsPositions(
-                context, self._end_effector, np.zeros(3), world_frame
+                context, self._end_effector, origin, world_frame
             )[:d, 0]
             J_WE = plant.CalcJacobianTranslationalVelocity(
                 context,
                 JacobianWrtVariable.kV,
                 self._end_effector,
-                np.zeros(3),
+                origin,
                 world_frame,
                 world_frame,
             )[:d]
-            p = self._params
-            W, dqbar, dphi = navigation_value_and_gradients(
+            return navigation_value_and_gradients(
                 qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
             )
-            return W, dqbar, dphi, point
+
+        def _set_positions(self, q) -> None:
+            """Writes q into the plant context unless it holds q already.
+
+            Writing marks the context's kinematics out of date, so the rate
+            terms (p_WE, J_WE) and the force terms (M, bias) at the same q
+            would each recompute them. For AutoDiffXd q is always written.
+            """
+            if T is float:
+                positions = q.tolist()
+                if positions == self._plant_positions:
+                    return
+                self._plant_positions = positions
+            self._plant.SetPositions(self._plant_context, q)
 
         def initial_state(self, q, r) -> np.ndarray:
             """(g(0), r(0)) with g(0) = W(q(0) - phi(r(0)), phi(r(0))), as (28)."""
@@ -501,31 +574,56 @@ def PathTrackingController_(T):
             """Sets the state (g, r) of this controller's context for q(0), r(0)."""
             context.SetContinuousState(self.initial_state(q, r))
 
-        def _calc_terms(self, context, abstract_value):
+        def _calc_rate_terms(self, context, abstract_value):
             x = self._state_port.Eval(context)
-            q, v = x[: self._nq], x[self._nq :]
-            g, r = context.get_continuous_state_vector().CopyToVector()
-            if T is float and not (np.all(np.isfinite(x)) and np.isfinite(g + r)):
+            t = context.get_time()
+            g, r = context.get_continuous_state_vector().CopyToVector().tolist()
+            values = (t, g, r, *x.tolist()) if T is float else None
+            # Drake's IntegratorBase::StepOnceErrorControlledAtMost takes
+            # mutable access to the continuous state to save it, which marks
+            # this entry out of date at the start of every step, although the
+            # inputs still equal those at which the loggers evaluated it at
+            # the end of the previous step. Comparing values is cheaper than
+            # evaluating again.
+            previous = abstract_value.get_value().inputs.values
+            if values is not None and values == previous:
+                return
+            if values is not None and not all(map(math.isfinite, values)):
                 # The plant model asserts (and aborts the process) on
                 # non-finite positions or velocities: fail here, in Python.
                 raise ValueError(
-                    f"non-finite controller input at t = {context.get_time():.6g} s: "
+                    f"non-finite controller input at t = {t:.6g} s: "
                     f"estimated_state = {x.tolist()}, (g, r) = ({g}, {r})"
                 )
-            W, dW_dqbar, dW_dphi, point = self.potential(q, r)
-            terms = control_law(
-                t=context.get_time(),
+            q, v = x[: self._nq], x[self._nq :]
+            point = self._path.evaluate(r)
+            qbar = q - point.phi
+            W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
+            terms = path_rate(
+                t=t,
                 v=v,
                 g=g,
                 point=point,
                 W=W,
                 dW_dqbar=dW_dqbar,
                 dW_dphi=dW_dphi,
-                qbar=q - point.phi,
+                qbar=qbar,
                 params=self._params,
             )
+            terms.inputs = ControllerInputs(t, q, v, g, r, values)
+            abstract_value.set_value(terms)
+
+        def _calc_terms(self, context, abstract_value):
+            rate_terms = self._rate_terms.Eval(context)
+            # The rate terms are a new object whenever their inputs changed.
+            if abstract_value.get_value().inputs is rate_terms.inputs:
+                return
+            t, q, v, g, _, _ = rate_terms.inputs
+            terms = _with_acceleration(
+                t=t, g=g, point=rate_terms.point, terms=rate_terms, params=self._params
+            )
             plant, plant_context = self._plant, self._plant_context
-            plant.SetPositions(plant_context, q)
+            self._set_positions(q)
             M = plant.CalcMassMatrix(plant_context)
             w = terms.phi_dot
             plant.SetVelocities(plant_context, v + w)
@@ -546,22 +644,22 @@ def PathTrackingController_(T):
             output.SetFromVector(self._terms.Eval(context).u)
 
         def _calc_navigation_value(self, context, output):
-            output.SetFromVector([self._terms.Eval(context).W])
+            output.SetAtIndex(0, self._rate_terms.Eval(context).W)
 
         def _calc_path_parameter(self, context, output):
-            r = context.get_continuous_state_vector()[1]
-            output.SetFromVector([r, self._terms.Eval(context).rdot])
+            terms = self._rate_terms.Eval(context)
+            output.SetFromVector([terms.inputs.r, terms.rdot])
 
         def _calc_reference_state(self, context, output):
-            terms = self._terms.Eval(context)
+            terms = self._rate_terms.Eval(context)
             output.SetFromVector(np.concatenate([terms.phi, terms.phi_dot]))
 
         def _calc_g(self, context, output):
-            output.SetFromVector([context.get_continuous_state_vector()[0]])
+            output.SetAtIndex(0, context.get_continuous_state_vector().GetAtIndex(0))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            terms = self._terms.Eval(context)
-            derivatives.get_mutable_vector().SetFromVector([terms.gdot, terms.rdot])
+            terms = self._rate_terms.Eval(context)
+            derivatives.SetFromVector([terms.gdot, terms.rdot])
 
     return Impl
 

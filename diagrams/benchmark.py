@@ -1,0 +1,681 @@
+"""Benchmark the controller against Drake's C++ InverseDynamicsController.
+
+Every figure is the median of --repeats runs, all measured in one process
+run, so that the ratios compare runs made under the same machine load:
+
+1. the paper scenario as in the experiment (5 ms velocity filter, 1 ms
+   zero-order hold, 20 s): wall time and real-time factor;
+2. the same diagram with the controller replaced by Drake's C++
+   InverseDynamicsController tracking q(t) = phi(r(t)) recorded in run 1,
+   with the same filter, hold and plant: wall time and the ratio ours / C++;
+3. the same two in the continuous analysis configuration (no filter, no
+   hold, the scenario's error-controlled integrator on both sides);
+4. one controller evaluation (generalized_force and time derivatives, on a
+   context whose inputs change on every call), and the time derivatives
+   alone (what an integrator stage needs behind the hold);
+5. the navigation function's value and gradients for 1, 4, 16 and 64
+   obstacles inside the wall;
+6. Monte Carlo throughput on all local cores (cores x repeats samples of
+   20 s, initial end-effector positions uniform in F, r0 nearest) and the
+   peak memory of a worker.
+
+Items 4 and 5 time batches of calls; a run is the best batch (timeit's
+convention: the one least disturbed by other processes).
+
+Example:
+    python -m diagrams.benchmark --repeats 5 --output out/benchmark
+"""
+
+import argparse
+import importlib.metadata
+import multiprocessing
+import os
+import platform
+import resource
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    FirstOrderLowPassFilter,
+    LogVectorOutput,
+    Multiplexer,
+    TrajectorySource,
+    ZeroOrderHold,
+)
+from pydrake.trajectories import PiecewisePolynomial
+
+from diagrams.atomic_files import write_json_atomically
+from diagrams.path_tracking import (
+    PathTrackingHandles,
+    initial_configuration,
+    load_arm,
+    make_path_tracking_diagram,
+    register_workspace_geometry,
+    set_initial_conditions,
+)
+from diagrams.scenario import Scenario, load_scenario
+from systems.navigation_function import (
+    SphereWorld,
+    clearances,
+    navigation_value_and_gradients,
+)
+
+PAPER_SCENARIO = (
+    Path(__file__).resolve().parents[1] / "models" / "paper_experiment.yaml"
+)
+SAMPLE_PERIOD_US = 1000.0  # the paper's 1 ms sampling period
+OBSTACLE_COUNTS = (1, 4, 16, 64)
+# Gains of the C++ twin: critically damped second-order error dynamics with a
+# 10 rad/s natural frequency, well inside what the 5 ms filter and 1 ms hold
+# allow. Any stable choice serves: the twin only sets the cost of a step.
+TWIN_KP, TWIN_KD = 100.0, 20.0
+
+
+@dataclass
+class ClosedLoopRun:
+    """One timed simulation.
+
+    Attributes:
+        wall_time_s: wall time of Simulator.Initialize and AdvanceTo [s].
+        steps: integrator steps taken.
+        t: logged times, shape (N,).
+        x: logged plant state (q, v), shape (N, nq + nv).
+        reference: logged (phi, phi_dot) of our controller, shape (N, 2 n),
+            or None for the C++ twin.
+        g_r: logged controller state (g, r), shape (N, 2), or None.
+    """
+
+    wall_time_s: float
+    steps: int
+    t: np.ndarray
+    x: np.ndarray
+    reference: np.ndarray | None = None
+    g_r: np.ndarray | None = None
+
+
+def continuous_configuration(scenario: Scenario) -> Scenario:
+    """The scenario without velocity filter and zero-order hold."""
+    continuous = scenario.copy()
+    continuous.implementation.filter_time_constant = 0.0
+    continuous.implementation.sample_period = 0.0
+    return continuous
+
+
+def _advance(diagram, scenario, duration, set_initial) -> tuple[Simulator, float]:
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulation.simulator_config, simulator)
+    set_initial(simulator.get_mutable_context())
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    return simulator, time.perf_counter() - start
+
+
+def time_path_tracking(
+    diagram: Diagram, handles: PathTrackingHandles, scenario: Scenario, duration
+) -> ClosedLoopRun:
+    """Simulates our closed loop (a diagram of make_path_tracking_diagram)."""
+    q0, r0 = initial_configuration(scenario, handles)
+    simulator, wall = _advance(
+        diagram,
+        scenario,
+        duration,
+        lambda context: set_initial_conditions(diagram, handles, context, q0, r0),
+    )
+    context = simulator.get_context()
+    logs = {name: logger.FindLog(context) for name, logger in handles.loggers.items()}
+    g = logs["g"].data()[0]
+    r = logs["path_parameter"].data()[0]
+    return ClosedLoopRun(
+        wall_time_s=wall,
+        steps=simulator.get_integrator().get_num_steps_taken(),
+        t=logs["state"].sample_times().copy(),
+        x=logs["state"].data().T.copy(),
+        reference=logs["reference_state"].data().T.copy(),
+        g_r=np.column_stack([g, r]),
+    )
+
+
+def joint_trajectory(run: ClosedLoopRun) -> PiecewisePolynomial:
+    """q_d(t) = phi(r(t)) of a run, cubic Hermite through (phi, phi_dot)."""
+    t, index = np.unique(run.t, return_index=True)
+    n = run.reference.shape[1] // 2
+    reference = run.reference[index]
+    return PiecewisePolynomial.CubicHermite(
+        t, reference[:, :n].T.copy(), reference[:, n:].T.copy()
+    )
+
+
+@dataclass
+class TwinHandles:
+    """The parts of the C++ twin's diagram that are set or read."""
+
+    plant: object
+    controller: InverseDynamicsController
+    zero_order_hold: ZeroOrderHold | None
+    velocity_filter: FirstOrderLowPassFilter | None
+    state_log: object
+
+
+def make_inverse_dynamics_diagram(
+    scenario: Scenario, desired: PiecewisePolynomial
+) -> tuple[Diagram, TwinHandles]:
+    """Our closed loop with Drake's C++ InverseDynamicsController instead.
+
+    The controller tracks the desired joint trajectory `desired` (position
+    and velocity; no reference acceleration). Same plant (with the
+    workspace's visual geometry), velocity filter and zero-order hold as
+    make_path_tracking_diagram, state and torque loggers; no friction.
+    """
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    load_arm(plant, scenario.arm.urdf)
+    register_workspace_geometry(plant, scenario.workspace.sphere_world())
+    plant.Finalize()
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    controller = builder.AddNamedSystem(
+        "controller",
+        InverseDynamicsController(
+            plant,
+            kp=np.full(nq, TWIN_KP),
+            ki=np.zeros(nq),
+            kd=np.full(nv, TWIN_KD),
+            has_reference_acceleration=False,
+        ),
+    )
+    source = builder.AddNamedSystem(
+        "desired_state", TrajectorySource(desired, output_derivative_order=1)
+    )
+    builder.Connect(source.get_output_port(), controller.get_input_port_desired_state())
+    impl = scenario.implementation
+    state = plant.get_state_output_port()
+    velocity_filter = None
+    if impl.filter_time_constant > 0.0:
+        split = builder.AddNamedSystem("state_split", Demultiplexer([nq, nv]))
+        velocity_filter = builder.AddNamedSystem(
+            "velocity_filter", FirstOrderLowPassFilter(impl.filter_time_constant, nv)
+        )
+        join = builder.AddNamedSystem("estimated_state", Multiplexer([nq, nv]))
+        builder.Connect(state, split.get_input_port())
+        builder.Connect(split.get_output_port(0), join.get_input_port(0))
+        builder.Connect(split.get_output_port(1), velocity_filter.get_input_port())
+        builder.Connect(velocity_filter.get_output_port(), join.get_input_port(1))
+        builder.Connect(
+            join.get_output_port(), controller.get_input_port_estimated_state()
+        )
+    else:
+        builder.Connect(state, controller.get_input_port_estimated_state())
+    torque = controller.get_output_port_generalized_force()
+    zero_order_hold = None
+    if impl.sample_period > 0.0:
+        zero_order_hold = builder.AddNamedSystem(
+            "zero_order_hold", ZeroOrderHold(impl.sample_period, nv)
+        )
+        builder.Connect(torque, zero_order_hold.get_input_port())
+        torque = zero_order_hold.get_output_port()
+    builder.Connect(torque, plant.get_actuation_input_port())
+    state_log = LogVectorOutput(state, builder)
+    LogVectorOutput(torque, builder)
+    diagram = builder.Build()
+    diagram.set_name("inverse_dynamics_twin")
+    return diagram, TwinHandles(
+        plant, controller, zero_order_hold, velocity_filter, state_log
+    )
+
+
+def time_inverse_dynamics(
+    diagram: Diagram, handles: TwinHandles, scenario: Scenario, q0, duration
+) -> ClosedLoopRun:
+    """Simulates the C++ twin from q(0) = q0, qdot(0) = 0."""
+
+    def set_initial(context):
+        plant = handles.plant
+        plant_context = plant.GetMyMutableContextFromRoot(context)
+        plant.SetPositions(plant_context, q0)
+        plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
+        if handles.velocity_filter is not None:
+            handles.velocity_filter.set_initial_output_value(
+                handles.velocity_filter.GetMyMutableContextFromRoot(context),
+                np.zeros(plant.num_velocities()),
+            )
+        if handles.zero_order_hold is not None:
+            u0 = handles.controller.get_output_port_generalized_force().Eval(
+                handles.controller.GetMyContextFromRoot(context)
+            )
+            handles.zero_order_hold.SetVectorState(
+                handles.zero_order_hold.GetMyMutableContextFromRoot(context), u0
+            )
+
+    simulator, wall = _advance(diagram, scenario, duration, set_initial)
+    log = handles.state_log.FindLog(simulator.get_context())
+    return ClosedLoopRun(
+        wall_time_s=wall,
+        steps=simulator.get_integrator().get_num_steps_taken(),
+        t=log.sample_times().copy(),
+        x=log.data().T.copy(),
+    )
+
+
+def compare_with_inverse_dynamics(
+    scenario: Scenario, duration: float, repeats: int
+) -> tuple[dict, ClosedLoopRun]:
+    """Median wall times of our closed loop and of its C++ twin.
+
+    The runs alternate (ours, C++, ours, C++, ...) so that both sides see the
+    same machine load. The twin tracks phi(r(t)) of our first run.
+
+    Returns:
+        (figures, our first run).
+    """
+    diagram, handles = make_path_tracking_diagram(scenario)
+    ours = [time_path_tracking(diagram, handles, scenario, duration)]
+    nq = handles.plant.num_positions()
+    q0 = ours[0].x[0, :nq]
+    twin_diagram, twin_handles = make_inverse_dynamics_diagram(
+        scenario, joint_trajectory(ours[0])
+    )
+    twin = []
+    for i in range(repeats):
+        if i > 0:
+            ours.append(time_path_tracking(diagram, handles, scenario, duration))
+        twin.append(
+            time_inverse_dynamics(twin_diagram, twin_handles, scenario, q0, duration)
+        )
+    ours_s = statistics.median(run.wall_time_s for run in ours)
+    twin_s = statistics.median(run.wall_time_s for run in twin)
+    tracking = np.abs(twin[0].x[-1, :nq] - ours[0].reference[-1, :nq]).max()
+    figures = {
+        "wall_time_s": ours_s,
+        "cpp_wall_time_s": twin_s,
+        "ratio": ours_s / twin_s,
+        "realtime_factor": duration / ours_s,
+        "cpp_realtime_factor": duration / twin_s,
+        "steps": ours[0].steps,
+        "cpp_steps": twin[0].steps,
+        "cpp_final_tracking_error_rad": float(tracking),
+    }
+    return figures, ours[0]
+
+
+def _best_microseconds(loop, calls: int, batches: int) -> float:
+    """Microseconds per call: the best of `batches` timings of loop().
+
+    loop() makes `calls` calls. The best batch is the one least disturbed by
+    other processes (timeit's convention); a first call warms up.
+    """
+    loop()
+    timings = []
+    for _ in range(batches):
+        start = time.perf_counter()
+        loop()
+        timings.append(time.perf_counter() - start)
+    return 1e6 * min(timings) / calls
+
+
+def controller_evaluation_us(
+    run: ClosedLoopRun,
+    controller,
+    samples: int,
+    batches: int,
+    *,
+    with_force: bool = True,
+) -> float:
+    """Microseconds for generalized_force plus time derivatives at one context.
+
+    The input, time and state come from `samples` logged samples of `run`,
+    a new one on every call, so that no cache entry survives between calls.
+    The cost of writing them into the context is measured alone and removed.
+    With with_force=False, the time derivatives alone (what an integrator stage
+    needs behind a zero-order hold).
+    """
+    context = controller.CreateDefaultContext()
+    state_port = controller.get_input_port()
+    force_port = controller.GetOutputPort("generalized_force")
+    indices = np.linspace(0, run.t.size - 1, min(samples, run.t.size)).astype(int)
+    inputs = [(run.t[i], run.x[i], run.g_r[i]) for i in indices]
+
+    def write_inputs():
+        for t, x, g_r in inputs:
+            state_port.FixValue(context, x)
+            context.SetTime(t)
+            context.SetContinuousState(g_r)
+
+    def write_inputs_and_evaluate():
+        for t, x, g_r in inputs:
+            state_port.FixValue(context, x)
+            context.SetTime(t)
+            context.SetContinuousState(g_r)
+            if with_force:
+                force_port.Eval(context)
+            controller.EvalTimeDerivatives(context)
+
+    n = len(inputs)
+    return _best_microseconds(
+        write_inputs_and_evaluate, n, batches
+    ) - _best_microseconds(write_inputs, n, batches)
+
+
+def scattered_world(count: int, rng) -> SphereWorld:
+    """The paper's wall with `count` small obstacles scattered inside it."""
+    center, radius = np.array([0.5, 0.0]), 0.5
+    angles = rng.uniform(0.0, 2 * np.pi, count)
+    distances = radius * np.sqrt(rng.uniform(0.0, 0.8, count))
+    centers = center + distances[:, None] * np.column_stack(
+        [np.cos(angles), np.sin(angles)]
+    )
+    return SphereWorld.make(center, radius, centers, np.full(count, 0.005))
+
+
+def navigation_function_us(
+    counts, scenario: Scenario, samples: int, batches: int
+) -> dict:
+    """Microseconds per navigation_value_and_gradients call, by obstacle count.
+
+    For each count, the wall and `count` small obstacles inside it, and
+    `samples` random end-effector positions in F with random qbar and J.
+    """
+    rng = np.random.default_rng(0)
+    c = scenario.controller
+    result = {}
+    for count in counts:
+        world = scattered_world(count, rng)
+        points = []
+        while len(points) < samples:
+            p = rng.uniform([0.0, -0.5], [1.0, 0.5])
+            if np.min(clearances(p, world)) > 0.0:
+                points.append(p)
+        qbars = rng.normal(0.0, 0.3, (samples, 2))
+        jacobians = rng.normal(0.0, 0.5, (samples, 2, 2))
+        arguments = list(zip(qbars, points, jacobians, strict=True))
+
+        def loop(world=world, arguments=arguments):
+            for qbar, p, J in arguments:
+                navigation_value_and_gradients(
+                    qbar, p, J, world, kappa=c.kappa, lam=c.lambda_, k=c.k
+                )
+
+        result[str(count)] = _best_microseconds(loop, samples, batches)
+    return result
+
+
+# Monte Carlo: each worker process builds the diagram and its Simulator once
+# and resets the context for every sample (building diagrams in a loop leaks
+# memory in Drake).
+_worker = {}
+
+
+def _start_worker(scenario_yaml: str, duration: float, ready) -> None:
+    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
+    diagram, handles = make_path_tracking_diagram(scenario)
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulation.simulator_config, simulator)
+    _worker.update(
+        scenario=scenario,
+        diagram=diagram,
+        handles=handles,
+        simulator=simulator,
+        duration=duration,
+    )
+    ready.wait()
+
+
+def random_initial_positions(world: SphereWorld, kinematics, count: int, seed: int):
+    """End-effector positions uniform in F (and in the arm's regular reach)."""
+    rng = np.random.default_rng(seed)
+    lower = world.boundary_center - world.boundary_radius
+    upper = world.boundary_center + world.boundary_radius
+    points = []
+    while len(points) < count:
+        p = rng.uniform(lower, upper)
+        if np.min(clearances(p, world)) > 0.0 and abs(kinematics.reach_cosine(p)) < 1:
+            points.append(p)
+    return np.array(points)
+
+
+def _monte_carlo_sample(p_WE) -> tuple[float, float]:
+    scenario, handles = _worker["scenario"], _worker["handles"]
+    simulator, diagram = _worker["simulator"], _worker["diagram"]
+    scenario.initial.end_effector = [float(x) for x in p_WE]
+    scenario.initial.r0 = "nearest"
+    context = simulator.get_mutable_context()
+    context.SetTime(0.0)
+    for logger in handles.loggers.values():
+        logger.FindMutableLog(context).Clear()
+    q0, r0 = initial_configuration(scenario, handles)
+    set_initial_conditions(diagram, handles, context, q0, r0)
+    simulator.Initialize()
+    simulator.AdvanceTo(_worker["duration"])
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return float(context.get_time()), peak_mb
+
+
+def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
+    """Samples per minute on all local cores, and the peak RSS of a worker."""
+    workers = len(os.sched_getaffinity(0))
+    diagram, handles = make_path_tracking_diagram(scenario)
+    starts = random_initial_positions(handles.world, handles.kinematics, samples, 1)
+    context = multiprocessing.get_context("spawn")
+    ready = context.Barrier(workers + 1)
+    with context.Pool(
+        workers,
+        initializer=_start_worker,
+        initargs=(yaml_dump_typed(scenario), duration, ready),
+    ) as pool:
+        ready.wait()  # every worker has built its diagram
+        start = time.perf_counter()
+        results = pool.map(_monte_carlo_sample, list(starts), chunksize=1)
+        wall = time.perf_counter() - start
+    if any(t != duration for t, _ in results):
+        raise RuntimeError("a Monte Carlo sample stopped before its duration")
+    return {
+        "samples_per_minute": 60.0 * samples / wall,
+        "peak_rss_mb_per_worker": max(mb for _, mb in results),
+        "workers": workers,
+        "samples": samples,
+    }
+
+
+def machine() -> dict:
+    """Cores, CPU model, Python and drake versions."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cores": len(os.sched_getaffinity(0)),
+        "cpu": model,
+        "python": platform.python_version(),
+        "drake": importlib.metadata.version("drake"),
+    }
+
+
+def run(
+    *, scenario: Scenario, repeats: int = 5, quick: bool = False, progress=None
+) -> dict:
+    """Runs the benchmark and returns the benchmark.json contents.
+
+    Args:
+        scenario: the paper scenario (filter and hold on).
+        repeats: runs per figure; each figure is their median.
+        quick: one run of each on a short duration (a smoke test).
+        progress: called with a short message before each part, or None.
+    """
+    say = progress or (lambda message: None)
+    if quick:
+        repeats, duration, samples, batches = 1, 0.05, 20, 2
+    else:
+        duration, samples, batches = scenario.simulation.duration, 500, 10
+    say(f"experiment configuration, ours and C++, {repeats} x {duration:g} s")
+    experiment, first_run = compare_with_inverse_dynamics(scenario, duration, repeats)
+    say(f"continuous configuration, ours and C++, {repeats} x {duration:g} s")
+    continuous, _ = compare_with_inverse_dynamics(
+        continuous_configuration(scenario), duration, repeats
+    )
+    say("one controller evaluation")
+    _, handles = make_path_tracking_diagram(scenario)
+    controller = handles.controller
+    eval_us = statistics.median(
+        controller_evaluation_us(first_run, controller, samples, batches)
+        for _ in range(repeats)
+    )
+    derivatives_us = statistics.median(
+        controller_evaluation_us(
+            first_run, controller, samples, batches, with_force=False
+        )
+        for _ in range(repeats)
+    )
+    say("navigation function")
+    nav = [
+        navigation_function_us(OBSTACLE_COUNTS, scenario, samples, batches)
+        for _ in range(repeats)
+    ]
+    nav_us = {key: statistics.median(n[key] for n in nav) for key in nav[0]}
+    workers = len(os.sched_getaffinity(0))
+    say(f"Monte Carlo, {workers * repeats} samples of {duration:g} s")
+    mc = monte_carlo(scenario, samples=workers * repeats, duration=duration)
+    return {
+        "realtime_factor_experiment": experiment["realtime_factor"],
+        "ratio_experiment": experiment["ratio"],
+        "ratio_continuous": continuous["ratio"],
+        "controller_eval_us": eval_us,
+        "navigation_function_us": nav_us,
+        "monte_carlo_samples_per_minute": mc["samples_per_minute"],
+        "peak_rss_mb_per_worker": mc["peak_rss_mb_per_worker"],
+        "machine": machine(),
+        "details": {
+            "repeats": repeats,
+            "duration_s": duration,
+            "controller_derivatives_eval_us": derivatives_us,
+            "experiment": experiment,
+            "continuous": continuous,
+            "monte_carlo": mc,
+        },
+    }
+
+
+def format_table(results: dict) -> str:
+    """The benchmark as a Markdown table, with the issue's targets."""
+    d = results["details"]
+    e, c = d["experiment"], d["continuous"]
+    nav = results["navigation_function_us"]
+    m = results["machine"]
+    rows = [
+        ("quantity", "measured", "target"),
+        ("---", "---", "---"),
+        (
+            f"experiment ({d['duration_s']:g} s, filter + 1 ms hold): wall time",
+            f"{e['wall_time_s']:.2f} s ({e['steps']} steps)",
+            "",
+        ),
+        (
+            "experiment: real-time factor",
+            f"{results['realtime_factor_experiment']:.2f}",
+            ">= 10",
+        ),
+        (
+            "experiment, C++ InverseDynamicsController: wall time",
+            f"{e['cpp_wall_time_s']:.2f} s ({e['cpp_steps']} steps)",
+            "",
+        ),
+        (
+            "experiment: ratio ours / C++",
+            f"{results['ratio_experiment']:.2f}",
+            "<= 1.5",
+        ),
+        (
+            "continuous: wall time ours / C++",
+            f"{c['wall_time_s']:.2f} s ({c['steps']} steps) / "
+            f"{c['cpp_wall_time_s']:.2f} s ({c['cpp_steps']} steps)",
+            "",
+        ),
+        (
+            "continuous: ratio ours / C++",
+            f"{results['ratio_continuous']:.2f}",
+            "<= 1.5",
+        ),
+        (
+            "one controller evaluation (output + derivatives)",
+            f"{results['controller_eval_us']:.1f} us "
+            f"({results['controller_eval_us'] / SAMPLE_PERIOD_US:.1%} of 1 ms)",
+            "<= 50 us",
+        ),
+        (
+            "time derivatives alone (a stage behind the hold)",
+            f"{d['controller_derivatives_eval_us']:.1f} us",
+            "",
+        ),
+        (
+            "navigation function, 1 / 4 / 16 / 64 obstacles",
+            " / ".join(f"{nav[key]:.1f}" for key in nav) + " us",
+            "linear",
+        ),
+        (
+            f"Monte Carlo, {d['monte_carlo']['workers']} workers",
+            f"{results['monte_carlo_samples_per_minute']:.1f} samples/min",
+            "",
+        ),
+        (
+            "peak memory per worker",
+            f"{results['peak_rss_mb_per_worker']:.0f} MB",
+            "",
+        ),
+    ]
+    lines = ["| " + " | ".join(row) + " |" for row in rows]
+    lines.append("")
+    lines.append(
+        f"Machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, "
+        f"drake {m['drake']}; median of {d['repeats']} runs."
+    )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=5,
+        help="runs per figure; each figure is their median (default 5)",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="one run of each on a short duration (for the test suite)",
+    )
+    parser.add_argument(
+        "--output",
+        default=".",
+        help="folder for benchmark.json (default: the current folder)",
+    )
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"--repeats: must be >= 1, got {args.repeats}")
+    results = run(
+        scenario=load_scenario(PAPER_SCENARIO),
+        repeats=args.repeats,
+        quick=args.quick,
+        progress=lambda message: print(f"benchmark: {message}", file=sys.stderr),
+    )
+    print(format_table(results))
+    output = Path(args.output) / "benchmark.json"
+    write_json_atomically(results, output)
+    print(f"wrote {output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
