@@ -109,8 +109,58 @@ def obstacle_functions(p, world: SphereWorld):
     squared_distances = np.sum(offsets * offsets, axis=1)
     signs = world.signs
     values = signs * (squared_distances - world._squared_radii)
+    if values.dtype == np.float64:
+        values = _refine_near_boundary(values, p, offsets, world)
     gradients = 2.0 * signs[:, np.newaxis] * offsets
     return values, gradients
+
+
+# Near a circle, O_i = +-(||p - p_i||^2 - rho_i^2) is the difference of two
+# nearly equal numbers: computed plainly, the rounding of p - p_i and of the
+# squares costs a relative error of eps (rho_i^2 + ||p - p_i||^2) / |O_i|,
+# which reaches 1e-8 at 1e-9 m from an obstacle. There the values are
+# recomputed with error-free transformations (TwoSum and Dekker's TwoProduct),
+# exact up to the final rounding.
+_NEAR_BOUNDARY = 1e-6  # |O_i| / (rho_i^2 + ||p - p_i||^2) below this
+_SPLIT = 134217729.0  # 2^27 + 1, Dekker's splitter for doubles
+
+
+def _two_sum(a, b):
+    total = a + b
+    virtual = total - a
+    return total, (a - (total - virtual)) + (b - virtual)
+
+
+def _two_square(a):
+    product = a * a
+    c = _SPLIT * a
+    high = c - (c - a)
+    low = a - high
+    return product, ((high * high - product) + 2.0 * high * low) + low * low
+
+
+def _accurate_obstacle_values(p: np.ndarray, world: SphereWorld) -> np.ndarray:
+    """O_i(p) for a float p, correctly rounded up to a few units in the last place."""
+    difference, difference_error = _two_sum(p[np.newaxis, :], -world.centers)
+    square, square_error = _two_square(difference)
+    # (d + e)^2 = d^2 + 2 d e + e^2, d^2 split into square + square_error.
+    small = square_error + 2.0 * difference * difference_error + difference_error**2
+    radius_square, radius_error = _two_square(world.radii)
+    total, error = square[:, 0], small[:, 0]
+    for j in range(1, square.shape[1]):
+        total, rounding = _two_sum(total, square[:, j])
+        error = error + rounding + small[:, j]
+    total, rounding = _two_sum(total, -radius_square)
+    error = error + rounding - radius_error
+    return world.signs * (total + error)
+
+
+def _refine_near_boundary(values, p, offsets, world):
+    """`values` with entries near a circle recomputed accurately (floats only)."""
+    scale = world._squared_radii + (offsets * offsets).sum(axis=1)
+    if np.all(np.abs(values) > _NEAR_BOUNDARY * scale):
+        return values
+    return _accurate_obstacle_values(p, world)
 
 
 def clearances(p, world: SphereWorld) -> np.ndarray:
@@ -180,8 +230,15 @@ def _interior_value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):
     values = world.signs * ((offsets * offsets).sum(axis=1) - world._squared_radii)
     s = float(qbar.dot(qbar))
     # min() and sum() of a short list cost less than numpy's reductions.
-    if not (min(values.tolist()) > 0.0 and s > 0.0):
+    lowest = min(values.tolist())
+    if not (lowest > 0.0 and s > 0.0):
         return None
+    # Inside F every ||p - p_i|| < 3 rho_1, so rho_i^2 + ||p - p_i||^2 <
+    # 10 rho_1^2: far from every circle the exact test can be skipped.
+    if lowest < 10.0 * _NEAR_BOUNDARY * world.boundary_radius**2:
+        values = _refine_near_boundary(values, p_WE, offsets, world)
+        if not min(values.tolist()) > 0.0:
+            return None
     log_values = np.log(values)
     log_psi = math.log(lam) + sum(log_values.tolist())
     log_a = _log_sum_exp2(kappa * math.log(s), log_psi)

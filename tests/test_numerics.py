@@ -109,17 +109,8 @@ def test_navigation_function_against_high_precision(kappa):
             np.isfinite(W) and np.all(np.isfinite(dqbar)) and np.all(np.isfinite(dphi))
         )
         # Relative error < 1e-9: of the value, and of each gradient relative
-        # to its norm (a component can cancel to far below the others). Within
-        # ~1e-8 m of a circle the data alone limit any double evaluation:
-        # O_i = +-(||p - p_i||^2 - rho_i^2) cancels, so rounding p - p_i costs
-        # a relative error of about eps (rho_i^2 + ||p - p_i||^2) / |O_i| in
-        # O_i and in the gradient terms it dominates; that bound is added.
-        distances2 = np.sum((p - WORLD.centers) ** 2, axis=1)
-        values = np.abs(distances2 - WORLD.radii**2)
-        conditioning = (
-            4 * np.finfo(float).eps * np.max((WORLD.radii**2 + distances2) / values)
-        )
-        tolerance = 1e-9 + conditioning
+        # to its norm (a component can cancel to far below the others).
+        tolerance = 1e-9
         assert abs(W - W_ref) <= tolerance * abs(W_ref)
         for got, want in ((dqbar, dqbar_ref), (dphi, dphi_ref)):
             scale = np.linalg.norm(want)
