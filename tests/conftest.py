@@ -11,6 +11,22 @@ import pytest  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 PAPER_SCENARIO = REPO / "models" / "paper_experiment.yaml"
 
+# The summary.json contract of diagrams.run_scenario (README, "Scenario files").
+SUMMARY_KEYS = {
+    "controller",
+    "duration",
+    "collided",
+    "collision",
+    "min_clearance",
+    "max_navigation_value",
+    "max_g",
+    "final_tracking_error",
+    "speed_last_5s",
+    "max_abs_torque",
+    "path_rate_ratio_final",
+    "wall_time_s",
+}
+
 
 @pytest.fixture
 def paper_scenario():

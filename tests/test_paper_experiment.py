@@ -23,24 +23,8 @@ from diagrams import paper_experiment as dut
 from diagrams.figures import FIGURE_DPI
 from diagrams.playback import BACKGROUND_RGB, CAMERA_POSITION, CAMERA_TARGET
 from diagrams.run_scenario import Trajectory
+from tests.conftest import REPO, SUMMARY_KEYS
 
-REPO = Path(__file__).resolve().parents[1]
-
-# run_scenario's summary.json contract.
-SUMMARY_KEYS = {
-    "controller",
-    "duration",
-    "collided",
-    "collision",
-    "min_clearance",
-    "max_navigation_value",
-    "max_g",
-    "final_tracking_error",
-    "speed_last_5s",
-    "max_abs_torque",
-    "path_rate_ratio_final",
-    "wall_time_s",
-}
 OUTPUT_FILES = [f"{name}.png" for name in dut.FIGURE_SIZES] + [
     "r0_study.json",
     "playback.html",

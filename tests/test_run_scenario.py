@@ -7,22 +7,7 @@ import sys
 import numpy as np
 
 from diagrams.run_scenario import Trajectory, summarize
-from tests.conftest import PAPER_SCENARIO, REPO
-
-SUMMARY_KEYS = {
-    "controller",
-    "duration",
-    "collided",
-    "collision",
-    "min_clearance",
-    "max_navigation_value",
-    "max_g",
-    "final_tracking_error",
-    "speed_last_5s",
-    "max_abs_torque",
-    "path_rate_ratio_final",
-    "wall_time_s",
-}
+from tests.conftest import PAPER_SCENARIO, REPO, SUMMARY_KEYS
 
 
 def test_speed_mean_is_a_time_average():
