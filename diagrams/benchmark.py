@@ -45,10 +45,8 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
-    Demultiplexer,
     FirstOrderLowPassFilter,
     LogVectorOutput,
-    Multiplexer,
     TrajectorySource,
     ZeroOrderHold,
 )
@@ -57,6 +55,8 @@ from pydrake.trajectories import PiecewisePolynomial
 from diagrams.atomic_files import write_json_atomically
 from diagrams.path_tracking import (
     PathTrackingHandles,
+    add_torque_hold,
+    add_velocity_filter,
     initial_configuration,
     load_arm,
     make_path_tracking_diagram,
@@ -199,30 +199,13 @@ def make_inverse_dynamics_diagram(
     builder.Connect(source.get_output_port(), controller.get_input_port_desired_state())
     impl = scenario.implementation
     state = plant.get_state_output_port()
-    velocity_filter = None
-    if impl.filter_time_constant > 0.0:
-        split = builder.AddNamedSystem("state_split", Demultiplexer([nq, nv]))
-        velocity_filter = builder.AddNamedSystem(
-            "velocity_filter", FirstOrderLowPassFilter(impl.filter_time_constant, nv)
-        )
-        join = builder.AddNamedSystem("estimated_state", Multiplexer([nq, nv]))
-        builder.Connect(state, split.get_input_port())
-        builder.Connect(split.get_output_port(0), join.get_input_port(0))
-        builder.Connect(split.get_output_port(1), velocity_filter.get_input_port())
-        builder.Connect(velocity_filter.get_output_port(), join.get_input_port(1))
-        builder.Connect(
-            join.get_output_port(), controller.get_input_port_estimated_state()
-        )
-    else:
-        builder.Connect(state, controller.get_input_port_estimated_state())
-    torque = controller.get_output_port_generalized_force()
-    zero_order_hold = None
-    if impl.sample_period > 0.0:
-        zero_order_hold = builder.AddNamedSystem(
-            "zero_order_hold", ZeroOrderHold(impl.sample_period, nv)
-        )
-        builder.Connect(torque, zero_order_hold.get_input_port())
-        torque = zero_order_hold.get_output_port()
+    estimated_state, velocity_filter = add_velocity_filter(
+        builder, state, impl.filter_time_constant, nq, nv
+    )
+    builder.Connect(estimated_state, controller.get_input_port_estimated_state())
+    torque, zero_order_hold = add_torque_hold(
+        builder, controller.get_output_port_generalized_force(), impl.sample_period, nv
+    )
     builder.Connect(torque, plant.get_actuation_input_port())
     state_log = LogVectorOutput(state, builder)
     LogVectorOutput(torque, builder)

@@ -111,6 +111,43 @@ def register_workspace_geometry(plant: MultibodyPlant, world: SphereWorld) -> No
         )
 
 
+def add_velocity_filter(builder, state, time_constant: float, nq: int, nv: int):
+    """(q, qdot) -> (q, qdot filtered by 1/(tau s + 1)), as in the experiment.
+
+    Returns:
+        (estimated_state port, the FirstOrderLowPassFilter); with
+        time_constant = 0, (state, None).
+    """
+    if not time_constant > 0.0:
+        return state, None
+    split = builder.AddNamedSystem("state_split", Demultiplexer([nq, nv]))
+    velocity_filter = builder.AddNamedSystem(
+        "velocity_filter", FirstOrderLowPassFilter(time_constant, nv)
+    )
+    join = builder.AddNamedSystem("estimated_state", Multiplexer([nq, nv]))
+    builder.Connect(state, split.get_input_port())
+    builder.Connect(split.get_output_port(0), join.get_input_port(0))
+    builder.Connect(split.get_output_port(1), velocity_filter.get_input_port())
+    builder.Connect(velocity_filter.get_output_port(), join.get_input_port(1))
+    return join.get_output_port(), velocity_filter
+
+
+def add_torque_hold(builder, torque, sample_period: float, nv: int):
+    """A ZeroOrderHold on the torque when sample_period > 0.
+
+    Returns:
+        (held torque port, the ZeroOrderHold); with sample_period = 0,
+        (torque, None).
+    """
+    if not sample_period > 0.0:
+        return torque, None
+    zero_order_hold = builder.AddNamedSystem(
+        "zero_order_hold", ZeroOrderHold(sample_period, nv)
+    )
+    builder.Connect(torque, zero_order_hold.get_input_port())
+    return zero_order_hold.get_output_port(), zero_order_hold
+
+
 def make_path_tracking_diagram(
     scenario: Scenario, *, meshcat: Meshcat | None = None
 ) -> tuple[Diagram, PathTrackingHandles]:
@@ -156,30 +193,13 @@ def make_path_tracking_diagram(
     nq, nv = plant.num_positions(), plant.num_velocities()
     impl = scenario.implementation
     state = plant.get_state_output_port()
-    velocity_filter = None
-    if impl.filter_time_constant > 0.0:
-        split = builder.AddNamedSystem("state_split", Demultiplexer([nq, nv]))
-        velocity_filter = builder.AddNamedSystem(
-            "velocity_filter",
-            FirstOrderLowPassFilter(impl.filter_time_constant, nv),
-        )
-        join = builder.AddNamedSystem("estimated_state", Multiplexer([nq, nv]))
-        builder.Connect(state, split.get_input_port())
-        builder.Connect(split.get_output_port(0), join.get_input_port(0))
-        builder.Connect(split.get_output_port(1), velocity_filter.get_input_port())
-        builder.Connect(velocity_filter.get_output_port(), join.get_input_port(1))
-        builder.Connect(join.get_output_port(), controller.get_input_port())
-    else:
-        builder.Connect(state, controller.get_input_port())
-
-    torque = controller.GetOutputPort("generalized_force")
-    zero_order_hold = None
-    if impl.sample_period > 0.0:
-        zero_order_hold = builder.AddNamedSystem(
-            "zero_order_hold", ZeroOrderHold(impl.sample_period, nv)
-        )
-        builder.Connect(torque, zero_order_hold.get_input_port())
-        torque = zero_order_hold.get_output_port()
+    estimated_state, velocity_filter = add_velocity_filter(
+        builder, state, impl.filter_time_constant, nq, nv
+    )
+    builder.Connect(estimated_state, controller.get_input_port())
+    torque, zero_order_hold = add_torque_hold(
+        builder, controller.GetOutputPort("generalized_force"), impl.sample_period, nv
+    )
     actuation = torque
     B = plant.MakeActuationMatrix()
     if not np.array_equal(B, np.eye(nv)):

@@ -28,6 +28,18 @@ SUMMARY_KEYS = {
 }
 
 
+def make_arm_plant():
+    """The paper's arm from models/two_link_arm.urdf, finalized, continuous."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from diagrams.path_tracking import load_arm
+
+    plant = MultibodyPlant(0.0)
+    load_arm(plant, "package://navtrack/two_link_arm.urdf")
+    plant.Finalize()
+    return plant
+
+
 @pytest.fixture
 def paper_scenario():
     """The paper's Section 5 scenario as shipped (filter and 1 ms hold on)."""

@@ -3,10 +3,7 @@
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
 
-from models import ConfigureParser
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import (
     ControllerParameters,
@@ -16,24 +13,16 @@ from systems.path_tracking_controller import (
 )
 from systems.reference_path import CirclePath, TwoLinkKinematics
 from tests import paper_model
+from tests.conftest import make_arm_plant
 
 WORLD = SphereWorld.make([0.5, 0.0], 0.5, [[0.5, 0.0], [0.9, -0.08]], [0.09, 0.025])
-
-
-def make_plant():
-    plant = MultibodyPlant(0.0)
-    parser = Parser(plant)
-    ConfigureParser(parser)
-    parser.AddModelsFromUrl("package://navtrack/two_link_arm.urdf")
-    plant.Finalize()
-    return plant
 
 
 def make_dut(law="proposed", speed=0.5, friction=(0.0, 0.0)):
     kin = TwoLinkKinematics(l1=0.5, l2=0.5, base=np.zeros(2), elbow=1)
     path = CirclePath(center=[0.5, 0.0], radius=0.3, kinematics=kin, speed=speed)
     params = ControllerParameters(law=law, friction_coefficients=np.array(friction))
-    return PathTrackingController(make_plant(), "end_effector", path, WORLD, params)
+    return PathTrackingController(make_arm_plant(), "end_effector", path, WORLD, params)
 
 
 def evaluate(dut, t, q, v, g, r):

@@ -2,22 +2,15 @@
 
 import numpy as np
 import pytest
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import MultibodyPlant
 
-from models import ConfigureParser
 from systems.path_tracking_controller import joint_damping
 from tests import paper_model
+from tests.conftest import make_arm_plant
 
 
 @pytest.fixture(scope="module")
 def dut():
-    plant = MultibodyPlant(0.0)
-    parser = Parser(plant)
-    ConfigureParser(parser)
-    parser.AddModelsFromUrl("package://navtrack/two_link_arm.urdf")
-    plant.Finalize()
-    return plant
+    return make_arm_plant()
 
 
 def random_states(n, seed=0):
