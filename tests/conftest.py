@@ -48,9 +48,17 @@ def paper_scenario():
     return load_scenario(PAPER_SCENARIO)
 
 
-@pytest.fixture
-def continuous_scenario(paper_scenario):
+def load_continuous_paper_scenario():
     """The paper scenario without filter and hold (PAPER_NOTES' reference case)."""
-    paper_scenario.implementation.filter_time_constant = 0.0
-    paper_scenario.implementation.sample_period = 0.0
-    return paper_scenario
+    from diagrams.scenario import load_scenario
+
+    scenario = load_scenario(PAPER_SCENARIO)
+    scenario.implementation.filter_time_constant = 0.0
+    scenario.implementation.sample_period = 0.0
+    return scenario
+
+
+@pytest.fixture
+def continuous_scenario():
+    """load_continuous_paper_scenario(), fresh for each test."""
+    return load_continuous_paper_scenario()

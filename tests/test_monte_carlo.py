@@ -11,19 +11,14 @@ import pytest
 
 from diagrams.monte_carlo import PARTIAL_NAME, run, sample_initial_positions
 from systems.navigation_function import clearances
-from tests.conftest import REPO
+from tests.conftest import REPO, load_continuous_paper_scenario
 
 SAMPLES, SEED = 3, 7
 
 
 @pytest.fixture(scope="module")
 def scenario():
-    from diagrams.scenario import load_scenario
-    from tests.conftest import PAPER_SCENARIO
-
-    scenario = load_scenario(PAPER_SCENARIO)
-    scenario.implementation.filter_time_constant = 0.0
-    scenario.implementation.sample_period = 0.0
+    scenario = load_continuous_paper_scenario()
     scenario.simulation.duration = 1.0  # seconds per run keep the tests short
     return scenario
 
@@ -45,6 +40,18 @@ def serial(scenario, tmp_path_factory):
         seed=SEED,
         workers=1,
         output_dir=tmp_path_factory.mktemp("serial"),
+    )
+
+
+def run_serial(scenario, output_dir, **options):
+    """run() of SAMPLES samples of `scenario` on one worker."""
+    return run(
+        scenario=scenario,
+        samples=SAMPLES,
+        seed=SEED,
+        workers=1,
+        output_dir=output_dir,
+        **options,
     )
 
 
@@ -108,24 +115,18 @@ def test_interrupted_run_resumes_to_the_same_totals(scenario, serial, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run(
-            scenario=scenario,
-            samples=SAMPLES,
-            seed=SEED,
-            workers=1,
-            output_dir=tmp_path,
+        run_serial(
+            scenario,
+            tmp_path,
             progress=interrupt_after_two,
         )
     assert not (tmp_path / "monte_carlo.json").exists()
     saved = (tmp_path / PARTIAL_NAME).read_text().splitlines()
     assert len(saved) == 1 + 2  # header and two finished samples
     done = []
-    resumed = run(
-        scenario=scenario,
-        samples=SAMPLES,
-        seed=SEED,
-        workers=1,
-        output_dir=tmp_path,
+    resumed = run_serial(
+        scenario,
+        tmp_path,
         resume=True,
         progress=lambda *args: done.append(args[0]),
     )
@@ -141,35 +142,26 @@ def test_resume_survives_a_line_cut_short(scenario, serial, tmp_path):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run(
-            scenario=scenario,
-            samples=SAMPLES,
-            seed=SEED,
-            workers=1,
-            output_dir=tmp_path,
+        run_serial(
+            scenario,
+            tmp_path,
             progress=interrupt_after_one,
         )
     partial = tmp_path / PARTIAL_NAME
     with open(partial, "a") as stream:
         stream.write('{"index": 2, "proposed": {"contr')
     with pytest.raises(KeyboardInterrupt):
-        run(
-            scenario=scenario,
-            samples=SAMPLES,
-            seed=SEED,
-            workers=1,
-            output_dir=tmp_path,
+        run_serial(
+            scenario,
+            tmp_path,
             resume=True,
             progress=interrupt_after_one,
         )
     lines = partial.read_text().splitlines()
     assert len(lines) == 3 and all(json.loads(line) for line in lines)
-    resumed = run(
-        scenario=scenario,
-        samples=SAMPLES,
-        seed=SEED,
-        workers=1,
-        output_dir=tmp_path,
+    resumed = run_serial(
+        scenario,
+        tmp_path,
         resume=True,
     )
     assert without_wall_time(resumed) == without_wall_time(serial)

@@ -9,6 +9,7 @@ import pytest
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from systems.navigation_function import SphereWorld, navigation_value_and_gradients
 from systems.reference_path import TwoLinkKinematics
+from tests.conftest import load_continuous_paper_scenario
 
 WORLD = SphereWorld.make([0.5, 0.0], 0.5, [[0.5, 0.0], [0.9, -0.08]], [0.09, 0.025])
 ARM = TwoLinkKinematics(l1=0.5, l2=0.5, base=np.zeros(2), elbow=1)
@@ -125,12 +126,7 @@ def test_navigation_function_against_high_precision(kappa):
 
 @pytest.fixture(scope="module")
 def simulation():
-    from diagrams.scenario import load_scenario
-    from tests.conftest import PAPER_SCENARIO
-
-    scenario = load_scenario(PAPER_SCENARIO)
-    scenario.implementation.filter_time_constant = 0.0
-    scenario.implementation.sample_period = 0.0
+    scenario = load_continuous_paper_scenario()
     return ScenarioSimulation(scenario)
 
 

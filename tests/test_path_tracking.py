@@ -16,17 +16,13 @@ from diagrams.path_tracking import (
 )
 from diagrams.run_scenario import simulate
 from tests import paper_model
+from tests.conftest import load_continuous_paper_scenario
 
 
 @pytest.fixture(scope="module")
 def proposed_run():
     """The paper scenario, proposed law, continuous, 20 s (about 20 s wall)."""
-    from diagrams.scenario import load_scenario
-    from tests.conftest import PAPER_SCENARIO
-
-    scenario = load_scenario(PAPER_SCENARIO)
-    scenario.implementation.filter_time_constant = 0.0
-    scenario.implementation.sample_period = 0.0
+    scenario = load_continuous_paper_scenario()
     return simulate(scenario=scenario, controller="proposed")
 
 
