@@ -155,7 +155,10 @@ def _init_worker(scenario: Scenario) -> None:
     _worker_scenario = scenario
     # Ctrl-C reaches the whole process group: the parent stops the pool and
     # reports; the workers stay quiet instead of each printing a traceback.
+    # A worker is born with SIGINT blocked (see _run_local), so one that
+    # arrives while it imports drake stays pending and is discarded here.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _pool_task(sample: dict) -> dict:
@@ -169,7 +172,15 @@ def _run_local(scenario, pending, workers):
             yield run_sample(scenario, sample)
         return
     context = multiprocessing.get_context("spawn")
-    with context.Pool(workers, initializer=_init_worker, initargs=(scenario,)) as pool:
+    # The workers inherit the signal mask: with SIGINT blocked while they are
+    # started, none can die of a Ctrl-C before _init_worker ignores it. In
+    # the parent the signal stays pending and is raised once unblocked.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        pool = context.Pool(workers, initializer=_init_worker, initargs=(scenario,))
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    with pool:
         try:
             yield from pool.imap_unordered(_pool_task, pending)
         except BaseException:
@@ -461,6 +472,41 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--output", required=True, help="folder for the results")
     args = parser.parse_args(argv)
+    args.started = time.time()
+    try:
+        return _main(args)
+    except KeyboardInterrupt:
+        print(f"\n{_interrupted_message(args)}", file=sys.stderr)
+        return 130
+
+
+def _interrupted_message(args) -> str:
+    """What a Ctrl-C left on disk, for any moment of a run."""
+    output = Path(args.output)
+    partial = output / PARTIAL_NAME
+    if partial.exists():
+        done = 0
+        try:
+            lines = partial.read_text().splitlines()[1:]
+        except OSError:
+            lines = []
+        for line in lines:
+            try:
+                json.loads(line)
+                done += 1
+            except json.JSONDecodeError:
+                pass  # a line cut short by the interruption
+        return (
+            f"interrupted: {done} of {args.samples} samples are saved in {partial}; "
+            "run the same command with --resume to continue"
+        )
+    result = output / "monte_carlo.json"
+    if result.exists() and result.stat().st_mtime >= args.started:
+        return f"interrupted: the results in {result} were already complete"
+    return "interrupted before any sample finished: nothing is saved"
+
+
+def _main(args) -> int:
     try:
         scenario = load_scenario(args.scenario)
         if args.samples < 1:
@@ -507,17 +553,11 @@ def main(argv=None) -> int:
     except (ScenarioError, OSError, RuntimeError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2 if isinstance(error, ScenarioError) else 1
-    except KeyboardInterrupt:
-        partial = Path(args.output) / PARTIAL_NAME
-        done = len(_read_partial(partial, _header(scenario, args.samples, args.seed)))
-        print(
-            f"\ninterrupted: {done} of {args.samples} samples are saved in {partial}; "
-            "run the same command with --resume to continue",
-            file=sys.stderr,
-        )
-        return 130
     print(format_totals(result))
     print(f"wrote {Path(args.output) / 'monte_carlo.json'} and monte_carlo.png")
+    # The results are complete: a Ctrl-C from here on, while the interpreter
+    # shuts down, would otherwise kill it by the signal without a word.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     return 0
 
 

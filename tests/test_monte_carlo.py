@@ -167,75 +167,116 @@ def test_resume_survives_a_line_cut_short(scenario, serial, tmp_path):
     assert without_wall_time(resumed) == without_wall_time(serial)
 
 
-def test_ctrl_c_with_worker_processes_is_quiet(tmp_path):
+def short_scenario_file(tmp_path):
     scenario_file = tmp_path / "s.yaml"
     text = (REPO / "models" / "paper_experiment.yaml").read_text()
     scenario_file.write_text(text.replace("duration: 20.0", "duration: 0.5"))
+    return scenario_file
+
+
+def monte_carlo_arguments(scenario_file, output, *, samples, workers, seed=0):
+    return [
+        "--scenario",
+        str(scenario_file),
+        "--samples",
+        str(samples),
+        "--workers",
+        str(workers),
+        "--seed",
+        str(seed),
+        "--output",
+        str(output),
+    ]
+
+
+def interrupt_stalled_run(arguments, *, stall="sample", wait_for):
+    """Runs tests.stalled_monte_carlo, presses Ctrl-C once `wait_for` is printed.
+
+    The stall (see tests/stalled_monte_carlo.py) guarantees that the run is
+    still in progress when the signal arrives. Like a terminal's Ctrl-C, the
+    signal goes to the whole process group, pool workers included.
+
+    Returns:
+        (return code, stdout, stderr).
+    """
     process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "diagrams.monte_carlo",
-            "--scenario",
-            str(scenario_file),
-            "--samples",
-            "6",
-            "--workers",
-            "2",
-            "--output",
-            str(tmp_path / "out"),
-        ],
+        [sys.executable, "-m", "tests.stalled_monte_carlo", *arguments],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env={**os.environ, "NAVTRACK_STALL": stall},
+        start_new_session=True,
     )
-    line = process.stdout.readline()
-    assert line.startswith("[1/6]"), line + process.stderr.read()
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130
+    try:
+        lines = []
+        while not any(line.startswith(wait_for) for line in lines):
+            line = process.stdout.readline()
+            assert line, "".join(lines) + process.stderr.read()
+            lines.append(line)
+        os.killpg(process.pid, signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    return process.returncode, "".join(lines) + stdout, stderr
+
+
+def resume(arguments):
+    """The real command line with --resume, to completion."""
+    return subprocess.run(
+        [sys.executable, "-m", "diagrams.monte_carlo", *arguments, "--resume"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_ctrl_c_with_worker_processes_is_quiet(tmp_path):
+    arguments = monte_carlo_arguments(
+        short_scenario_file(tmp_path), tmp_path / "out", samples=6, workers=2
+    )
+    returncode, stdout, stderr = interrupt_stalled_run(arguments, wait_for="[1/6]")
+    assert returncode == 130, stdout + stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
-    assert "interrupted:" in stderr
+    # Sample 0 finished; every other sample stalls (it cannot finish).
+    assert "interrupted: 1 of 6 samples are saved" in stderr, stderr
+    assert not (tmp_path / "out" / "monte_carlo.json").exists()
 
 
 def test_command_line_ctrl_c_saves_and_resumes(tmp_path):
-    scenario_file = tmp_path / "s.yaml"
-    text = (REPO / "models" / "paper_experiment.yaml").read_text()
-    scenario_file.write_text(text.replace("duration: 20.0", "duration: 0.5"))
-    command = [
-        sys.executable,
-        "-m",
-        "diagrams.monte_carlo",
-        "--scenario",
-        str(scenario_file),
-        "--samples",
-        "4",
-        "--workers",
-        "1",
-        "--seed",
-        "1",
-        "--output",
-        str(tmp_path / "out"),
-    ]
-    process = subprocess.Popen(
-        command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    arguments = monte_carlo_arguments(
+        short_scenario_file(tmp_path), tmp_path / "out", samples=4, workers=1, seed=1
     )
-    # Wait for the first finished sample, then press Ctrl-C.
-    line = process.stdout.readline()
-    assert line.startswith("[1/4]"), line + process.stderr.read()
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130
-    assert "interrupted:" in stderr and "--resume" in stderr
+    returncode, stdout, stderr = interrupt_stalled_run(arguments, wait_for="[1/4]")
+    assert returncode == 130, stdout + stderr
+    assert "interrupted: 1 of 4 samples are saved" in stderr and "--resume" in stderr
     assert "Traceback" not in stderr
     assert not (tmp_path / "out" / "monte_carlo.json").exists()
-    completed = subprocess.run(
-        command + ["--resume"], cwd=REPO, capture_output=True, text=True, timeout=300
-    )
+    completed = resume(arguments)
     assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.count("[") == 3  # only the three missing samples ran
     result = json.loads((tmp_path / "out" / "monte_carlo.json").read_text())
     assert result["totals"]["proposed"]["samples"] == 4
+    assert [entry["index"] for entry in result["samples"]] == [0, 1, 2, 3]
+
+
+def test_ctrl_c_while_the_results_are_written_keeps_every_sample(tmp_path):
+    arguments = monte_carlo_arguments(
+        short_scenario_file(tmp_path), tmp_path / "out", samples=2, workers=1
+    )
+    returncode, stdout, stderr = interrupt_stalled_run(
+        arguments, stall="figure", wait_for="[2/2]"
+    )
+    assert returncode == 130, stdout + stderr
+    assert "interrupted: 2 of 2 samples are saved" in stderr, stderr
+    assert "Traceback" not in stderr
+    completed = resume(arguments)
+    assert completed.returncode == 0, completed.stderr
+    assert "[" not in completed.stdout  # nothing was left to simulate
+    assert (tmp_path / "out" / "monte_carlo.png").exists()
 
 
 def test_resume_of_a_different_run_is_refused(tmp_path):
