@@ -14,9 +14,7 @@ MeshcatVisualizer only when a Meshcat is given.
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatVisualizer
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.parsing import Parser
+from pydrake.geometry import Meshcat, MeshcatVisualizer
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
@@ -29,14 +27,15 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
+from diagrams import robot
 from diagrams.scenario import Scenario
-from models import ConfigureParser
+from diagrams.workspace_geometry import register_workspace_geometry
+from models import load_arm
 from systems.coulomb_friction import CoulombFriction
+from systems.kinematics import PlantKinematics
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import PathTrackingController
-from systems.reference_path import CirclePath, TwoLinkKinematics
-
-OBSTACLE_HEIGHT = 0.08  # [m], cylinders centred on the arm's plane z = 0
+from systems.reference_path import ReferencePath, TwoLinkKinematics
 
 
 @dataclass
@@ -46,7 +45,9 @@ class PathTrackingHandles:
     Attributes:
         plant, scene_graph, controller: the systems.
         path, world, kinematics: the reference path, the workspace F and the
-            arm's closed-form kinematics the scenario defines.
+            model's task-space kinematics x = f(q).
+        two_link: the two-joint planar arm's closed form (scenarios with
+            ``initial.elbow``), or None.
         loggers: VectorLogSinks by signal: "state" (plant q, v), "torque"
             (the torque applied to the plant), "navigation_value",
             "path_parameter", "reference_state", "g".
@@ -58,57 +59,14 @@ class PathTrackingHandles:
     plant: MultibodyPlant
     scene_graph: object
     controller: object
-    path: CirclePath
+    path: ReferencePath
     world: SphereWorld
-    kinematics: TwoLinkKinematics
+    kinematics: PlantKinematics
+    two_link: TwoLinkKinematics | None
     loggers: dict[str, VectorLogSink]
     zero_order_hold: ZeroOrderHold | None = None
     velocity_filter: FirstOrderLowPassFilter | None = None
     visualizer: MeshcatVisualizer | None = None
-
-
-def load_arm(plant: MultibodyPlant, urdf: str) -> None:
-    """Adds the arm from a ``package://`` URL or a file path to `plant`."""
-    parser = Parser(plant)
-    ConfigureParser(parser)
-    if "://" in urdf:
-        parser.AddModelsFromUrl(urdf)
-    else:
-        parser.AddModels(urdf)
-
-
-def register_workspace_geometry(plant: MultibodyPlant, world: SphereWorld) -> None:
-    """Adds the obstacles (cylinders) and the wall (a ring) as visual geometry."""
-    body = plant.world_body()
-    obstacle_color = np.array([0.1, 0.1, 0.1, 1.0])
-    for i, (center, radius) in enumerate(
-        zip(world.obstacle_centers, world.obstacle_radii, strict=True)
-    ):
-        plant.RegisterVisualGeometry(
-            body,
-            RigidTransform([center[0], center[1], 0.0]),
-            Cylinder(radius, OBSTACLE_HEIGHT),
-            f"obstacle_{i}",
-            obstacle_color,
-        )
-    # The wall O_1: a ring of boxes just outside the boundary circle.
-    segments = 120
-    radius = world.boundary_radius
-    thickness = 0.01
-    length = 2.0 * np.pi * (radius + thickness) / segments * 1.02
-    wall_color = np.array([0.2, 0.45, 0.9, 1.0])
-    for j in range(segments):
-        angle = 2.0 * np.pi * j / segments
-        p = world.boundary_center + (radius + thickness / 2) * np.array(
-            [np.cos(angle), np.sin(angle)]
-        )
-        plant.RegisterVisualGeometry(
-            body,
-            RigidTransform(RotationMatrix.MakeZRotation(angle), [p[0], p[1], 0.0]),
-            Box(thickness, length, OBSTACLE_HEIGHT / 2),
-            f"wall_{j}",
-            wall_color,
-        )
 
 
 def add_velocity_filter(builder, state, time_constant: float, nq: int, nv: int):
@@ -167,18 +125,9 @@ def make_path_tracking_diagram(
     register_workspace_geometry(plant, world)
     plant.Finalize()
 
-    end_effector = plant.GetFrameByName(scenario.arm.end_effector_frame)
-    elbow = 1 if scenario.initial.elbow == "positive" else -1
-    kinematics = TwoLinkKinematics.from_plant(plant, end_effector, elbow)
-    path_config = scenario.path
-    path = CirclePath(
-        center=path_config.circle.center,
-        radius=path_config.circle.radius,
-        kinematics=kinematics,
-        direction=path_config.direction,
-        speed=path_config.speed,
-        speed_law=path_config.speed_law,
-    )
+    two_link = robot.two_link_kinematics(scenario, plant)
+    kinematics = robot.plant_kinematics(scenario, plant)
+    path = robot.reference_path(scenario, kinematics, two_link)
     controller = builder.AddNamedSystem(
         "controller",
         PathTrackingController(
@@ -244,6 +193,7 @@ def make_path_tracking_diagram(
         path=path,
         world=world,
         kinematics=kinematics,
+        two_link=two_link,
         loggers=loggers,
         zero_order_hold=zero_order_hold,
         velocity_filter=velocity_filter,
@@ -257,10 +207,13 @@ def initial_configuration(
 ) -> tuple[np.ndarray, float]:
     """q(0) from ``initial.end_effector`` and r(0) from ``initial.r0``.
 
+    q(0) comes from the closed form on ``initial.elbow``'s branch, or from
+    Newton's method started at ``initial.joint_guess``.
+
     ``r0: nearest`` picks the r in one period that minimises W = kU at q(0)
     (a 720-point scan refined by golden-section search).
     """
-    q0 = handles.kinematics.inverse(np.asarray(scenario.initial.end_effector))
+    q0 = robot.initial_joint_positions(scenario, handles.kinematics, handles.two_link)
     r0 = scenario.initial.r0
     if r0 != "nearest":
         return q0, float(r0)

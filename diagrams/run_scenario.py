@@ -35,7 +35,8 @@ class Trajectory:
     Attributes:
         t: times [s], shape (N,).
         q, v: joint positions and velocities, shape (N, n).
-        p_WE, speed: end-effector position (N, 2) [m] and ||xdot|| (N,) [m/s].
+        p_WE, speed: end-effector position (N, d) [m], the first d world
+            coordinates of the end-effector frame, and ||xdot|| (N,) [m/s].
         torque: torque applied to the plant, shape (N, n) [N m].
         W, g: k U and g, shape (N,).
         r, rdot, v_path: path parameter, its rate and v(r), shape (N,).
@@ -93,6 +94,7 @@ class RunMonitor:
         self._plant = handles.plant
         self._frame = self._plant.GetFrameByName(frame_name)
         self._world = handles.world
+        self._dimension = handles.world.boundary_center.size
         self._states = {"plant": handles.plant, "controller": handles.controller}
         if handles.velocity_filter is not None:
             self._states["velocity_filter"] = handles.velocity_filter
@@ -135,7 +137,7 @@ class RunMonitor:
         context = self._plant.GetMyContextFromRoot(root_context)
         return self._plant.CalcPointsPositions(
             context, self._frame, np.zeros(3), self._plant.world_frame()
-        )[:2, 0]
+        )[: self._dimension, 0]
 
     def __call__(self, root_context):
         t = root_context.get_time()
@@ -297,13 +299,14 @@ def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Traje
     plant_context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName(frame_name)
     world_frame = plant.world_frame()
-    p_WE = np.empty((t.size, 2))
+    d = handles.world.boundary_center.size
+    p_WE = np.empty((t.size, d))
     speed = np.empty(t.size)
     for i in range(t.size):
         plant.SetPositions(plant_context, q[i])
         p_WE[i] = plant.CalcPointsPositions(
             plant_context, frame, np.zeros(3), world_frame
-        )[:2, 0]
+        )[:d, 0]
         J = plant.CalcJacobianTranslationalVelocity(
             plant_context,
             JacobianWrtVariable.kV,
@@ -312,7 +315,7 @@ def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Traje
             world_frame,
             world_frame,
         )
-        speed[i] = np.linalg.norm(J[:2] @ v[i])
+        speed[i] = np.linalg.norm(J[:d] @ v[i])
     path_parameter = logs["path_parameter"].data()
     reference = logs["reference_state"].data().T
     r = path_parameter[0]

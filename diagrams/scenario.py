@@ -67,12 +67,31 @@ class Workspace:
 
 
 @dataclass
+class PathCircle:
+    center: list[float] = field(default_factory=lambda: [0.0, 0.0], metadata=REQUIRED)
+    radius: float = field(default=1.0, metadata=REQUIRED)
+    normal: list[float] | None = None  # 3-D only: the circle's axis
+
+
+PATH_KINDS = ("circle", "waypoints", "joint_waypoints")
+"""A path gives exactly one of these keys."""
+
+
+@dataclass
 class PathConfig:
-    circle: Circle = field(default_factory=Circle, metadata=REQUIRED)
-    direction: str = "counterclockwise"
+    circle: PathCircle | None = None
+    waypoints: list[list[float]] | None = None  # task space, a closed C^2 spline
+    joint_waypoints: list[list[float]] | None = None  # joint space, the same spline
+    direction: str | None = None  # circles only; None is counterclockwise
     speed: float = field(default=0.5, metadata=REQUIRED)
     speed_law: str = "task"
     epsilon: float = 0.005  # (as2): the least clearance of phi_x to F's boundary [m]
+
+    @property
+    def kind(self) -> str | None:
+        """The one of PATH_KINDS that is set (None if none or several are)."""
+        given = [name for name in PATH_KINDS if getattr(self, name) is not None]
+        return given[0] if len(given) == 1 else None
 
 
 @dataclass
@@ -80,7 +99,8 @@ class Initial:
     end_effector: list[float] = field(
         default_factory=lambda: [0.0, 0.0], metadata=REQUIRED
     )
-    elbow: str = "positive"
+    elbow: str | None = None  # two-joint planar arms: the closed-form branch
+    joint_guess: list[float] | None = None  # any model: Newton's start for q(0)
     r0: float | str = 0.0  # a number, or "nearest"
 
 
@@ -130,7 +150,7 @@ _rename_field(ControllerConfig, "lambda_", "lambda")
 class Implementation:
     filter_time_constant: float = 0.0
     sample_period: float = 0.0
-    coulomb_friction: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    coulomb_friction: list[float] = field(default_factory=list)  # [] is none
     friction_compensation: bool = False
     friction_smoothing_velocity: float = 0.01
 
@@ -165,7 +185,7 @@ class Scenario:
     def controller_parameters(self) -> ControllerParameters:
         """The controller's design parameters, with friction compensation."""
         c, impl = self.controller, self.implementation
-        friction = np.asarray(impl.coulomb_friction, dtype=float)
+        friction = np.asarray(impl.coulomb_friction or [0.0] * len(c.D1), dtype=float)
         return ControllerParameters(
             law=c.law,
             kappa=int(c.kappa),
@@ -264,35 +284,36 @@ def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenar
 def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = True):
     """Checks a scenario's values, geometry and arm (see diagrams/validation.py).
 
+    Returns:
+        The diagrams.robot.ScenarioRobot the scenario describes.
+
     Raises:
         ScenarioError: naming the first invalid key and why.
     """
     check_structure(scenario.to_dict(), Scenario)
     check_values(scenario)
-    plant, kinematics = check_arm(scenario)
+    model = check_arm(scenario)
     if check_navigation_function and scenario.controller.law != "quadratic":
-        warn_about_spurious_minima(scenario, kinematics)
+        warn_about_spurious_minima(scenario, model)
+    return model
 
 
-def warn_about_spurious_minima(scenario: Scenario, kinematics) -> list:
+def warn_about_spurious_minima(scenario: Scenario, model) -> list:
     """Warns when kU has minima other than the target (kappa too small?).
+
+    The search maps a task-space grid through the two-joint arm's closed-form
+    inverse kinematics, so it runs for such arms only (``initial.elbow``).
 
     Returns:
         The spurious minima found, as (r, p_WE, W).
     """
-    from systems.reference_path import CirclePath
-
-    p, c = scenario.path, scenario.controller
-    path = CirclePath(
-        center=p.circle.center,
-        radius=p.circle.radius,
-        kinematics=kinematics,
-        direction=p.direction,
-    )
+    if model.two_link is None:
+        return []
+    c = scenario.controller
     found = find_spurious_minima(
         scenario.workspace.sphere_world(),
-        path,
-        kinematics,
+        model.path,
+        model.two_link,
         kappa=c.kappa,
         lam=c.lambda_,
         k=c.k,

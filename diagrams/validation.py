@@ -100,7 +100,13 @@ def check_structure(data, schema, key: str = "") -> None:
         for i, item in enumerate(data):
             check_structure(item, item_type, f"{key}[{i}]")
     elif origin in (typing.Union, types.UnionType):
-        options = typing.get_args(schema)
+        options = [o for o in typing.get_args(schema) if o is not type(None)]
+        if len(options) < len(typing.get_args(schema)):  # Optional: null is absent
+            if data is None:
+                return
+            if len(options) == 1:
+                check_structure(data, options[0], key)
+                return
         for option in options:
             try:
                 check_structure(data, option, key)
@@ -162,7 +168,7 @@ def _check(condition, key: str, message: str) -> None:
         _fail(key, message)
 
 
-def _check_point(value, key: str, size: int = 2) -> None:
+def _check_point(value, key: str, size: int) -> None:
     _check(len(value) == size, key, f"must have {size} entries, got {len(value)}")
 
 
@@ -173,7 +179,12 @@ def check_values(scenario) -> None:
         ScenarioError: naming the first invalid key and why.
     """
     ws = scenario.workspace
-    _check_point(ws.boundary.center, "workspace.boundary.center")
+    d = len(ws.boundary.center)
+    _check(
+        d in (2, 3),
+        "workspace.boundary.center",
+        f"must have 2 or 3 entries (the task-space dimension), got {d}",
+    )
     _check(
         ws.boundary.radius > 0,
         "workspace.boundary.radius",
@@ -182,7 +193,7 @@ def check_values(scenario) -> None:
     wall_center = np.asarray(ws.boundary.center, dtype=float)
     for i, obstacle in enumerate(ws.obstacles):
         key = f"workspace.obstacles[{i}]"
-        _check_point(obstacle.center, f"{key}.center")
+        _check_point(obstacle.center, f"{key}.center", d)
         _check(
             obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}"
         )
@@ -207,29 +218,21 @@ def check_values(scenario) -> None:
                 "paper's obstacles are disjoint",
             )
 
-    p = scenario.path
-    _check_point(p.circle.center, "path.circle.center")
-    _check(
-        p.circle.radius > 0, "path.circle.radius", f"must be > 0, got {p.circle.radius}"
-    )
-    _check(
-        p.direction in ("counterclockwise", "clockwise"),
-        "path.direction",
-        f"must be counterclockwise or clockwise, got {p.direction!r}",
-    )
-    _check(p.speed >= 0, "path.speed", f"must be >= 0, got {p.speed}")
-    _check(
-        p.speed_law in ("task", "joint"),
-        "path.speed_law",
-        f"must be task or joint, got {p.speed_law!r}",
-    )
-    _check(p.epsilon > 0, "path.epsilon", f"must be > 0, got {p.epsilon}")
-    _check_path_clearance(scenario)
+    _check_path_config(scenario.path, d)
+    if scenario.path.joint_waypoints is None:
+        _check_path_clearance(scenario)
 
     init = scenario.initial
-    _check_point(init.end_effector, "initial.end_effector")
+    _check_point(init.end_effector, "initial.end_effector", d)
     _check(
-        init.elbow in ("positive", "negative"),
+        (init.elbow is None) != (init.joint_guess is None),
+        "initial",
+        "needs exactly one of elbow (the closed-form branch of a two-joint planar "
+        "arm) and joint_guess (Newton's start for any model), got "
+        + ("both" if init.elbow is not None else "neither"),
+    )
+    _check(
+        init.elbow in (None, "positive", "negative"),
         "initial.elbow",
         f"must be positive or negative, got {init.elbow!r}",
     )
@@ -316,63 +319,189 @@ def check_values(scenario) -> None:
     )
 
 
+def _check_path_config(p, d: int) -> None:
+    """The path's own keys: one kind, its geometry, direction, speed."""
+    given = [
+        name
+        for name in ("circle", "waypoints", "joint_waypoints")
+        if getattr(p, name) is not None
+    ]
+    _check(
+        len(given) == 1,
+        "path",
+        "needs exactly one of circle, waypoints and joint_waypoints, got "
+        + (" and ".join(given) if given else "none"),
+    )
+    if p.circle is not None:
+        _check_point(p.circle.center, "path.circle.center", d)
+        _check(
+            p.circle.radius > 0,
+            "path.circle.radius",
+            f"must be > 0, got {p.circle.radius}",
+        )
+        normal = p.circle.normal
+        if d == 2:
+            _check(
+                normal is None,
+                "path.circle.normal",
+                "is only for a 3-D circle; a 2-D circle lies in the task plane",
+            )
+        else:
+            _check(
+                normal is not None,
+                "path.circle.normal",
+                "is required for a 3-D circle (the axis the circle turns about)",
+            )
+            _check_point(normal, "path.circle.normal", 3)
+            _check(
+                np.linalg.norm(normal) > 0,
+                "path.circle.normal",
+                f"must not be zero, got {normal}",
+            )
+        _check(
+            p.direction in (None, "counterclockwise", "clockwise"),
+            "path.direction",
+            f"must be counterclockwise or clockwise, got {p.direction!r}",
+        )
+    else:
+        kind = given[0]
+        _check(
+            p.direction is None,
+            "path.direction",
+            f"cannot be given with path.{kind}: a spline is traversed in the "
+            "order of its points",
+        )
+        points = getattr(p, kind)
+        _check(
+            len(points) >= 3,
+            f"path.{kind}",
+            f"needs at least 3 points for a closed spline, got {len(points)}",
+        )
+        if kind == "waypoints":
+            for i, point in enumerate(points):
+                _check_point(point, f"path.waypoints[{i}]", d)
+        widths = {len(point) for point in points}
+        _check(
+            len(widths) == 1,
+            f"path.{kind}",
+            f"every point needs the same number of entries, got {sorted(widths)}",
+        )
+        for i, point in enumerate(points):
+            following = points[(i + 1) % len(points)]
+            _check(
+                np.linalg.norm(np.subtract(following, point)) > 0,
+                f"path.{kind}[{(i + 1) % len(points)}]",
+                f"repeats the point before it, {point}: the spline needs distinct "
+                "consecutive points (the last is followed by the first)",
+            )
+    _check(p.speed >= 0, "path.speed", f"must be >= 0, got {p.speed}")
+    _check(
+        p.speed_law in ("task", "joint"),
+        "path.speed_law",
+        f"must be task or joint, got {p.speed_law!r}",
+    )
+    _check(p.epsilon > 0, "path.epsilon", f"must be > 0, got {p.epsilon}")
+
+
 def _circle_name(index: int) -> str:
     return "the boundary" if index == 0 else f"workspace.obstacles[{index - 1}]"
 
 
-def _path_points(scenario, count: int = 3600):
-    """(r, phi_x(r)) on a grid over one lap of the reference circle."""
-    p = scenario.path
-    r = np.linspace(0.0, 2.0 * np.pi, count, endpoint=False)
-    sense = 1.0 if p.direction == "counterclockwise" else -1.0
-    center = np.asarray(p.circle.center, dtype=float)
-    points = center + p.circle.radius * np.stack([np.cos(r), sense * np.sin(r)], axis=1)
-    return r, points
+PATH_SAMPLES = 3600
+"""Points per lap at which a path is checked before local refinement."""
 
 
-def _check_path_clearance(scenario) -> None:
-    """Assumption (as2): phi_x stays at least epsilon inside F."""
-    r, points = _path_points(scenario)
-    c = clearances(points, scenario.workspace.sphere_world())
-    i, j = np.unravel_index(np.argmin(c), c.shape)
+def _path_points(scenario, count: int = PATH_SAMPLES):
+    """(r, phi_x(r)) on a grid over one lap of the task-space path."""
+    from diagrams.robot import task_curve
+
+    curve = task_curve(scenario.path)
+    start, end = curve.domain
+    r = np.linspace(start, end, count, endpoint=curve.period is None)
+    return r, np.array([curve.evaluate(float(ri))[0] for ri in r])
+
+
+def _refine_minimum(function, r: np.ndarray, values: np.ndarray) -> tuple:
+    """(r, value) of the least of `values` (samples of `function` on the grid
+    `r`), refined by golden-section search between its two neighbours."""
+    i = int(np.argmin(values))
+    step = r[1] - r[0]
+    lo, hi = r[i] - step, r[i] + step
+    golden = (np.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(50):
+        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        if function(a) < function(b):
+            hi = b
+        else:
+            lo = a
+    best = 0.5 * (lo + hi)
+    value = function(best)
+    return (best, value) if value < values[i] else (float(r[i]), float(values[i]))
+
+
+def _check_clearance_along(scenario, r, points, position_of, what: str) -> None:
+    """Assumption (as2) on sampled task points, refined near the closest one."""
+    world = scenario.workspace.sphere_world()
+    c = clearances(points, world)
+    lowest = c.min(axis=1)
+    r_min, value = _refine_minimum(
+        lambda s: float(np.min(clearances(position_of(s), world))), r, lowest
+    )
+    x = position_of(r_min)
+    j = int(np.argmin(clearances(x, world)))
     epsilon = scenario.path.epsilon
     _check(
-        c[i, j] >= epsilon,
+        value >= epsilon,
         "path",
-        f"the reference circle comes within {c[i, j]:.6g} m of {_circle_name(j)} "
-        f"at r = {r[i]:.4f} (x = {points[i].round(4).tolist()}); assumption (as2) "
+        f"{what} comes within {value:.6g} m of {_circle_name(j)} "
+        f"at r = {r_min:.4f} (x = {x.round(4).tolist()}); assumption (as2) "
         f"needs at least path.epsilon = {epsilon} m",
     )
 
 
+def _check_path_clearance(scenario) -> None:
+    """Assumption (as2): phi_x stays at least epsilon inside F."""
+    from diagrams.robot import task_curve
+
+    curve = task_curve(scenario.path)
+    r, points = _path_points(scenario)
+    what = "the reference circle" if scenario.path.circle else "the reference path"
+    _check_clearance_along(
+        scenario, r, points, lambda s: curve.evaluate(float(s))[0], what
+    )
+
+
+def _first_line(error: Exception) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
+
+
 def check_arm(scenario):
-    """Loads the URDF and checks the arm against the scenario.
+    """Loads the model file and checks it, the path and the start against it.
 
     Returns:
-        (plant, kinematics): the finalized plant and its two-link kinematics.
+        The ScenarioRobot: plant, kinematics, closed form (or None), the
+        reference path and q(0).
 
     Raises:
-        ScenarioError: the URDF is missing, does not parse, has a joint without
-            an actuator, lacks the end-effector frame, or the path or initial
-            position is out of reach or crosses the singular configuration;
-            D1 or D2 has the wrong size or D + D1 > D2 > 0 fails.
+        ScenarioError: the URDF is missing, does not parse, is not fully
+            actuated with one joint per task coordinate, lacks the end-effector
+            frame; D1, D2 or another per-joint list has the wrong size or
+            D + D1 > D2 > 0 fails; the path or the initial position is out of
+            reach, near a singular configuration, or the inverse kinematics
+            fails or does not close.
     """
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from diagrams.path_tracking import load_arm
+    from diagrams import robot
+    from systems.kinematics import IKError
+    from systems.path_tracking_controller import joint_damping
 
     urdf = scenario.arm.urdf
     if "://" not in urdf and not Path(urdf).is_file():
         _fail("arm.urdf", f"no such file: {urdf}")
-    plant = MultibodyPlant(0.0)
     try:
-        load_arm(plant, urdf)
-        plant.Finalize()
+        plant = robot.load_plant(urdf)
     except Exception as error:  # Drake's parser raises RuntimeError or worse
-        first_line = (
-            str(error).strip().splitlines()[0] if str(error) else type(error).__name__
-        )
-        _fail("arm.urdf", f"cannot be loaded: {first_line}")
+        _fail("arm.urdf", f"cannot be loaded: {_first_line(error)}")
     moving = [
         plant.get_joint(i)
         for i in plant.GetJointIndices()
@@ -384,21 +513,24 @@ def check_arm(scenario):
         f"has {len(moving)} joint(s) but {plant.num_actuators()} actuated; "
         "every joint needs an actuator (<transmission>)",
     )
+    nq, nv, nu = plant.num_positions(), plant.num_velocities(), plant.num_actuators()
+    d = robot.task_dimension(scenario)
+    _check(
+        nq == nv == nu == d,
+        "arm.urdf",
+        f"the model has {nq} position(s), {nv} velocity(ies) and {nu} actuator(s), "
+        f"but the task space has {d} coordinates (workspace.boundary.center): the "
+        "map f from joints to task coordinates must be a local diffeomorphism, "
+        "which needs exactly one actuated revolute or prismatic joint per task "
+        "coordinate",
+    )
     frame = scenario.arm.end_effector_frame
     _check(
         plant.HasFrameNamed(frame),
         "arm.end_effector_frame",
         f"the URDF has no frame named {frame!r}",
     )
-    elbow = 1 if scenario.initial.elbow == "positive" else -1
-    try:
-        kinematics = TwoLinkKinematics.from_plant(
-            plant, plant.GetFrameByName(frame), elbow
-        )
-    except ValueError as error:
-        _fail("arm.urdf", str(error))
 
-    nv = plant.num_velocities()
     c = scenario.controller
     for name in ("D1", "D2"):
         value = getattr(c, name)
@@ -407,14 +539,12 @@ def check_arm(scenario):
             f"controller.{name}",
             f"must have {nv} entries (one per joint), got {len(value)}",
         )
+    friction = scenario.implementation.coulomb_friction
     _check(
-        len(scenario.implementation.coulomb_friction) == nv,
+        len(friction) in (0, nv),
         "implementation.coulomb_friction",
-        f"must have {nv} entries (one per joint), "
-        f"got {len(scenario.implementation.coulomb_friction)}",
+        f"must have {nv} entries (one per joint), or none, got {len(friction)}",
     )
-    from systems.path_tracking_controller import joint_damping
-
     D = joint_damping(plant)
     D1, D2 = np.diag(c.D1), np.diag(c.D2)
     _check(
@@ -429,24 +559,95 @@ def check_arm(scenario):
         f"D + D1 > D2 fails (smallest eigenvalue of D + D1 - D2 is {margin:.6g}); "
         f"D = {np.diag(D).tolist()} from the URDF's joint damping",
     )
+    init = scenario.initial
+    if init.joint_guess is not None:
+        _check_point(init.joint_guess, "initial.joint_guess", nq)
+    if scenario.path.joint_waypoints is not None:
+        for i, point in enumerate(scenario.path.joint_waypoints):
+            _check_point(point, f"path.joint_waypoints[{i}]", nq)
 
-    _check_reach(
-        kinematics,
-        np.asarray(scenario.initial.end_effector, dtype=float),
-        "initial.end_effector",
+    two_link = None
+    if init.elbow is not None:
+        try:
+            two_link = robot.two_link_kinematics(scenario, plant)
+        except ValueError as error:
+            _fail(
+                "initial.elbow",
+                f"is only for a two-joint planar arm; use initial.joint_guess: {error}",
+            )
+        _check_reach(
+            two_link,
+            np.asarray(init.end_effector, dtype=float),
+            "initial.end_effector",
+        )
+        if scenario.path.joint_waypoints is None:
+            key = "path.circle" if scenario.path.circle else "path.waypoints"
+            r, points = _path_points(scenario)
+            for i, point in enumerate(points):
+                _check_reach(two_link, point, key, f" (at r = {r[i]:.4f})")
+        if robot.uses_closed_form(scenario):
+            base_offset = np.linalg.norm(
+                np.asarray(scenario.path.circle.center) - two_link.base
+            )
+            _check(
+                base_offset > scenario.path.circle.radius,
+                "path.circle",
+                "must not enclose the arm's base: theta_1 would not return after a lap",
+            )
+    kinematics = robot.plant_kinematics(scenario, plant)
+    try:
+        path = robot.reference_path(scenario, kinematics, two_link)
+    except IKError as error:
+        _fail("path", f"the inverse kinematics fails: {error}")
+    except ValueError as error:
+        _fail("path", str(error))
+    try:
+        q0 = robot.initial_joint_positions(scenario, kinematics, two_link)
+    except ValueError as error:
+        _fail(
+            "initial.end_effector",
+            f"the inverse kinematics from initial.joint_guess fails: {error}",
+        )
+    if two_link is None:
+        _check_conditioning(scenario, kinematics, path, q0)
+    if scenario.path.joint_waypoints is not None:
+        r, points = robot.reference_task_points(path, kinematics, PATH_SAMPLES)
+        _check_clearance_along(
+            scenario,
+            r,
+            points,
+            lambda s: kinematics.forward(path.phi(float(s))),
+            "the reference path f(phi(r))",
+        )
+    return robot.ScenarioRobot(
+        plant=plant, kinematics=kinematics, two_link=two_link, path=path, q0=q0
     )
-    r, points = _path_points(scenario)
-    for i, point in enumerate(points):
-        _check_reach(kinematics, point, "path.circle", f" (at r = {r[i]:.4f})")
-    base_offset = np.linalg.norm(
-        np.asarray(scenario.path.circle.center) - kinematics.base
-    )
+
+
+SINGULAR_VALUE_MARGIN = 0.01
+"""sigma_min(J) below this (m/rad or m/m) counts as near-singular (any model)."""
+
+
+def _check_conditioning(scenario, kinematics, path, q0) -> None:
+    """sigma_min(J) >= SINGULAR_VALUE_MARGIN at q(0) and along the path."""
+    sigma0 = kinematics.singular_values(q0)[-1]
     _check(
-        base_offset > scenario.path.circle.radius,
-        "path.circle",
-        "must not enclose the arm's base: theta_1 would not return after a lap",
+        sigma0 >= SINGULAR_VALUE_MARGIN,
+        "initial.end_effector",
+        f"q(0) = {np.round(q0, 4).tolist()} is near a singular configuration: the "
+        f"Jacobian's smallest singular value is {sigma0:.3g}, below "
+        f"{SINGULAR_VALUE_MARGIN}",
     )
-    return plant, kinematics
+    period = path.period or (path.curve.domain[1] - path.curve.domain[0])
+    r = np.linspace(0.0, period, 720, endpoint=False)
+    sigma = np.array([kinematics.singular_values(path.phi(float(s)))[-1] for s in r])
+    i = int(np.argmin(sigma))
+    _check(
+        sigma[i] >= SINGULAR_VALUE_MARGIN,
+        "path",
+        f"passes near a singular configuration at r = {r[i]:.4f}: the Jacobian's "
+        f"smallest singular value is {sigma[i]:.3g}, below {SINGULAR_VALUE_MARGIN}",
+    )
 
 
 def _check_reach(kinematics: TwoLinkKinematics, point, key: str, where: str = ""):

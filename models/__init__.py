@@ -17,3 +17,18 @@ def ConfigureParser(parser: Parser) -> None:
     package_map = parser.package_map()
     if not package_map.Contains("navtrack"):
         package_map.AddPackageXml(str(MODELS_DIR / "package.xml"))
+
+
+def load_arm(plant, urdf: str) -> None:
+    """Adds the arm from a ``package://`` URL or a file path to `plant`.
+
+    Args:
+        plant: a MultibodyPlant, not yet finalized.
+        urdf: ``package://navtrack/...`` or any path a Parser reads.
+    """
+    parser = Parser(plant)
+    ConfigureParser(parser)
+    if "://" in urdf:
+        parser.AddModelsFromUrl(urdf)
+    else:
+        parser.AddModels(urdf)

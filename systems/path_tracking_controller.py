@@ -333,15 +333,19 @@ def _with_acceleration(*, t, g, point, terms, params) -> ControlTerms:
     )
 
 
-def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params):
-    """The input (19), with the sign of the D term corrected, plus friction.
+def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params, tau_g=None):
+    """The input (19), with the sign of the D term corrected, plus gravity and
+    friction compensation.
 
         u = M(q) phi_ddot + C(qdot, q) phi_dot + D phi_dot
-            - dW/dqbar^T - D1 qbar_dot + c tanh(qdot / v_s)
+            - dW/dqbar^T - D1 qbar_dot - tau_g(q) + c tanh(qdot / v_s)
 
     The paper prints "- D phi_dot"; only "+ D phi_dot" turns (1) into the
-    error system (20) (PAPER_NOTES.md). The last term compensates Coulomb
-    friction (Section 5) and is zero unless coefficients are given.
+    error system (20) (PAPER_NOTES.md). (1) has no gravity term, "because it
+    can be cancelled by a suitable additional input": that input is -tau_g(q),
+    with tau_g the plant's generalized gravity force (zero for the paper's
+    horizontal arm). The last term compensates Coulomb friction (Section 5)
+    and is zero unless coefficients are given.
     """
     u = (
         M.dot(terms.phi_ddot)
@@ -350,6 +354,8 @@ def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params):
         - terms.dW_dqbar
         - params.D1.dot(terms.qbar_dot)
     )
+    if tau_g is not None:
+        u = u - tau_g
     if params.compensates_friction:
         u = u - coulomb_friction_force(
             v, params.friction_coefficients, params.friction_smoothing_velocity
@@ -368,6 +374,27 @@ def joint_damping(plant: MultibodyPlant) -> np.ndarray:
                 joint.default_damping_vector()
             )
     return np.diag(damping)
+
+
+def has_gravity_forces(plant: MultibodyPlant, samples: int = 8) -> bool:
+    """Whether gravity does work on the model (tau_g(q) != 0 somewhere).
+
+    Checked at q = 0 and at seeded random configurations: a planar arm in the
+    horizontal plane and a mobile base have tau_g = 0 identically, and the
+    controller then skips the call.
+    """
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(0)
+    for i in range(samples):
+        q = (
+            np.zeros(plant.num_positions())
+            if i == 0
+            else rng.uniform(-np.pi, np.pi, plant.num_positions())
+        )
+        plant.SetPositions(context, q)
+        if np.any(plant.CalcGravityGeneralizedForces(context) != 0.0):
+            return True
+    return False
 
 
 @TemplateSystem.define("PathTrackingController_", T_list=[float, AutoDiffXd])
@@ -393,10 +420,11 @@ def PathTrackingController_(T):
 
         The continuous state is exactly (g, r). With qbar = q - phi(r) and
         W = k U(qbar, phi(r)) the navigation function (26) scaled by k
-        (Corollary 1), the output is the input (19), sign corrected:
+        (Corollary 1), the output is the input (19), sign corrected, plus the
+        gravity compensation -tau_g(q) that (1) presumes:
 
             u = M(q) phi_ddot + C(qdot, q) phi_dot + D phi_dot
-                - dW/dqbar^T - D1 qbar_dot                          (19)
+                - dW/dqbar^T - D1 qbar_dot - tau_g(q)               (19)
             phi_dot = phi'(r) rdot,  phi_ddot = phi''(r) rdot^2 + phi'(r) rddot
             gdot = -qbar_dot^T D2 qbar_dot + dW/dphi phi'(r) rdot   (28)
             rdot = v(r) beta(W) (1 - e^(-gamma1 t)) (k - g)
@@ -468,6 +496,7 @@ def PathTrackingController_(T):
             self._nq = nq
             self._dimension = world.boundary_center.size
             self._D = joint_damping(plant)
+            self._has_gravity = has_gravity_forces(plant)
 
             self._state_port = self.DeclareVectorInputPort("estimated_state", nq + nv)
             self.DeclareContinuousState(2)  # (g, r)
@@ -630,6 +659,11 @@ def PathTrackingController_(T):
             bias_plus = plant.CalcBiasTerm(plant_context)
             plant.SetVelocities(plant_context, v - w)
             bias_minus = plant.CalcBiasTerm(plant_context)
+            tau_g = (
+                plant.CalcGravityGeneralizedForces(plant_context)
+                if self._has_gravity
+                else None
+            )
             terms.u = generalized_force(
                 M=M,
                 C_phi_dot=(bias_plus - bias_minus) / 4.0,
@@ -637,6 +671,7 @@ def PathTrackingController_(T):
                 v=v,
                 terms=terms,
                 params=self._params,
+                tau_g=tau_g,
             )
             abstract_value.set_value(terms)
 

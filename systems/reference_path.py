@@ -366,3 +366,259 @@ def _solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             (a[0, 0] * b[1] - a[1, 0] * b[0]) / det,
         ]
     )
+
+
+def _speed_terms(speed: float, tangent, curvature):
+    """v = v_d / ||t|| and dv/dr = -v_d (t . c) / ||t||^3 for a tangent t = dy/dr
+    and its derivative c = d^2y/dr^2 (y = phi_x for the task law, phi for the
+    joint law)."""
+    norm2 = tangent.dot(tangent)
+    norm = np.sqrt(norm2)
+    return speed / norm, -speed * tangent.dot(curvature) / (norm2 * norm)
+
+
+def _solve(a, b):
+    """a^-1 b for a small square a, float or AutoDiffXd (Cramer's rule to 3x3)."""
+    if a.dtype == np.float64 and b.dtype == np.float64:
+        return np.linalg.solve(a, b)
+    n = a.shape[0]
+    if n == 2:
+        return _solve2(a, b)
+    if n == 1:
+        return np.array([b[0] / a[0, 0]])
+    if n != 3:
+        raise ValueError(f"AutoDiffXd paths support up to 3 joints, got {n}")
+    det = a[0].dot(np.cross(a[1], a[2]))
+    columns = []
+    for j in range(3):
+        replaced = a.copy()
+        replaced[:, j] = b
+        columns.append(replaced[0].dot(np.cross(replaced[1], replaced[2])) / det)
+    return np.array(columns)
+
+
+class JointSpacePath(ReferencePath):
+    """A path given directly in joint space: phi(r) is a curve in R^n.
+
+    `joint_waypoints` is a closed C^2 spline through joint positions; any
+    Drake Trajectory of n rows serves too (systems.task_curves). No inverse
+    kinematics: phi, phi' and phi'' are the curve's own. The task speed law
+    needs the forward kinematics: phi_x' = J phi', phi_x'' = J phi'' +
+    Jdot(phi, phi') phi'.
+    """
+
+    def __init__(
+        self, *, curve, speed: float, speed_law: str = "task", kinematics=None
+    ):
+        """
+        Args:
+            curve: a systems.task_curves.Curve of dimension n (joint space).
+            speed: v_d (m/s for "task", rad/s or m/s per joint for "joint").
+            speed_law: "task" or "joint".
+            kinematics: the model's PlantKinematics, needed for speed_law "task".
+        """
+        if speed_law not in ("task", "joint"):
+            raise ValueError(f"speed_law must be task or joint, got {speed_law!r}")
+        if speed_law == "task" and kinematics is None:
+            raise ValueError("the task speed law needs the model's kinematics")
+        self.curve = curve
+        self.speed = float(speed)
+        self.speed_law = speed_law
+        self.kinematics = kinematics
+
+    @property
+    def num_positions(self) -> int:
+        return self.curve.dimension
+
+    @property
+    def period(self) -> float | None:
+        return self.curve.period
+
+    def evaluate(self, r) -> PathPoint:
+        phi, dphi, ddphi = self.curve.evaluate(r)
+        if self.speed_law == "task":
+            kin = self.kinematics
+            _, J = kin.forward_and_jacobian(phi)
+            tangent = J.dot(dphi)
+            curvature = J.dot(ddphi) + kin.jacobian_dot_times(phi, dphi)
+        else:
+            tangent, curvature = dphi, ddphi
+        v, dv = _speed_terms(self.speed, tangent, curvature)
+        return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
+
+
+class TaskSpacePath(ReferencePath):
+    """A task-space curve phi_x(r) mapped to joint space by Newton's method.
+
+    phi(r) solves f(phi) = phi_x(r) on one branch, continued along r from a
+    start `guess` at r = 0; then, exactly as for the closed form,
+
+        phi'  = J^-1 phi_x'
+        phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi')
+
+    so phi' and phi'' are the derivatives of the phi the controller uses (to
+    the Newton tolerance), and the error system (20) holds along a run.
+
+    The branch is tabulated once (`samples` points per lap, Newton from the
+    previous point plus phi' h); each evaluation starts Newton from the
+    table's cubic Hermite interpolation, so phi(r) depends on r alone and
+    stays on the tabulated branch. A closed curve's branch must close up to
+    whole turns of revolute joints: phi(r + 2 pi) = phi(r) + w with w a
+    multiple of 2 pi on every angle and 0 on every prismatic coordinate (a
+    path around the base winds the first joint once per lap).
+    """
+
+    def __init__(
+        self,
+        *,
+        curve,
+        kinematics,
+        guess,
+        speed: float,
+        speed_law: str = "task",
+        samples: int = 720,
+    ):
+        """
+        Args:
+            curve: a systems.task_curves.Curve in task space (dimension d).
+            kinematics: a systems.kinematics.PlantKinematics with d positions.
+            guess: joint positions near phi(curve start), shape (d,).
+            speed: v_d.
+            speed_law: "task" or "joint".
+            samples: table points per lap (or over an open curve's domain).
+
+        Raises:
+            systems.kinematics.IKError: Newton's method fails somewhere on the
+                curve, the branch jumps, or a closed curve's branch does not
+                close; the message says at which r.
+        """
+        if speed_law not in ("task", "joint"):
+            raise ValueError(f"speed_law must be task or joint, got {speed_law!r}")
+        if curve.dimension != kinematics.num_positions:
+            raise ValueError(
+                f"the curve has {curve.dimension} coordinates but the model has "
+                f"{kinematics.num_positions} joints"
+            )
+        self.curve = curve
+        self.kinematics = kinematics
+        self.speed = float(speed)
+        self.speed_law = speed_law
+        start, end = curve.domain
+        self._start, self._step = start, (end - start) / samples
+        self._tabulate(np.asarray(guess, dtype=float), samples)
+
+    @property
+    def num_positions(self) -> int:
+        return self.curve.dimension
+
+    @property
+    def period(self) -> float | None:
+        return self.curve.period
+
+    @property
+    def winding(self) -> np.ndarray:
+        """w = phi(r + period) - phi(r): whole turns per lap, shape (d,)."""
+        return self._winding.copy()
+
+    @property
+    def table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(r_j, phi(r_j), phi'(r_j)) of the tabulated branch."""
+        return self._r.copy(), self._phi.copy(), self._dphi.copy()
+
+    def _solve_at(self, r: float, guess: np.ndarray) -> np.ndarray:
+        from systems.kinematics import IKError
+
+        x = self.curve.evaluate(r)[0]
+        try:
+            return self.kinematics.inverse(x, guess)
+        except IKError as error:
+            raise IKError(f"at r = {r:.4f} on the path: {error}") from None
+
+    def _derivative(self, q, r: float) -> np.ndarray:
+        _, dx, _ = self.curve.evaluate(r)
+        return np.linalg.solve(self.kinematics.jacobian(q), dx)
+
+    def _tabulate(self, guess: np.ndarray, samples: int) -> None:
+        from systems.kinematics import IKError
+
+        h = self._step
+        r = self._start + h * np.arange(samples + 1)
+        phi = np.empty((samples + 1, guess.size))
+        dphi = np.empty_like(phi)
+        phi[0] = self._solve_at(r[0], guess)
+        dphi[0] = self._derivative(phi[0], r[0])
+        for j in range(samples):
+            predicted = phi[j] + h * dphi[j]
+            phi[j + 1] = self._solve_at(r[j + 1], predicted)
+            dphi[j + 1] = self._derivative(phi[j + 1], r[j + 1])
+            # A correction larger than the step itself means Newton left the
+            # branch (a near-singular stretch of the curve).
+            jump = np.linalg.norm(phi[j + 1] - predicted)
+            if jump > max(0.25 * h * np.linalg.norm(dphi[j]), 1e-8):
+                raise IKError(
+                    f"the inverse kinematics leaves its branch near r = {r[j]:.4f} "
+                    "on the path (a singular configuration?)"
+                )
+        self._r, self._phi, self._dphi = r, phi, dphi
+        self._winding = np.zeros(guess.size)
+        if self.period is None:
+            return
+        offset = phi[-1] - phi[0]
+        angular = self.kinematics.angular
+        turns = np.where(angular, np.round(offset / (2.0 * np.pi)), 0.0)
+        winding = turns * 2.0 * np.pi
+        if np.max(np.abs(offset - winding)) > 1e-6:
+            raise IKError(
+                "the inverse-kinematics branch does not close: after one lap "
+                f"phi changes by {np.round(offset, 6).tolist()}, which is not a "
+                "whole number of turns of the revolute joints (and zero on the "
+                "prismatic ones)"
+            )
+        self._winding = winding
+        # The last row is the first one a lap later: store it exactly so.
+        self._phi[-1] = phi[0] + winding
+
+    def _branch_point(self, r: float) -> np.ndarray:
+        """phi(r) for a float r: Newton from the table's Hermite interpolation."""
+        lap = 0.0
+        s = r
+        if self.period is not None:
+            lap = math.floor((r - self._start) / self.period)
+            s = r - lap * self.period
+        j = int((s - self._start) // self._step)
+        j = min(max(j, 0), len(self._r) - 2)
+        h = self._step
+        u = (s - self._r[j]) / h
+        h00, h10 = (1 + 2 * u) * (1 - u) ** 2, u * (1 - u) ** 2
+        h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1)
+        guess = (
+            h00 * self._phi[j]
+            + h10 * h * self._dphi[j]
+            + h01 * self._phi[j + 1]
+            + h11 * h * self._dphi[j + 1]
+        )
+        return self.kinematics.inverse(self.curve.evaluate(s)[0], guess) + (
+            lap * self._winding
+        )
+
+    def evaluate(self, r) -> PathPoint:
+        kin = self.kinematics
+        if isinstance(r, float):
+            phi = self._branch_point(r)
+            x, dx, ddx = self.curve.evaluate(r)
+        else:
+            # AutoDiffXd: one Newton step from the float solution carries the
+            # exact first derivatives, dphi/dr = J^-1 phi_x'.
+            value = float(r.value())
+            phi_value = self._branch_point(value)
+            x, dx, ddx = self.curve.evaluate(r)
+            residual = x - kin.forward(phi_value)
+            phi = phi_value + _solve(kin.jacobian(phi_value), residual)
+        J = kin.jacobian(phi)
+        dphi = _solve(J, dx)
+        ddphi = _solve(J, ddx - kin.jacobian_dot_times(phi, dphi))
+        if self.speed_law == "task":
+            v, dv = _speed_terms(self.speed, dx, ddx)
+        else:
+            v, dv = _speed_terms(self.speed, dphi, ddphi)
+        return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)

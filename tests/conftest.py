@@ -32,7 +32,7 @@ def make_arm_plant():
     """The paper's arm from models/two_link_arm.urdf, finalized, continuous."""
     from pydrake.multibody.plant import MultibodyPlant
 
-    from diagrams.path_tracking import load_arm
+    from models import load_arm
 
     plant = MultibodyPlant(0.0)
     load_arm(plant, "package://navtrack/two_link_arm.urdf")

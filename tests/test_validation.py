@@ -88,8 +88,13 @@ CASES = [
     ),
     (
         "missing required",
+        deleter("path", "speed"),
+        "path.speed: missing required key",
+    ),
+    (
+        "no path kind",
         deleter("path", "circle"),
-        "path.circle: missing required key",
+        "path: needs exactly one of circle, waypoints and joint_waypoints, got none",
     ),
     (
         "missing required nested",

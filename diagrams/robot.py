@@ -1,0 +1,187 @@
+"""The robot a scenario describes: its plant, task-space kinematics, reference
+path and initial joint positions.
+
+The validation (diagrams/validation.py, which checks each step and names the
+key) and the closed-loop diagram (diagrams/path_tracking.py) build them with
+the same functions, so what is checked is what runs.
+
+Which inverse kinematics:
+    two-joint planar arm with ``initial.elbow`` and a circle: the closed form
+        (systems.reference_path.CirclePath), the paper's results unchanged;
+    anything else: Newton's method on the plant (systems.kinematics), started
+        from ``initial.joint_guess`` (or, with ``initial.elbow``, from the
+        closed form at the path's start) and continued along r.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+
+from models import load_arm
+from systems.kinematics import PlantKinematics
+from systems.reference_path import (
+    CirclePath,
+    JointSpacePath,
+    ReferencePath,
+    TaskSpacePath,
+    TwoLinkKinematics,
+)
+from systems.task_curves import CircleCurve, PeriodicSplineCurve
+
+
+@dataclass
+class ScenarioRobot:
+    """What a checked scenario's model gives (diagrams.validation.check_arm).
+
+    Attributes:
+        plant: the finalized plant of the model file alone.
+        kinematics: x = f(q) of any model.
+        two_link: the two-joint planar arm's closed form, or None.
+        path: the joint-space reference path phi(r).
+        q0: q(0) for ``initial.end_effector``.
+    """
+
+    plant: MultibodyPlant
+    kinematics: PlantKinematics
+    two_link: TwoLinkKinematics | None
+    path: ReferencePath
+    q0: np.ndarray
+
+
+def task_dimension(scenario) -> int:
+    """d, the number of task coordinates: the length of the wall's centre."""
+    return len(scenario.workspace.boundary.center)
+
+
+def load_plant(urdf: str) -> MultibodyPlant:
+    """The finalized continuous-time plant of the model file, alone."""
+    plant = MultibodyPlant(0.0)
+    load_arm(plant, urdf)
+    plant.Finalize()
+    return plant
+
+
+def elbow_sign(scenario) -> int | None:
+    """+1 or -1 for ``initial.elbow``, None when the scenario has none."""
+    elbow = scenario.initial.elbow
+    return None if elbow is None else (1 if elbow == "positive" else -1)
+
+
+def two_link_kinematics(scenario, plant: MultibodyPlant) -> TwoLinkKinematics | None:
+    """The closed form of a two-joint planar arm, when ``initial.elbow`` is set.
+
+    Raises:
+        ValueError: the model is not such an arm.
+    """
+    sign = elbow_sign(scenario)
+    if sign is None:
+        return None
+    frame = plant.GetFrameByName(scenario.arm.end_effector_frame)
+    return TwoLinkKinematics.from_plant(plant, frame, sign)
+
+
+def plant_kinematics(scenario, plant: MultibodyPlant) -> PlantKinematics:
+    """x = f(q), the first d world coordinates of the end-effector frame."""
+    return PlantKinematics(
+        plant, scenario.arm.end_effector_frame, task_dimension(scenario)
+    )
+
+
+def task_curve(path_config):
+    """The task-space curve of ``path.circle`` or ``path.waypoints``."""
+    if path_config.circle is not None:
+        circle = path_config.circle
+        return CircleCurve(
+            center=circle.center,
+            radius=circle.radius,
+            normal=circle.normal,
+            direction=path_config.direction or "counterclockwise",
+        )
+    return PeriodicSplineCurve(path_config.waypoints)
+
+
+def uses_closed_form(scenario) -> bool:
+    """Whether the path is the paper's: a circle tracked by the two-link closed form."""
+    return scenario.initial.elbow is not None and scenario.path.circle is not None
+
+
+def reference_path(
+    scenario,
+    kinematics: PlantKinematics,
+    two_link: TwoLinkKinematics | None,
+) -> ReferencePath:
+    """The scenario's joint-space reference path phi(r).
+
+    Raises:
+        ValueError: the curve is invalid; systems.kinematics.IKError: the
+            inverse kinematics fails or does not close (the message says
+            where on the path).
+    """
+    p = scenario.path
+    if p.joint_waypoints is not None:
+        return JointSpacePath(
+            curve=PeriodicSplineCurve(p.joint_waypoints),
+            speed=p.speed,
+            speed_law=p.speed_law,
+            kinematics=kinematics,
+        )
+    if uses_closed_form(scenario):
+        return CirclePath(
+            center=p.circle.center,
+            radius=p.circle.radius,
+            kinematics=two_link,
+            direction=p.direction or "counterclockwise",
+            speed=p.speed,
+            speed_law=p.speed_law,
+        )
+    curve = task_curve(p)
+    if two_link is not None:
+        guess = two_link.inverse(curve.evaluate(curve.domain[0])[0])
+    else:
+        guess = np.asarray(scenario.initial.joint_guess, dtype=float)
+    return TaskSpacePath(
+        curve=curve,
+        kinematics=kinematics,
+        guess=guess,
+        speed=p.speed,
+        speed_law=p.speed_law,
+    )
+
+
+def initial_joint_positions(
+    scenario,
+    kinematics: PlantKinematics,
+    two_link: TwoLinkKinematics | None,
+    end_effector=None,
+) -> np.ndarray:
+    """q(0) for ``initial.end_effector`` (or `end_effector`).
+
+    The closed form on the elbow branch, or Newton's method from
+    ``initial.joint_guess``.
+
+    Raises:
+        ValueError: out of reach (closed form) or systems.kinematics.IKError.
+    """
+    x0 = np.asarray(
+        scenario.initial.end_effector if end_effector is None else end_effector,
+        dtype=float,
+    )
+    if two_link is not None:
+        return two_link.inverse(x0)
+    return kinematics.inverse(x0, np.asarray(scenario.initial.joint_guess, float))
+
+
+def reference_task_points(
+    path: ReferencePath, kinematics: PlantKinematics, count: int = 721
+) -> tuple[np.ndarray, np.ndarray]:
+    """(r, f(phi(r))): the task-space path the controller tracks, over one lap.
+
+    For an open path, over the curve's domain instead.
+    """
+    if path.period is not None:
+        r = np.linspace(0.0, path.period, count)
+    else:
+        r = np.linspace(*path.curve.domain, count)
+    points = np.array([kinematics.forward(path.phi(float(ri))) for ri in r])
+    return r, points
