@@ -1,11 +1,24 @@
-"""What the scripts' figures share: the workspace drawing and atomic PNG files.
+"""Every figure of a run, for any scenario, and atomic PNG files.
+
+The building blocks draw a workspace F (a SphereWorld of dimension 2 or 3,
+3-D as projections onto coordinate planes), end-effector traces, and time
+series of the logged signals, for one run or several runs compared (each a
+:class:`PlottedRun` with its own style). :func:`standard_figures` composes
+them into the five figures of one run of any scenario; the paper experiment
+composes the same blocks into its Figs. 3-7.
 
 Figures are built on matplotlib ``Figure`` objects (no pyplot, so no global
-state and no backend to choose).
+state and no backend to choose). Legends sit outside the axes, so they never
+cover the data.
 """
 
+from __future__ import annotations
+
 import io
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -13,17 +26,196 @@ from matplotlib.patches import Circle as CirclePatch
 
 from diagrams.atomic_files import write_bytes_atomically
 from diagrams.scenario import Scenario
+from systems.navigation_function import SphereWorld
+
+if TYPE_CHECKING:
+    from diagrams.run_scenario import Trajectory
 
 FIGURE_DPI = 100
 
+AXIS_NAMES = ("X", "Y", "Z")
+"""The task-space coordinates' names, by index."""
 
-def draw_workspace(ax, scenario: Scenario) -> None:
-    """F white on grey: the wall's outside and the obstacles are shaded."""
-    world = scenario.workspace.sphere_world()
+STANDARD_FIGURES = ("workspace", "tracking_error", "speed", "internals", "torques")
+"""The names of standard_figures()'s figures, and of the PNG files' stems."""
+
+SPEED_LAWS = ("task", "joint")
+
+_LEGEND_FONT_SIZE = 8
+
+
+@dataclass(frozen=True)
+class PlottedRun:
+    """One logged run as the figures draw it.
+
+    Attributes:
+        trajectory: the run's logged signals (diagrams.run_scenario.Trajectory).
+        summary: the run's summary (the summary.json keys; the figures read
+            ``controller`` and ``collision``).
+        label: the legend entry of its curves, e.g. "proposed (33)".
+        name: a short name for the labels of single signals, e.g. "proposed".
+        color: its matplotlib colour.
+        linestyle: its matplotlib line style.
+    """
+
+    trajectory: Trajectory
+    summary: dict
+    label: str
+    name: str
+    color: str = "C0"
+    linestyle: str = "-"
+
+    @property
+    def law(self) -> str | None:
+        """The controller law that produced the run (summary["controller"])."""
+        return self.summary.get("controller")
+
+    @property
+    def collision(self) -> dict | None:
+        """Where and when the run left F, or None."""
+        return self.summary.get("collision")
+
+    @property
+    def end_label(self) -> str:
+        """ " (leaves F at ... s)" for a run that left F, else ""."""
+        if self.collision is None:
+            return ""
+        return f" (leaves F at {self.collision['time']:.3f} s)"
+
+    @property
+    def style(self) -> dict:
+        """The run's colour and line style, as plot() keywords."""
+        return {"color": self.color, "linestyle": self.linestyle}
+
+
+def obstacle_name(index) -> str:
+    """The paper's name of a collision's ``obstacle`` entry.
+
+    run_scenario reports "boundary" for the wall O_1 and i for the i-th entry
+    of ``workspace.obstacles``, which the paper numbers from O_2.
+    """
+    return "wall O_1" if index == "boundary" else f"O_{int(index) + 2}"
+
+
+# ---------------------------------------------------------------------------
+# The workspace.
+
+
+def world_dimension(world: SphereWorld) -> int:
+    """The dimension d of the task space of `world`."""
+    return int(np.asarray(world.boundary_center).size)
+
+
+def projection_planes(dimension: int) -> list[tuple[int, int]]:
+    """The coordinate planes a workspace of `dimension` is drawn on.
+
+    Returns:
+        [(0, 1)] for 2-D; the X-Y, X-Z and Y-Z planes for 3-D.
+
+    Raises:
+        ValueError: the dimension is not 2 or 3.
+    """
+    if dimension == 2:
+        return [(0, 1)]
+    if dimension == 3:
+        return [(0, 1), (0, 2), (1, 2)]
+    raise ValueError(f"the task space must have 2 or 3 dimensions, got {dimension}")
+
+
+def _check_plane(plane, dimension: int) -> tuple[int, int]:
+    try:
+        i, j = (int(index) for index in plane)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"plane must be a pair of axis indices, got {plane!r}"
+        ) from None
+    if i == j or not (0 <= i < dimension and 0 <= j < dimension):
+        raise ValueError(
+            f"plane must be two different axis indices below {dimension}, got {plane!r}"
+        )
+    return i, j
+
+
+def _check_points(points, dimension: int, what: str) -> np.ndarray:
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != dimension or points.shape[0] < 1:
+        raise ValueError(
+            f"{what} must have shape (N, {dimension}) for this {dimension}-D "
+            f"workspace, got shape {points.shape}"
+        )
+    return points
+
+
+def _check_point(point, dimension: int, what: str) -> None:
+    size = np.asarray(point).size
+    if size != dimension:
+        raise ValueError(
+            f"{what} must have {dimension} coordinates for this {dimension}-D "
+            f"workspace, got {size}"
+        )
+
+
+def circle_points(center, radius: float, samples: int = 361) -> np.ndarray:
+    """`samples` points of the circle in the plane, the first one repeated last.
+
+    Returns:
+        Shape (samples, 2).
+    """
+    angles = np.linspace(0.0, 2.0 * np.pi, samples)
+    return np.asarray(center, dtype=float) + radius * np.stack(
+        [np.cos(angles), np.sin(angles)], axis=-1
+    )
+
+
+def draw_workspace(
+    ax,
+    world: SphereWorld | Scenario,
+    reference_points=None,
+    *,
+    plane: tuple[int, int] = (0, 1),
+    reference_label: str = "reference path",
+) -> None:
+    """F white on grey: the wall's outside and the obstacles are shaded.
+
+    For a 3-D world this draws the projection onto the coordinate plane
+    `plane`, not a section: each sphere becomes the disc of the same radius
+    around its projected centre, so a trace that passes above or below an
+    obstacle crosses its disc.
+
+    Args:
+        ax: the matplotlib Axes.
+        world: the workspace, 2-D or 3-D. A Scenario is read as its
+            ``workspace.sphere_world()``, and when it has a 2-D
+            ``path.circle`` and no `reference_points` are given, that circle
+            is drawn as the reference (labelled "reference circle").
+        reference_points: the task-space path, a closed curve, shape (N, d),
+            drawn dotted; None draws none.
+        plane: the pair of axis indices (horizontal, vertical) to draw.
+        reference_label: the legend entry of the reference path.
+
+    Raises:
+        ValueError: `world` is not a SphereWorld or Scenario, the dimension
+            is not 2 or 3, `plane` is not two different axes of it, or
+            `reference_points` does not have d columns.
+    """
+    if isinstance(world, Scenario):
+        scenario = world
+        world = scenario.workspace.sphere_world()
+        circle = getattr(scenario.path, "circle", None)
+        if reference_points is None and circle is not None and len(circle.center) == 2:
+            reference_points = circle_points(circle.center, circle.radius)
+            reference_label = "reference circle"
+    if not isinstance(world, SphereWorld):
+        raise ValueError(
+            f"world must be a SphereWorld or a Scenario, got {type(world).__name__}"
+        )
+    dimension = world_dimension(world)
+    projection_planes(dimension)  # checks the dimension
+    plane = _check_plane(plane, dimension)
     ax.set_facecolor("0.85")
     ax.add_patch(
         CirclePatch(
-            world.boundary_center,
+            world.boundary_center[list(plane)],
             world.boundary_radius,
             facecolor="white",
             edgecolor="0.2",
@@ -34,6 +226,7 @@ def draw_workspace(ax, scenario: Scenario) -> None:
     for i, (center, radius) in enumerate(
         zip(world.obstacle_centers, world.obstacle_radii, strict=True)
     ):
+        center = center[list(plane)]
         ax.add_patch(
             CirclePatch(
                 center,
@@ -44,7 +237,7 @@ def draw_workspace(ax, scenario: Scenario) -> None:
                 zorder=1,
             )
         )
-        # The label just outside the circle's upper right, clear of a small one.
+        # The label just outside the disc's upper right, clear of a small one.
         ax.annotate(
             f"$O_{i + 2}$",
             center + radius * np.sqrt(0.5),
@@ -53,20 +246,581 @@ def draw_workspace(ax, scenario: Scenario) -> None:
             fontsize=9,
             zorder=5,
         )
-    circle = scenario.path.circle
-    angles = np.linspace(0.0, 2.0 * np.pi, 361)
-    ax.plot(
-        circle.center[0] + circle.radius * np.cos(angles),
-        circle.center[1] + circle.radius * np.sin(angles),
-        color="0.4",
-        linestyle=":",
-        linewidth=1.2,
-        label="reference circle",
-        zorder=2,
-    )
+    if reference_points is not None:
+        points = _check_points(reference_points, dimension, "reference_points")
+        closed = np.vstack([points, points[:1]])
+        ax.plot(
+            closed[:, plane[0]],
+            closed[:, plane[1]],
+            color="0.4",
+            linestyle=":",
+            linewidth=1.2,
+            label=reference_label,
+            zorder=2,
+        )
     ax.set_aspect("equal")
-    ax.set_xlabel("X [m]")
-    ax.set_ylabel("Y [m]")
+    ax.set_xlabel(f"{AXIS_NAMES[plane[0]]} [m]")
+    ax.set_ylabel(f"{AXIS_NAMES[plane[1]]} [m]")
+
+
+def set_workspace_limits(ax, world: SphereWorld, plane=(0, 1), *, margin=0.1):
+    """Limits of `ax`: the wall's square in `plane`, widened by `margin` radii."""
+    c = np.asarray(world.boundary_center)[list(plane)]
+    half = world.boundary_radius * (1.0 + margin)
+    ax.set_xlim(c[0] - half, c[0] + half)
+    ax.set_ylim(c[1] - half, c[1] + half)
+
+
+def draw_point(ax, point, plane=(0, 1), **style) -> None:
+    """A marker at the task-space `point` projected onto `plane`.
+
+    Args:
+        style: plot() keywords (marker, color, label, ...); the marker
+            defaults to a dot, drawn above the traces.
+    """
+    point = np.asarray(point, dtype=float)
+    style = {"marker": "o", "linestyle": "none", "zorder": 6, **style}
+    ax.plot(point[plane[0]], point[plane[1]], **style)
+
+
+def draw_run(ax, run: PlottedRun, plane=(0, 1), *, zorder: float = 3.0) -> None:
+    """A run's end-effector trace on `plane`, and an X where it leaves F."""
+    p = run.trajectory.p_WE
+    ax.plot(
+        p[:, plane[0]],
+        p[:, plane[1]],
+        linewidth=1.5,
+        zorder=zorder,
+        label=run.label,
+        **run.style,
+    )
+    collision = run.collision
+    if collision is not None:
+        draw_point(
+            ax,
+            collision["position"],
+            plane,
+            marker="X",
+            markersize=10,
+            color=run.color,
+            label=f"{run.name} leaves F (into {obstacle_name(collision['obstacle'])}"
+            f" at t = {collision['time']:.3f} s)",
+        )
+
+
+def _zoom_box(world: SphereWorld, runs: Sequence[PlottedRun]):
+    """The start and the end of the shortest run (where a run leaves F), as a
+    centre and a half width: at least 0.16 wall radii, and 0.08 wall radii
+    beyond both points."""
+    start = runs[0].trajectory.p_WE[0]
+    shortest = min(runs, key=lambda run: run.trajectory.t[-1])
+    end = shortest.trajectory.p_WE[-1]
+    rho = world.boundary_radius
+    half = max(0.16 * rho, 0.6 * np.max(np.abs(start - end)) + 0.08 * rho)
+    return 0.5 * (start + end), half
+
+
+def _outside_legend(fig, ax) -> None:
+    """The legend of `ax`'s labelled artists, below every axes of `fig`."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncol=min(3, len(handles)),
+            fontsize=_LEGEND_FONT_SIZE,
+        )
+
+
+def figure_workspace(
+    world: SphereWorld,
+    runs: Sequence[PlottedRun],
+    reference_points=None,
+    *,
+    reference_label: str = "reference path",
+    marked_point=None,
+    marked_label: str = "",
+    zoom: bool = False,
+    title: str = "End-effector path in F",
+    figsize: tuple[float, float] | None = None,
+) -> Figure:
+    """The end-effector traces in F, the start, the exits and the reference.
+
+    2-D: the plane; 3-D: the projections onto the X-Y, X-Z and Y-Z planes side
+    by side (see draw_workspace), each with the same content.
+
+    Args:
+        world: the workspace, 2-D or 3-D.
+        runs: the runs to draw (the first one's start is marked).
+        reference_points: the task-space path, shape (N, d), or None.
+        reference_label: its legend entry.
+        marked_point: a task-space point to mark with a white dot (e.g.
+            phi_x(r(0))), or None.
+        marked_label: its legend entry.
+        zoom: add, under each projection (at its right for 2-D), a view
+            zoomed on the start and on the end of the shortest run.
+        title: the heading, above the plane (2-D) or above the three
+            projections (3-D).
+        figsize: the figure's size [in]; None: one that fits the panels.
+
+    Raises:
+        ValueError: a trace, an exit position or the marked point does not
+            have d coordinates.
+    """
+    dimension = world_dimension(world)
+    planes = projection_planes(dimension)
+    for run in runs:
+        _check_points(run.trajectory.p_WE, dimension, f"{run.name}'s p_WE")
+        if run.collision is not None:
+            _check_point(
+                run.collision["position"], dimension, f"{run.name}'s exit position"
+            )
+    if marked_point is not None:
+        _check_point(marked_point, dimension, "marked_point")
+    columns = len(planes)
+    if figsize is None:
+        figsize = (7.5, 7.5) if dimension == 2 else (15.0, 6.0)
+        if zoom:
+            figsize = (14.0, 6.5) if dimension == 2 else (15.0, 11.0)
+    fig = Figure(figsize=figsize, layout="constrained")
+    if zoom and dimension == 2:
+        main_axes, zoom_axes = fig.subplots(
+            1, 2, gridspec_kw={"width_ratios": [1.6, 1.0]}
+        )
+        main_axes, zoom_axes = [main_axes], [zoom_axes]
+    elif zoom:
+        grid = fig.subplots(2, columns, squeeze=False)
+        main_axes, zoom_axes = list(grid[0]), list(grid[1])
+    else:
+        main_axes, zoom_axes = list(fig.subplots(1, columns, squeeze=False)[0]), []
+    for index, plane in enumerate(planes):
+        panels = [main_axes[index]] + ([zoom_axes[index]] if zoom else [])
+        for ax in panels:
+            draw_workspace(
+                ax,
+                world,
+                reference_points,
+                plane=plane,
+                reference_label=reference_label,
+            )
+            for order, run in enumerate(runs):
+                draw_run(ax, run, plane, zorder=3.0 + order)
+            draw_point(
+                ax,
+                runs[0].trajectory.p_WE[0],
+                plane,
+                color="k",
+                label="start $x(0)$",
+            )
+            if marked_point is not None:
+                draw_point(
+                    ax,
+                    marked_point,
+                    plane,
+                    color="k",
+                    markerfacecolor="white",
+                    label=marked_label,
+                )
+        set_workspace_limits(main_axes[index], world, plane)
+        if zoom:
+            center, half = _zoom_box(world, runs)
+            ax = zoom_axes[index]
+            ax.set_xlim(center[plane[0]] - half, center[plane[0]] + half)
+            ax.set_ylim(center[plane[1]] - half, center[plane[1]] + half)
+            main_axes[index].indicate_inset_zoom(ax, edgecolor="0.3")
+            ax.set_title("Near the start", fontsize=10)
+        if dimension == 3:
+            main_axes[index].set_title(
+                f"{AXIS_NAMES[plane[0]]}-{AXIS_NAMES[plane[1]]} projection",
+                fontsize=10,
+            )
+    if title:
+        if dimension == 2:
+            main_axes[0].set_title(title)
+        else:
+            fig.suptitle(title)
+    _outside_legend(fig, main_axes[0])
+    return fig
+
+
+# ---------------------------------------------------------------------------
+# Time series.
+
+
+def time_axes(fig: Figure, rows: int, zoom_end: float | None = None) -> np.ndarray:
+    """Axes for time plots, one row per signal, shape (rows, columns).
+
+    Args:
+        fig: the figure to add them to.
+        rows: how many signals.
+        zoom_end: None: one column, the whole run; a time [s]: a second,
+            narrower column showing [0, zoom_end].
+    """
+    if zoom_end is None:
+        axes = fig.subplots(rows, 1, squeeze=False, sharex=True)
+    else:
+        axes = fig.subplots(
+            rows, 2, squeeze=False, gridspec_kw={"width_ratios": [3, 1]}
+        )
+        for ax in axes[:, 1]:
+            ax.set_xlim(0.0, zoom_end)
+        axes[0, 1].set_title(f"first {zoom_end:g} s", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    return axes
+
+
+def zoom_window(runs: Sequence[PlottedRun], *, at_least: float = 0.0) -> float:
+    """A zoom on the start: twice the shortest run's length, rounded up to
+    0.1 s, at least 0.5 s (and `at_least`), at most the longest run's length."""
+    durations = [float(run.trajectory.t[-1]) for run in runs]
+    end = max(0.5, at_least, np.ceil(20.0 * min(durations)) / 10.0)
+    return float(min(end, max(durations)))
+
+
+def plot_series(axes_row, t, y, *, semilogy=False, label=None, **style) -> None:
+    """Plots y(t) on each axes of a row of time_axes(): over the whole run in
+    the first, and over its time window in a zoom axes (so that the zoom's
+    y-range fits the window); the legend entry on the first only."""
+    t, y = np.asarray(t), np.asarray(y)
+    for index, ax in enumerate(axes_row):
+        shown = slice(None) if index == 0 else t <= ax.get_xlim()[1]
+        text = label if index == 0 else None
+        (ax.semilogy if semilogy else ax.plot)(t[shown], y[shown], label=text, **style)
+
+
+def plot_runs(
+    axes_row,
+    runs: Sequence[PlottedRun],
+    y_of: Callable,
+    *,
+    label: bool = True,
+    **options,
+) -> None:
+    """plot_series of y_of(trajectory) for each run, in its style."""
+    for run in runs:
+        plot_series(
+            axes_row,
+            run.trajectory.t,
+            y_of(run.trajectory),
+            label=run.label + run.end_label if label else None,
+            **run.style,
+            **options,
+        )
+
+
+def row_legend(axes_row) -> None:
+    """The legend of a row's labelled curves, at the right of its last axes."""
+    handles, labels = axes_row[0].get_legend_handles_labels()
+    if handles:
+        axes_row[-1].legend(
+            handles,
+            labels,
+            loc="upper left",
+            bbox_to_anchor=(1.02, 1.0),
+            borderaxespad=0.0,
+            fontsize=_LEGEND_FONT_SIZE,
+        )
+
+
+def _time_figure(figsize, rows: int, zoom_end, default_height: float) -> tuple:
+    if figsize is None:
+        figsize = (11.0 if zoom_end is not None else 10.0, 1.0 + default_height * rows)
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, time_axes(fig, rows, zoom_end)
+
+
+def figure_tracking_error(
+    runs: Sequence[PlottedRun],
+    *,
+    per_joint: bool = False,
+    zoom_end: float | None = None,
+    title: str = "Tracking error",
+    figsize: tuple[float, float] | None = None,
+) -> Figure:
+    """||q - phi(r)|| against t (log scale), and each q_i - phi_i(r) first
+    when `per_joint`."""
+    joints = runs[0].trajectory.q.shape[1]
+    rows = (joints if per_joint else 0) + 1
+    fig, axes = _time_figure(figsize, rows, zoom_end, 2.6)
+    if per_joint:
+        for j in range(joints):
+            plot_runs(
+                axes[j],
+                runs,
+                lambda tr, j=j: tr.q[:, j] - tr.phi[:, j],
+                label=j == 0,
+            )
+            axes[j, 0].set_ylabel(rf"$\theta_{j + 1} - \phi_{j + 1}(r)$ [rad]")
+    plot_runs(
+        axes[-1],
+        runs,
+        lambda tr: tr.tracking_error,
+        label=not per_joint,
+        semilogy=True,
+    )
+    axes[-1, 0].set_ylabel(r"$\|q - \phi(r)\|$ [rad]")
+    row_legend(axes[0])
+    axes[0, 0].set_title(title)
+    return fig
+
+
+def figure_speed(
+    runs: Sequence[PlottedRun],
+    *,
+    v_d: float,
+    speed_law: str,
+    zoom_end: float | None = None,
+    title: str = "",
+    figsize: tuple[float, float] | None = None,
+) -> Figure:
+    """The speed the speed law assigns, against v_d.
+
+    speed_law "task": the end-effector speed ||xdot|| [m/s]; "joint": the
+    joint speed ||qdot|| [rad/s] (systems/reference_path.py).
+
+    Raises:
+        ValueError: an unknown speed law.
+    """
+    if speed_law not in SPEED_LAWS:
+        raise ValueError(f"speed_law must be task or joint, got {speed_law!r}")
+    task = speed_law == "task"
+    fig, axes = _time_figure(figsize, 1, zoom_end, 3.5)
+    plot_runs(
+        axes[0],
+        runs,
+        (lambda tr: tr.speed) if task else (lambda tr: np.linalg.norm(tr.v, axis=1)),
+    )
+    unit = "m/s" if task else "rad/s"
+    for i, ax in enumerate(axes[0]):
+        ax.axhline(
+            v_d,
+            color="k",
+            linewidth=0.8,
+            linestyle="-.",
+            label=f"assigned $v_d$ = {v_d:g} {unit}" if i == 0 else None,
+        )
+    axes[0, 0].set_ylabel(r"$\|\dot x\|$ [m/s]" if task else r"$\|\dot q\|$ [rad/s]")
+    row_legend(axes[0])
+    axes[0, 0].set_title(title or ("End-effector speed" if task else "Joint speed"))
+    return fig
+
+
+def figure_torques(
+    runs: Sequence[PlottedRun],
+    *,
+    zoom_end: float | None = None,
+    title: str = "Joint torques",
+    figsize: tuple[float, float] | None = None,
+) -> Figure:
+    """Each joint's torque against t."""
+    joints = runs[0].trajectory.torque.shape[1]
+    fig, axes = _time_figure(figsize, joints, zoom_end, 2.6)
+    for j in range(joints):
+        plot_runs(axes[j], runs, lambda tr, j=j: tr.torque[:, j], label=j == 0)
+        axes[j, 0].set_ylabel(rf"$\tau_{j + 1}$ [N m]")
+    row_legend(axes[0])
+    axes[0, 0].set_title(title)
+    return fig
+
+
+def figure_internals(
+    runs: Sequence[PlottedRun],
+    *,
+    k: float,
+    gamma4: float,
+    zoom_end: float | None = None,
+    title: str = "Inside the controller",
+    figsize: tuple[float, float] | None = None,
+) -> Figure:
+    """kU and g with the levels k and gamma_4; r; rdot against v(r).
+
+    The first run is the one the figure is about: its g and v(r) are drawn,
+    and, when its law is "proposed", the times with kU >= gamma_4 (beta = 0 in
+    (33), so r waits) are shaded. The other runs add their kU, r and rdot for
+    comparison.
+    """
+    fig, axes = _time_figure(figsize, 3, zoom_end, 2.8)
+    first = runs[0]
+    tr = first.trajectory
+    if first.law == "proposed":
+        frozen = tr.W >= gamma4
+        for i, ax in enumerate(axes.flat):
+            ax.fill_between(
+                tr.t,
+                0,
+                1,
+                where=frozen,
+                transform=ax.get_xaxis_transform(),
+                color="C2",
+                alpha=0.15,
+                linewidth=0,
+                label=r"$kU \geq \gamma_4$: $\beta = 0$, $\dot r$ frozen"
+                if i == 0
+                else None,
+            )
+    row = axes[0]
+    for order, run in enumerate(runs):
+        plot_series(
+            row,
+            run.trajectory.t,
+            run.trajectory.W,
+            semilogy=True,
+            label=f"$kU$ ({run.name})" + run.end_label,
+            **run.style,
+        )
+        if order == 0:
+            plot_series(
+                row,
+                tr.t,
+                tr.g,
+                semilogy=True,
+                color="C1" if first.color != "C1" else "C4",
+                linestyle=first.linestyle,
+                label=f"$g$ ({first.name})",
+            )
+    for i, ax in enumerate(row):
+        ax.axhline(
+            k, color="k", linewidth=1.0, label=f"$k$ = {k:g}" if i == 0 else None
+        )
+        ax.axhline(
+            gamma4,
+            color="C2",
+            linewidth=1.0,
+            linestyle="-.",
+            label=rf"$\gamma_4$ = {gamma4:g}" if i == 0 else None,
+        )
+    row[0].set_ylabel("$kU$, $g$")
+    row[0].set_title(title, fontsize=10)
+    for run in runs:
+        plot_series(
+            axes[1],
+            run.trajectory.t,
+            run.trajectory.r,
+            label=f"$r$ ({run.name})",
+            **run.style,
+        )
+    axes[1, 0].set_ylabel("$r$ [rad]")
+    for order, run in enumerate(runs):
+        rate = r"$\dot r = v(r)$" if run.law in ("naive", "quadratic") else r"$\dot r$"
+        plot_series(
+            axes[2],
+            run.trajectory.t,
+            run.trajectory.rdot,
+            label=f"{rate} ({run.name})",
+            **run.style,
+        )
+        if order == 0:
+            plot_series(
+                axes[2],
+                tr.t,
+                tr.v_path,
+                color="k",
+                linewidth=0.8,
+                linestyle="-.",
+                label=f"$v(r)$ ({first.name})",
+            )
+    axes[2, 0].set_ylabel(r"$\dot r$, $v(r)$ [rad/s]")
+    for axes_row in axes:
+        row_legend(axes_row)
+    return fig
+
+
+# ---------------------------------------------------------------------------
+# The standard set for one run of any scenario.
+
+
+def standard_figures(
+    *,
+    world: SphereWorld,
+    trajectory: Trajectory,
+    summary: dict,
+    reference_points,
+    v_d: float,
+    speed_law: str,
+    k: float,
+    gamma4: float,
+    title: str = "",
+) -> dict[str, Figure]:
+    """The five figures of one run, for a task space of 2 or 3 dimensions.
+
+    Args:
+        world: the workspace F.
+        trajectory: the run's logged signals, p_WE of shape (N, d).
+        summary: the run's summary (summary.json keys: ``controller`` names
+            the run, ``collision`` marks its exit from F).
+        reference_points: the task-space path, shape (M, d), or None.
+        v_d: the assigned speed (m/s for speed_law "task", rad/s for "joint").
+        speed_law: "task" or "joint".
+        k, gamma4: the controller's level k and threshold gamma_4.
+        title: a heading for every figure (e.g. the scenario's name); "" for
+            none.
+
+    Returns:
+        By name (STANDARD_FIGURES): "workspace" (the trace, start, exit and
+        reference in the plane, or in three projections for 3-D),
+        "tracking_error" (||q - phi(r)||, log scale), "speed" (||xdot||, or
+        ||qdot|| for the joint law, against v_d), "internals" (kU and g
+        against k and gamma_4, r, rdot against v(r)) and "torques" (one row
+        per joint).
+
+    Raises:
+        ValueError: p_WE or reference_points does not have the world's
+            dimension, or the speed law is unknown.
+    """
+    dimension = world_dimension(world)
+    projection_planes(dimension)
+    _check_points(trajectory.p_WE, dimension, "trajectory.p_WE")
+    if reference_points is not None:
+        _check_points(reference_points, dimension, "reference_points")
+    if speed_law not in SPEED_LAWS:
+        raise ValueError(f"speed_law must be task or joint, got {speed_law!r}")
+    name = summary.get("controller") or "run"
+    run = PlottedRun(trajectory, summary, label=name, name=name)
+    max_g_minus_k = float(np.max(trajectory.g - k))
+    figures = {
+        "workspace": figure_workspace(
+            world,
+            [run],
+            reference_points,
+            title=f"{title}: end-effector path in F"
+            if title
+            else "End-effector path in F",
+        ),
+        "tracking_error": figure_tracking_error([run]),
+        "speed": figure_speed([run], v_d=v_d, speed_law=speed_law),
+        "internals": figure_internals(
+            [run],
+            k=k,
+            gamma4=gamma4,
+            title=f"Inside the controller: max $g - k$ = {max_g_minus_k:.3g}",
+        ),
+        "torques": figure_torques([run]),
+    }
+    if title:
+        for name, fig in figures.items():
+            if name != "workspace":
+                fig.suptitle(title)
+    return figures
+
+
+def write_standard_figures(figures: dict[str, Figure], output_dir) -> list[Path]:
+    """Saves each figure as ``<name>.png`` in `output_dir` (created if missing).
+
+    Returns:
+        The files written, in the order of `figures`.
+    """
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in figures.items():
+        path = output_dir / f"{name}.png"
+        save_figure(fig, path)
+        paths.append(path)
+    return paths
 
 
 def save_figure(fig: Figure, filename: Path) -> None:

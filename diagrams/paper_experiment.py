@@ -46,8 +46,15 @@ from matplotlib.figure import Figure
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import Meshcat, Rgba
 
+from diagrams import figures as blocks
 from diagrams.atomic_files import write_bytes_atomically, write_json_atomically
-from diagrams.figures import draw_workspace, save_figure
+from diagrams.figures import (
+    PlottedRun,
+    draw_workspace,
+    obstacle_name,
+    save_figure,
+    set_workspace_limits,
+)
 from diagrams.path_tracking import initial_configuration, make_path_tracking_diagram
 from diagrams.playback import ArmStyle, Playback, PlaybackRun, start_meshcat
 from diagrams.run_scenario import ScenarioSimulation, Trajectory
@@ -88,8 +95,11 @@ FIGURE_SIZES = {  # [in]; the PNGs are figures.FIGURE_DPI times these, in pixels
 }
 """The figures, by file stem, and their sizes."""
 
-PROPOSED_STYLE = {"color": "C0", "linestyle": "-", "label": "proposed (33)"}
-NAIVE_STYLE = {"color": "C3", "linestyle": "--", "label": r"naive, $\dot r = v(r)$"}
+RUN_STYLES = {
+    "proposed": {"color": "C0", "linestyle": "-", "label": "proposed (33)"},
+    "naive": {"color": "C3", "linestyle": "--", "label": r"naive, $\dot r = v(r)$"},
+}
+"""The main runs' legend entries and line styles, by law."""
 OUTCOME_COLORS = {"none": "0.55", "wall O_1": "C1", "O_2": "C4", "O_3": "C3"}
 
 
@@ -113,15 +123,6 @@ class ExperimentResult:
     study: dict
     trajectories: dict[str, Trajectory] = field(repr=False)
     wall_time_s: float
-
-
-def obstacle_name(index) -> str:
-    """The paper's name of a collision's ``obstacle`` entry.
-
-    run_scenario reports "boundary" for the wall O_1 and i for the i-th entry
-    of ``workspace.obstacles``, which the paper numbers from O_2.
-    """
-    return "wall O_1" if index == "boundary" else f"O_{int(index) + 2}"
 
 
 def r0_grid(scenario: Scenario, points: int) -> np.ndarray:
@@ -305,282 +306,103 @@ def _clearance_row(law_entry: dict) -> list[float]:
 
 
 # ---------------------------------------------------------------------------
-# Figures: each takes the runs' data and returns a matplotlib Figure (no
-# pyplot, so no global state and no backend to choose). The time plots have a
-# second column zoomed on the start, where the naive run lives until it
-# leaves F (0.23 s in the paper scenario).
+# Figures: each takes the runs' data and returns a matplotlib Figure, drawn
+# with diagrams/figures.py's building blocks. The time plots have a second
+# column zoomed on the start, where the naive run lives until it leaves F
+# (0.23 s in the paper scenario).
 
 
 def _circle_point(scenario: Scenario, r) -> np.ndarray:
     """phi_x(r), as CirclePath.task_space defines it: shape (2,), or (N, 2)
     for N values of r."""
     path = scenario.path
-    sense = 1.0 if path.direction == "counterclockwise" else -1.0
+    sense = -1.0 if path.direction == "clockwise" else 1.0
     r = np.asarray(r, dtype=float)
     return np.asarray(path.circle.center) + path.circle.radius * np.stack(
         [np.cos(r), sense * np.sin(r)], axis=-1
     )
 
 
-def _draw_paths(ax, scenario, trajectories, summaries, r0) -> None:
-    proposed, naive = trajectories["proposed"], trajectories["naive"]
-    ax.plot(*proposed.p_WE.T, zorder=3, linewidth=1.4, **PROPOSED_STYLE)
-    ax.plot(*naive.p_WE.T, zorder=4, linewidth=1.6, **NAIVE_STYLE)
-    collision = summaries["naive"]["collision"]
-    if collision is not None:
-        ax.plot(
-            *collision["position"],
-            marker="X",
-            markersize=10,
-            color="C3",
-            linestyle="none",
-            zorder=6,
-            label=f"naive leaves F (into {obstacle_name(collision['obstacle'])}"
-            f" at t = {collision['time']:.3f} s)",
-        )
-    ax.plot(
-        *proposed.p_WE[0],
-        marker="o",
-        color="k",
-        linestyle="none",
-        zorder=6,
-        label="start $x(0)$",
-    )
-    ax.plot(
-        *_circle_point(scenario, r0),
-        marker="o",
-        markerfacecolor="white",
-        color="k",
-        linestyle="none",
-        zorder=6,
-        label=rf"$\phi_x(r(0))$, $r(0)$ = {np.degrees(r0):.0f} deg",
-    )
+def _reference_points(scenario: Scenario) -> np.ndarray:
+    """The reference circle phi_x sampled every degree, shape (360, 2)."""
+    return _circle_point(scenario, np.radians(np.arange(360)))
+
+
+def _runs(trajectories, summaries) -> list[PlottedRun]:
+    """Both main runs in the paper's styles, the proposed law first."""
+    return [
+        PlottedRun(trajectories[law], summaries[law], name=law, **RUN_STYLES[law])
+        for law in LAWS
+    ]
 
 
 def figure_workspace(scenario, trajectories, summaries, r0) -> Figure:
     """Fig. 3: the end-effector paths in the X-Y plane, and a zoom at the start."""
-    fig = Figure(figsize=FIGURE_SIZES["fig3_workspace"], layout="constrained")
-    ax, zoom = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.6, 1.0]})
-    for axis in (ax, zoom):
-        draw_workspace(axis, scenario)
-        _draw_paths(axis, scenario, trajectories, summaries, r0)
-    world = scenario.workspace.sphere_world()
-    c, rho = world.boundary_center, world.boundary_radius
-    ax.set_xlim(c[0] - rho - 0.05, c[0] + rho + 0.05)
-    ax.set_ylim(c[1] - rho - 0.05, c[1] + rho + 0.05)
-    start = trajectories["proposed"].p_WE[0]
-    naive_end = trajectories["naive"].p_WE[-1]
-    center = 0.5 * (start + naive_end)
-    half = max(0.08, 0.6 * np.max(np.abs(start - naive_end)) + 0.04)
-    zoom.set_xlim(center[0] - half, center[0] + half)
-    zoom.set_ylim(center[1] - half, center[1] + half)
-    ax.indicate_inset_zoom(zoom, edgecolor="0.3")
-    ax.set_title("End-effector path in F (Fig. 3)")
-    zoom.set_title("Near the start")
-    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-    return fig
-
-
-def _time_axes(fig, rows: int, zoom_end: float):
-    """Axes for time plots: the whole run (left) and [0, zoom_end] (right)."""
-    axes = fig.subplots(rows, 2, squeeze=False, gridspec_kw={"width_ratios": [3, 1]})
-    for ax in axes[:, 1]:
-        ax.set_xlim(0.0, zoom_end)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    for ax in axes.flat:
-        ax.grid(True, alpha=0.3)
-    axes[0, 1].set_title(f"first {zoom_end:g} s", fontsize=9)
-    return axes
-
-
-def _zoom_end(summaries, *, at_least: float = 0.0) -> float:
-    """Twice the naive run's length, rounded up to 0.1 s, at least 0.5 s (and
-    `at_least`), at most the proposed run's length."""
-    end = max(0.5, at_least, np.ceil(20.0 * summaries["naive"]["duration"]) / 10.0)
-    return min(end, summaries["proposed"]["duration"])
-
-
-def _series(axes_row, t, y, *, semilogy=False, label=None, **style) -> None:
-    """Plots y(t) over the whole run on the left and, rescaled, over the zoom
-    window on the right (the legend entry on the left only)."""
-    t, y = np.asarray(t), np.asarray(y)
-    window = t <= axes_row[1].get_xlim()[1]
-    for ax, shown, text in (
-        (axes_row[0], slice(None), label),
-        (axes_row[1], window, None),
-    ):
-        (ax.semilogy if semilogy else ax.plot)(t[shown], y[shown], label=text, **style)
-
-
-def _both_laws(axes_row, trajectories, summaries, y_of, *, label=True, **options):
-    for law, style in (("proposed", PROPOSED_STYLE), ("naive", NAIVE_STYLE)):
-        tr = trajectories[law]
-        _series(
-            axes_row,
-            tr.t,
-            y_of(tr),
-            color=style["color"],
-            linestyle=style["linestyle"],
-            label=style["label"] + _end_label(summaries[law]) if label else None,
-            **options,
-        )
-
-
-def _end_label(summary: dict) -> str:
-    collision = summary["collision"]
-    if collision is None:
-        return ""
-    return f" (leaves F at {collision['time']:.3f} s)"
+    return blocks.figure_workspace(
+        scenario.workspace.sphere_world(),
+        _runs(trajectories, summaries),
+        _reference_points(scenario),
+        reference_label="reference circle",
+        marked_point=_circle_point(scenario, r0),
+        marked_label=rf"$\phi_x(r(0))$, $r(0)$ = {np.degrees(r0):.0f} deg",
+        zoom=True,
+        title="End-effector path in F (Fig. 3)",
+        figsize=FIGURE_SIZES["fig3_workspace"],
+    )
 
 
 def figure_tracking_error(trajectories, summaries) -> Figure:
     """Fig. 4: theta_i - phi_i(r) and the norm of the error (log scale)."""
-    fig = Figure(figsize=FIGURE_SIZES["fig4_tracking_error"], layout="constrained")
-    axes = _time_axes(fig, 3, _zoom_end(summaries))
-    for j in range(2):
-        _both_laws(
-            axes[j],
-            trajectories,
-            summaries,
-            lambda tr, j=j: tr.q[:, j] - tr.phi[:, j],
-            label=j == 0,
-        )
-        axes[j, 0].set_ylabel(rf"$\theta_{j + 1} - \phi_{j + 1}(r)$ [rad]")
-    _both_laws(
-        axes[2],
-        trajectories,
-        summaries,
-        lambda tr: tr.tracking_error,
-        label=False,
-        semilogy=True,
+    runs = _runs(trajectories, summaries)
+    return blocks.figure_tracking_error(
+        runs,
+        per_joint=True,
+        zoom_end=blocks.zoom_window(runs),
+        title="Tracking error (Fig. 4)",
+        figsize=FIGURE_SIZES["fig4_tracking_error"],
     )
-    axes[2, 0].set_ylabel(r"$\|q - \phi(r)\|$ [rad]")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    axes[0, 0].set_title("Tracking error (Fig. 4)")
-    return fig
 
 
 def figure_speed(scenario, trajectories, summaries) -> Figure:
     """Fig. 5: the end-effector speed against the assigned v_d."""
-    fig = Figure(figsize=FIGURE_SIZES["fig5_speed"], layout="constrained")
-    axes = _time_axes(fig, 1, _zoom_end(summaries))
-    _both_laws(axes[0], trajectories, summaries, lambda tr: tr.speed)
-    v_d = scenario.path.speed
-    unit = "m/s" if scenario.path.speed_law == "task" else "rad/s"
-    for i, ax in enumerate(axes[0]):
-        ax.axhline(
-            v_d,
-            color="k",
-            linewidth=0.8,
-            linestyle="-.",
-            label=f"assigned $v_d$ = {v_d:g} {unit}" if i == 0 else None,
-        )
-    axes[0, 0].set_ylabel(r"$\|\dot x\|$ [m/s]")
-    axes[0, 0].legend(loc="lower right", fontsize=8)
-    axes[0, 0].set_title("End-effector speed (Fig. 5)")
-    return fig
+    runs = _runs(trajectories, summaries)
+    task = scenario.path.speed_law == "task"
+    return blocks.figure_speed(
+        runs,
+        v_d=scenario.path.speed,
+        speed_law=scenario.path.speed_law,
+        zoom_end=blocks.zoom_window(runs),
+        title=("End-effector speed" if task else "Joint speed") + " (Fig. 5)",
+        figsize=FIGURE_SIZES["fig5_speed"],
+    )
 
 
 def figure_torques(trajectories, summaries) -> Figure:
     """Fig. 6: the joint torques of both laws."""
-    fig = Figure(figsize=FIGURE_SIZES["fig6_torques"], layout="constrained")
-    axes = _time_axes(fig, 2, _zoom_end(summaries))
-    for j in range(2):
-        _both_laws(
-            axes[j],
-            trajectories,
-            summaries,
-            lambda tr, j=j: tr.torque[:, j],
-            label=j == 0,
-        )
-        axes[j, 0].set_ylabel(rf"$\tau_{j + 1}$ [N m]")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    axes[0, 0].set_title("Joint torques (Fig. 6)")
-    return fig
+    runs = _runs(trajectories, summaries)
+    return blocks.figure_torques(
+        runs,
+        zoom_end=blocks.zoom_window(runs),
+        title="Joint torques (Fig. 6)",
+        figsize=FIGURE_SIZES["fig6_torques"],
+    )
 
 
 def figure_internals(scenario, trajectories, summaries, checks) -> Figure:
     """Fig. 7: kU, g and k; r; rdot and v(r), with the frozen interval shaded."""
-    fig = Figure(figsize=FIGURE_SIZES["fig7_internals"], layout="constrained")
-    k, gamma4 = scenario.controller.k, scenario.controller.gamma4
-    tr, naive = trajectories["proposed"], trajectories["naive"]
+    runs = _runs(trajectories, summaries)
     # The zoom shows the frozen start of the proposed law as well.
     unfrozen = checks["first_unfrozen_time_s"] or 0.0
-    axes = _time_axes(
-        fig, 3, _zoom_end(summaries, at_least=np.ceil(15.0 * unfrozen) / 10.0)
-    )
-    frozen = tr.W >= gamma4
-    for i, ax in enumerate(axes.flat):
-        ax.fill_between(
-            tr.t,
-            0,
-            1,
-            where=frozen,
-            transform=ax.get_xaxis_transform(),
-            color="C2",
-            alpha=0.15,
-            linewidth=0,
-            label=r"$kU \geq \gamma_4$: $\beta = 0$, $\dot r$ frozen"
-            if i == 0
-            else None,
-        )
-    row = axes[0]
-    _series(row, tr.t, tr.W, semilogy=True, color="C0", label="$kU$ (proposed)")
-    _series(row, tr.t, tr.g, semilogy=True, color="C1", label="$g$ (proposed)")
-    _series(
-        row,
-        naive.t,
-        naive.W,
-        semilogy=True,
-        color="C3",
-        linestyle="--",
-        label="$kU$ (naive)" + _end_label(summaries["naive"]),
-    )
-    for i, ax in enumerate(row):
-        ax.axhline(
-            k, color="k", linewidth=1.0, label=f"$k$ = {k:g}" if i == 0 else None
-        )
-        ax.axhline(
-            gamma4,
-            color="C2",
-            linewidth=1.0,
-            linestyle="-.",
-            label=rf"$\gamma_4$ = {gamma4:g}" if i == 0 else None,
-        )
-    row[0].set_ylabel("$kU$, $g$")
-    row[0].set_title(
-        "Inside the proposed law (Fig. 7): max $g - k$ = "
+    return blocks.figure_internals(
+        runs,
+        k=scenario.controller.k,
+        gamma4=scenario.controller.gamma4,
+        zoom_end=blocks.zoom_window(runs, at_least=np.ceil(15.0 * unfrozen) / 10.0),
+        title="Inside the proposed law (Fig. 7): max $g - k$ = "
         rf"{checks['max_g_minus_k']:.3g}, max $|\dot r|$ while $kU \geq \gamma_4$ = "
         f"{checks['max_abs_rdot_while_frozen']:.3g}",
-        fontsize=10,
+        figsize=FIGURE_SIZES["fig7_internals"],
     )
-    row[0].legend(loc="lower left", fontsize=8, ncol=2)
-    _series(axes[1], tr.t, tr.r, color="C0", label="$r$ (proposed)")
-    _series(axes[1], naive.t, naive.r, color="C3", linestyle="--", label="$r$ (naive)")
-    axes[1, 0].set_ylabel("$r$ [rad]")
-    axes[1, 0].legend(loc="upper left", fontsize=8)
-    _series(axes[2], tr.t, tr.rdot, color="C0", label=r"$\dot r$ (proposed)")
-    _series(
-        axes[2],
-        tr.t,
-        tr.v_path,
-        color="k",
-        linewidth=0.8,
-        linestyle="-.",
-        label="$v(r)$ (proposed)",
-    )
-    _series(
-        axes[2],
-        naive.t,
-        naive.rdot,
-        color="C3",
-        linestyle="--",
-        label=r"$\dot r = v(r)$ (naive)",
-    )
-    axes[2, 0].set_ylabel(r"$\dot r$, $v(r)$ [rad/s]")
-    axes[2, 0].legend(loc="lower right", fontsize=8)
-    return fig
 
 
 def figure_r0_study(scenario, study: dict, naive_paths: dict) -> Figure:
@@ -594,7 +416,10 @@ def figure_r0_study(scenario, study: dict, naive_paths: dict) -> Figure:
     outcome = [e["naive"]["into"] or "none" for e in runs]
     never = np.array([e["proposed"]["path_started_at"] is None for e in runs])
 
-    draw_workspace(ax_ws, scenario)
+    world = scenario.workspace.sphere_world()
+    draw_workspace(
+        ax_ws, world, _reference_points(scenario), reference_label="reference circle"
+    )
     for entry, target in zip(runs, outcome, strict=True):
         color = OUTCOME_COLORS.get(target, "C5")
         ax_ws.plot(*naive_paths[entry["r0"]].T, color=color, linewidth=0.9, alpha=0.8)
@@ -626,10 +451,7 @@ def figure_r0_study(scenario, study: dict, naive_paths: dict) -> Figure:
                     else f"leaves F into {target}"
                 ),
             )
-    world = scenario.workspace.sphere_world()
-    c, rho = world.boundary_center, world.boundary_radius
-    ax_ws.set_xlim(c[0] - rho - 0.05, c[0] + rho + 0.05)
-    ax_ws.set_ylim(c[1] - rho - 0.05, c[1] + rho + 0.05)
+    set_workspace_limits(ax_ws, world)
     ax_ws.legend(loc="upper left", fontsize=8)
     ax_ws.set_title(
         r"Naive law: end-effector paths from $x(0)$; "

@@ -93,3 +93,163 @@ def test_unreachable_point_is_refused():
         ARM.inverse(np.array([1.2, 0.0]))
     with pytest.raises(ValueError, match="singular"):
         ARM.inverse(np.array([1.0, 0.0]))
+
+
+# Generic paths: Newton's inverse kinematics on the plant, splines, joint space.
+
+
+@pytest.fixture(scope="module")
+def arm_kinematics():
+    from systems.kinematics import PlantKinematics
+    from tests.conftest import make_arm_plant
+
+    return PlantKinematics(make_arm_plant(), "end_effector", 2)
+
+
+def generic_circle_path(kinematics, direction="counterclockwise", speed_law="task"):
+    from systems.reference_path import TaskSpacePath
+    from systems.task_curves import CircleCurve
+
+    curve = CircleCurve(center=[0.5, 0.0], radius=0.3, direction=direction)
+    return TaskSpacePath(
+        curve=curve,
+        kinematics=kinematics,
+        guess=ARM.inverse(curve.evaluate(0.0)[0]),
+        speed=0.5,
+        speed_law=speed_law,
+    )
+
+
+@pytest.mark.parametrize("direction", ["counterclockwise", "clockwise"])
+@pytest.mark.parametrize("speed_law", ["task", "joint"])
+def test_generic_inverse_kinematics_agrees_with_the_closed_form(
+    arm_kinematics, direction, speed_law
+):
+    # The same circle through Newton's method on the URDF plant and through
+    # the closed form of Example 1. Newton stops at a task residual of 1e-12 m,
+    # which is 1e-12 / sigma_min(J) < 1e-11 rad in q (sigma_min >= 0.09 on this
+    # circle); phi' and phi'' inherit it through J^-1, so 1e-10 holds with margin.
+    dut = generic_circle_path(arm_kinematics, direction, speed_law)
+    closed = make_dut(direction, speed_law)
+    for r in np.linspace(-7.0, 13.0, 57):
+        got, want = dut.evaluate(float(r)), closed.evaluate(float(r))
+        np.testing.assert_allclose(got.phi, want.phi, atol=1e-10)
+        np.testing.assert_allclose(got.dphi, want.dphi, atol=1e-10)
+        np.testing.assert_allclose(got.ddphi, want.ddphi, atol=1e-10)
+        np.testing.assert_allclose([got.v, got.dv], [want.v, want.dv], atol=1e-10)
+    np.testing.assert_array_equal(dut.winding, [0.0, 0.0])
+
+
+def spline_path(kinematics, speed_law="task"):
+    from systems.reference_path import TaskSpacePath
+    from systems.task_curves import PeriodicSplineCurve
+
+    points = [[0.82, 0.05], [0.68, 0.27], [0.38, 0.3], [0.2, 0.05], [0.32, -0.25]]
+    curve = PeriodicSplineCurve(points)
+    return TaskSpacePath(
+        curve=curve,
+        kinematics=kinematics,
+        guess=ARM.inverse(curve.evaluate(0.0)[0]),
+        speed=0.5,
+        speed_law=speed_law,
+    )
+
+
+@pytest.mark.parametrize("speed_law", ["task", "joint"])
+def test_spline_path_derivatives_match_finite_differences(arm_kinematics, speed_law):
+    # Central differences with h = 1e-5: truncation h^2 |phi'''| / 6 ~ 1e-9 for
+    # |phi'''| ~ 100 (a cubic spline's phi''' jumps at the breaks r_k = 2 pi k / 5,
+    # which the points below avoid), rounding eps |phi| / h ~ 1e-10.
+    dut = spline_path(arm_kinematics, speed_law)
+    h = 1e-5
+    for r in [0.3, 1.0, 2.0, 3.3, 4.4, 5.9, 7.0]:
+        p, plus, minus = dut.evaluate(r), dut.evaluate(r + h), dut.evaluate(r - h)
+        np.testing.assert_allclose(p.dphi, (plus.phi - minus.phi) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(
+            p.ddphi, (plus.dphi - minus.dphi) / (2 * h), atol=1e-7
+        )
+        assert p.dv == pytest.approx((plus.v - minus.v) / (2 * h), abs=1e-7)
+        # f(phi(r)) is the spline: Newton's residual is below 1e-12 m.
+        x = dut.curve.evaluate(r)[0]
+        np.testing.assert_allclose(ARM.forward(p.phi), x, atol=1e-12)
+
+
+def test_spline_path_autodiff_derivatives_equal_the_float_ones(arm_kinematics):
+    # d(phi)/dr through AutoDiffXd must be phi' (and d(phi')/dr phi''): the
+    # analysis diagram linearises through them. Both sides are exact up to
+    # Newton's tolerance, 1e-11 rad (see above).
+    from pydrake.autodiffutils import AutoDiffXd
+
+    dut = spline_path(arm_kinematics)
+    for r in [0.4, 2.5, 5.1]:
+        got = dut.evaluate(AutoDiffXd(r, [1.0]))
+        want = dut.evaluate(r)
+        for ad, value, slope in (
+            (got.phi, want.phi, want.dphi),
+            (got.dphi, want.dphi, want.ddphi),
+        ):
+            np.testing.assert_allclose([a.value() for a in ad], value, atol=1e-11)
+            np.testing.assert_allclose(
+                [a.derivatives()[0] for a in ad], slope, atol=1e-9
+            )
+        assert got.v.derivatives()[0] == pytest.approx(want.dv, abs=1e-9)
+
+
+def test_a_path_around_the_base_winds_the_first_joint(arm_kinematics):
+    # A circle of radius 0.6 about the base: theta_1 gains 2 pi per lap, and
+    # phi is continued across laps (phi(r + 2 pi) = phi(r) + (2 pi, 0)).
+    from systems.reference_path import TaskSpacePath
+    from systems.task_curves import CircleCurve
+
+    curve = CircleCurve(center=[0.0, 0.0], radius=0.6)
+    dut = TaskSpacePath(
+        curve=curve,
+        kinematics=arm_kinematics,
+        guess=ARM.inverse(curve.evaluate(0.0)[0]),
+        speed=0.5,
+    )
+    np.testing.assert_allclose(dut.winding, [2 * np.pi, 0.0], atol=1e-12)
+    for r in [0.3, 2.0, 5.5]:
+        np.testing.assert_allclose(
+            dut.phi(r + 2 * np.pi), dut.phi(r) + [2 * np.pi, 0.0], atol=1e-10
+        )
+        np.testing.assert_allclose(dut.phi(r - 4 * np.pi), dut.phi(r) - [4 * np.pi, 0.0], atol=1e-10)
+
+
+def test_a_branch_through_a_singularity_is_refused(arm_kinematics):
+    # A circle through the stretched arm (|x| = 1 m at r = pi / 2): the branch
+    # cannot be continued there.
+    from systems.kinematics import IKError
+    from systems.reference_path import TaskSpacePath
+    from systems.task_curves import CircleCurve
+
+    curve = CircleCurve(center=[0.0, 0.55], radius=0.45)
+    with pytest.raises(IKError, match=r"r = 1\.5\d+") as raised:
+        TaskSpacePath(
+            curve=curve,
+            kinematics=arm_kinematics,
+            guess=ARM.inverse(curve.evaluate(0.0)[0]),
+            speed=0.5,
+        )
+    assert "path" in str(raised.value)
+
+
+def test_joint_space_path_is_the_spline_itself(arm_kinematics):
+    # phi(r) = the joint spline; the task speed law uses phi_x' = J phi' and
+    # phi_x'' = J phi'' + Jdot phi', compared here with central differences
+    # of f(phi(r)) (h = 1e-5, truncation ~1e-9).
+    from systems.reference_path import JointSpacePath
+    from systems.task_curves import PeriodicSplineCurve
+
+    curve = PeriodicSplineCurve([[-0.5, 1.2], [0.2, 1.0], [0.6, 1.4], [0.1, 1.7]])
+    dut = JointSpacePath(curve=curve, speed=0.4, kinematics=arm_kinematics)
+    h = 1e-5
+    for r in [0.5, 2.0, 4.0, 6.0]:
+        point = dut.evaluate(r)
+        np.testing.assert_array_equal(point.phi, curve.evaluate(r)[0])
+        x = [ARM.forward(dut.phi(r + s)) for s in (-h, 0.0, h)]
+        dx = (x[2] - x[0]) / (2 * h)
+        ddx = (x[2] - 2 * x[1] + x[0]) / h**2
+        assert point.v == pytest.approx(0.4 / np.linalg.norm(dx), rel=1e-8)
+        dv = -0.4 * dx.dot(ddx) / np.linalg.norm(dx) ** 3
+        assert point.dv == pytest.approx(dv, rel=1e-4, abs=1e-6)
