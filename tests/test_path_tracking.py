@@ -171,3 +171,129 @@ def test_visualiser_free_diagram_converts_to_autodiff(continuous_scenario):
     diagram, _ = make_path_tracking_diagram(continuous_scenario)
     diagram_ad = diagram.ToAutoDiffXd()
     assert diagram_ad.num_continuous_states() == diagram.num_continuous_states() == 6
+
+
+# Beyond the paper's arm: the same identities on other Lagrange systems.
+
+NEW_SCENARIOS = ["spatial_arm.yaml", "mobile_base.yaml", "paper_arm_spline.yaml"]
+
+
+def load_continuous(name):
+    """A models/ scenario without filter and hold."""
+    from diagrams.scenario import load_scenario
+    from tests.conftest import REPO
+
+    scenario = load_scenario(REPO / "models" / name, check_navigation_function=False)
+    scenario.implementation.filter_time_constant = 0.0
+    scenario.implementation.sample_period = 0.0
+    return scenario
+
+
+def christoffel_coriolis(plant, context, q, v, h=1e-6):
+    """C(q, v) from the Christoffel symbols of central differences of M(q).
+
+    C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) v_k, independent
+    of the controller's polarization identity on CalcBiasTerm.
+    """
+    n = q.size
+    dM = np.empty((n, n, n))  # dM[k] = dM/dq_k
+    for k in range(n):
+        step = np.zeros(n)
+        step[k] = h
+        plant.SetPositions(context, q + step)
+        plus = plant.CalcMassMatrix(context)
+        plant.SetPositions(context, q - step)
+        dM[k] = (plus - plant.CalcMassMatrix(context)) / (2 * h)
+    plant.SetPositions(context, q)
+    gamma = 0.5 * (
+        np.einsum("kij->ijk", dM)
+        + np.einsum("jik->ijk", dM)
+        - np.einsum("ijk->ijk", dM)
+    )
+    return gamma @ v
+
+
+@pytest.mark.parametrize("name", NEW_SCENARIOS)
+def test_error_system_20_holds_on_other_models(name):
+    # M qbar_ddot + (C(qdot, q) + D + D1) qbar_dot + dW/dqbar = 0 with gravity
+    # cancelled exactly by -tau_g: M and qddot from the simulated plant (M is
+    # checked against the model's specification in tests/test_models.py), C
+    # from finite differences of M (step 1e-6: error ~1e-9 relative in M's
+    # derivatives, times |qdot| <= a few rad/s and M <= 2 kg m^2 or 21 kg).
+    from systems.path_tracking_controller import joint_damping
+
+    scenario = load_continuous(name)
+    scenario.initial.r0 = "nearest"  # the arm moves at once (no stall at kU ~ k)
+    diagram, handles, contexts = contexts_along_a_run(scenario, [0.01, 0.2, 0.6, 1.2])
+    plant, controller = handles.plant, handles.controller
+    D, D1 = joint_damping(plant), controller.params.D1
+    n = plant.num_positions()
+    model_context = plant.CreateDefaultContext()
+    fastest = 0.0
+    for context in contexts:
+        plant_context = plant.GetMyContextFromRoot(context)
+        q, v = plant.GetPositions(plant_context), plant.GetVelocities(plant_context)
+        qddot = plant.EvalTimeDerivatives(plant_context).CopyToVector()[n:]
+        terms = controller.EvalControlTerms(controller.GetMyContextFromRoot(context))
+        qbar_dot, qbar_ddot = v - terms.phi_dot, qddot - terms.phi_ddot
+        plant.SetPositions(model_context, q)
+        M = plant.CalcMassMatrix(model_context)
+        C = christoffel_coriolis(plant, model_context, q, v)
+        residual = M @ qbar_ddot + (C + D + D1) @ qbar_dot + terms.dW_dqbar
+        fastest = max(fastest, np.abs(v).max())
+        scale = np.abs(terms.u).max() + np.abs(terms.dW_dqbar).max()
+        np.testing.assert_allclose(residual, np.zeros(n), atol=1e-6 * scale)
+    assert fastest > 0.1  # C(qdot, q) is exercised [rad/s or m/s]
+
+
+def test_rddot_is_the_time_derivative_of_rdot_on_a_spline_path():
+    # As test_rddot_is_the_time_derivative_of_rdot, on the paper arm's spline
+    # path (Newton's inverse kinematics, a spline's v(r) is not constant).
+    scenario = load_continuous("paper_arm_spline.yaml")
+    diagram, handles, contexts = contexts_along_a_run(scenario, [0.3, 1.0, 2.0, 3.5])
+    controller = handles.controller
+    h = 1e-5
+    moving = 0
+    for context in contexts:
+        x = context.get_continuous_state_vector().CopyToVector()
+        xdot = diagram.EvalTimeDerivatives(context).CopyToVector()
+        rdots = []
+        for sign in (1.0, -1.0):
+            shifted = context.Clone()
+            shifted.SetTime(context.get_time() + sign * h)
+            shifted.SetContinuousState(x + sign * h * xdot)
+            sub = controller.GetMyContextFromRoot(shifted)
+            rdots.append(controller.EvalControlTerms(sub).rdot)
+        terms = controller.EvalControlTerms(controller.GetMyContextFromRoot(context))
+        assert terms.point.dv != 0.0  # the spline's speed law varies with r
+        np.testing.assert_allclose(
+            terms.rddot, (rdots[0] - rdots[1]) / (2 * h), rtol=1e-5, atol=1e-8
+        )
+        moving += terms.rdot != 0.0
+    assert moving >= 3
+
+
+def test_gravity_is_compensated_exactly():
+    # At rest at q = phi(r) with the path frozen (speed 0), qbar = 0, so (19)
+    # is u = -tau_g(q) alone: the spatial arm must stay put. Uncompensated, it
+    # would fall (tau_g is about 10 N m at the shoulder here); with it, the
+    # drift over 2 s is the integrator's error (accuracy 1e-7) only.
+    scenario = load_continuous("spatial_arm.yaml")
+    scenario.path.speed = 0.0
+    diagram, handles = make_path_tracking_diagram(scenario)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    r0 = 1.0
+    q0 = handles.path.phi(r0)
+    set_initial_conditions(diagram, handles, context, q0, r0)
+    plant = handles.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+    assert np.abs(tau_g).max() > 5.0
+    u = handles.controller.GetOutputPort("generalized_force").Eval(
+        handles.controller.GetMyContextFromRoot(context)
+    )
+    np.testing.assert_allclose(u, -tau_g, atol=1e-12)
+    simulator.AdvanceTo(2.0)
+    np.testing.assert_allclose(plant.GetPositions(plant_context), q0, atol=1e-9)
+    np.testing.assert_allclose(plant.GetVelocities(plant_context), 0.0, atol=1e-9)

@@ -213,7 +213,9 @@ def test_a_path_around_the_base_winds_the_first_joint(arm_kinematics):
         np.testing.assert_allclose(
             dut.phi(r + 2 * np.pi), dut.phi(r) + [2 * np.pi, 0.0], atol=1e-10
         )
-        np.testing.assert_allclose(dut.phi(r - 4 * np.pi), dut.phi(r) - [4 * np.pi, 0.0], atol=1e-10)
+        np.testing.assert_allclose(
+            dut.phi(r - 4 * np.pi), dut.phi(r) - [4 * np.pi, 0.0], atol=1e-10
+        )
 
 
 def test_a_branch_through_a_singularity_is_refused(arm_kinematics):
