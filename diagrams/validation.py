@@ -598,7 +598,7 @@ def check_arm(scenario):
     try:
         path = robot.reference_path(scenario, kinematics, two_link)
     except IKError as error:
-        _fail("path", f"the inverse kinematics fails: {error}")
+        _fail("path", str(error))
     except ValueError as error:
         _fail("path", str(error))
     try:

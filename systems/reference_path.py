@@ -532,11 +532,43 @@ class TaskSpacePath(ReferencePath):
         try:
             return self.kinematics.inverse(x, guess)
         except IKError as error:
-            raise IKError(f"at r = {r:.4f} on the path: {error}") from None
+            raise IKError(
+                f"the inverse kinematics fails at r = {r:.4f} on the path: {error}"
+            ) from None
 
     def _derivative(self, q, r: float) -> np.ndarray:
         _, dx, _ = self.curve.evaluate(r)
         return np.linalg.solve(self.kinematics.jacobian(q), dx)
+
+    def _continue(self, r_a: float, q_a, dq_a, r_b: float):
+        """(phi, phi') at r_b, continued from (q_a, dq_a) at r_a on the branch.
+
+        Newton from the predictor q + h phi' must correct by less than a
+        quarter of the step (h^2 |phi''| / 2 <= |h phi'| / 4); otherwise the
+        step is halved, so a stretch of high curvature near a singularity is
+        crossed in small steps and Newton cannot jump to another branch.
+        """
+        from systems.kinematics import IKError
+
+        r, q, dq = r_a, q_a, dq_a
+        h = r_b - r_a
+        while r < r_b:
+            h = min(h, r_b - r)
+            predicted = q + h * dq
+            q_next = self._solve_at(r + h, predicted)
+            jump = np.linalg.norm(q_next - predicted)
+            if jump > max(0.25 * h * np.linalg.norm(dq), 1e-9):
+                h *= 0.5
+                if h < 1e-7 * (r_b - r_a):
+                    raise IKError(
+                        f"the inverse kinematics cannot be continued past r = "
+                        f"{r:.4f} on the path (a singular configuration)"
+                    )
+                continue
+            r, q = r + h, q_next
+            dq = self._derivative(q, r)
+            h *= 2.0
+        return q, dq
 
     def _tabulate(self, guess: np.ndarray, samples: int) -> None:
         from systems.kinematics import IKError
@@ -548,17 +580,7 @@ class TaskSpacePath(ReferencePath):
         phi[0] = self._solve_at(r[0], guess)
         dphi[0] = self._derivative(phi[0], r[0])
         for j in range(samples):
-            predicted = phi[j] + h * dphi[j]
-            phi[j + 1] = self._solve_at(r[j + 1], predicted)
-            dphi[j + 1] = self._derivative(phi[j + 1], r[j + 1])
-            # A correction larger than the step itself means Newton left the
-            # branch (a near-singular stretch of the curve).
-            jump = np.linalg.norm(phi[j + 1] - predicted)
-            if jump > max(0.25 * h * np.linalg.norm(dphi[j]), 1e-8):
-                raise IKError(
-                    f"the inverse kinematics leaves its branch near r = {r[j]:.4f} "
-                    "on the path (a singular configuration?)"
-                )
+            phi[j + 1], dphi[j + 1] = self._continue(r[j], phi[j], dphi[j], r[j + 1])
         self._r, self._phi, self._dphi = r, phi, dphi
         self._winding = np.zeros(guess.size)
         if self.period is None:

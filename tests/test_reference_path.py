@@ -255,3 +255,41 @@ def test_joint_space_path_is_the_spline_itself(arm_kinematics):
         assert point.v == pytest.approx(0.4 / np.linalg.norm(dx), rel=1e-8)
         dv = -0.4 * dx.dot(ddx) / np.linalg.norm(dx) ** 3
         assert point.dv == pytest.approx(dv, rel=1e-4, abs=1e-6)
+
+
+class SquaringKinematics:
+    """f(q) = (q0^2 - q1^2, 2 q0 q1), complex squaring: a local
+    diffeomorphism away from 0 whose lift of a loop around 0 does not close
+    (it ends at -phi(0)). Coordinates are lengths, not angles."""
+
+    num_positions = 2
+    angular = np.array([False, False])
+
+    def forward(self, q):
+        return np.array([q[0] ** 2 - q[1] ** 2, 2 * q[0] * q[1]])
+
+    def jacobian(self, q):
+        return 2 * np.array([[q[0], -q[1]], [q[1], q[0]]])
+
+    def inverse(self, x, guess):
+        q = np.asarray(guess, dtype=float)
+        for _ in range(50):
+            q = q - np.linalg.solve(self.jacobian(q), self.forward(q) - x)
+        return q
+
+
+def test_a_branch_that_does_not_close_is_refused():
+    from systems.kinematics import IKError
+    from systems.reference_path import TaskSpacePath
+    from systems.task_curves import CircleCurve
+
+    with pytest.raises(IKError, match="branch does not close") as raised:
+        TaskSpacePath(
+            curve=CircleCurve(center=[0.0, 0.0], radius=1.0),
+            kinematics=SquaringKinematics(),
+            guess=np.array([1.0, 0.0]),
+            speed=0.5,
+            speed_law="joint",
+        )
+    # The lift of the unit circle from (1, 0) ends at (-1, 0).
+    assert "[-2.0, 0.0]" in str(raised.value)

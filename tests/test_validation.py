@@ -415,3 +415,256 @@ def test_warns_about_a_spurious_minimum(tmp_path, kappa):
         NavigationFunctionWarning, match=f"kappa = {kappa} may be too small"
     ):
         load(tmp_path, mutate)
+
+
+# Rules for any model (the spatial arm, the mobile base, splines).
+
+SPATIAL = yaml_load(filename=str(PAPER_SCENARIO.parent / "spatial_arm.yaml"))
+MOBILE = yaml_load(filename=str(PAPER_SCENARIO.parent / "mobile_base.yaml"))
+
+
+def load_from(base, tmp_path, mutate):
+    data = copy.deepcopy(base)
+    mutate(data)
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml_dump(data))
+    return load_scenario(path)
+
+
+def updater(*keys, **values):
+    """Updates the mapping at `keys` with `values`."""
+
+    def mutate(data):
+        node = data
+        for key in keys:
+            node = node[key]
+        node.update(values)
+
+    return mutate
+
+
+def free_sphere(center, radius, circle_radius, end_effector):
+    """The spatial arm in an empty sphere, with a horizontal circle about its centre."""
+
+    def mutate(data):
+        data["workspace"] = {"boundary": {"center": center, "radius": radius}}
+        data["path"]["circle"] = {
+            "center": center,
+            "radius": circle_radius,
+            "normal": [0.0, 0.0, 1.0],
+        }
+        data["initial"]["end_effector"] = end_effector
+
+    return mutate
+
+
+def chain(*mutations):
+    def mutate(data):
+        for mutation in mutations:
+            mutation(data)
+
+    return mutate
+
+
+GENERIC_CASES = [
+    (
+        "dimension 4",
+        SPATIAL,
+        updater("workspace", "boundary", center=[0.5, 0.0, 0.3, 0.0]),
+        "workspace.boundary.center: must have 2 or 3 entries",
+    ),
+    (
+        "joints against task coordinates",
+        yaml_load(filename=str(PAPER_SCENARIO)),
+        updater("arm", urdf="package://navtrack/spatial_arm.urdf"),
+        "arm.urdf: the model has 3 position(s), 3 velocity(ies) and 3 actuator(s), "
+        "but the task space has 2 coordinates",
+    ),
+    (
+        "obstacle centre entries",
+        SPATIAL,
+        lambda d: d["workspace"]["obstacles"][0].update(center=[0.55, 0.0]),
+        "workspace.obstacles[0].center: must have 3 entries",
+    ),
+    (
+        "obstacle outside the wall in 3-D",
+        SPATIAL,
+        lambda d: d["workspace"]["obstacles"][1].update(center=[0.55, 0.0, 0.58]),
+        "workspace.obstacles[1]: must lie strictly inside the boundary",
+    ),
+    (
+        "obstacles overlap in 3-D",
+        SPATIAL,
+        lambda d: d["workspace"]["obstacles"][2].update(center=[0.55, 0.05, 0.25]),
+        "workspace.obstacles[2]: overlaps workspace.obstacles[0]",
+    ),
+    (
+        "initial entries",
+        SPATIAL,
+        updater("initial", end_effector=[0.7, -0.1]),
+        "initial.end_effector: must have 3 entries",
+    ),
+    (
+        "path centre entries",
+        SPATIAL,
+        lambda d: d["path"]["circle"].update(center=[0.55, 0.0]),
+        "path.circle.center: must have 3 entries",
+    ),
+    (
+        "3-D circle needs a normal",
+        SPATIAL,
+        lambda d: d["path"]["circle"].pop("normal"),
+        "path.circle.normal: is required for a 3-D circle",
+    ),
+    (
+        "zero normal",
+        SPATIAL,
+        lambda d: d["path"]["circle"].update(normal=[0.0, 0.0, 0.0]),
+        "path.circle.normal: must not be zero",
+    ),
+    (
+        "2-D circle has no normal",
+        yaml_load(filename=str(PAPER_SCENARIO)),
+        lambda d: d["path"]["circle"].update(normal=[0.0, 0.0, 1.0]),
+        "path.circle.normal: is only for a 3-D circle",
+    ),
+    (
+        "two path kinds",
+        SPATIAL,
+        updater("path", waypoints=[[0.6, 0, 0.3], [0.5, 0.1, 0.3], [0.5, -0.1, 0.3]]),
+        "path: needs exactly one of circle, waypoints and joint_waypoints, got circle "
+        "and waypoints",
+    ),
+    (
+        "direction with waypoints",
+        MOBILE,
+        updater("path", direction="clockwise"),
+        "path.direction: cannot be given with path.waypoints",
+    ),
+    (
+        "too few waypoints",
+        MOBILE,
+        updater("path", waypoints=[[1.5, 0.0], [0.8, 1.3]]),
+        "path.waypoints: needs at least 3 points",
+    ),
+    (
+        "waypoint entries",
+        MOBILE,
+        updater("path", waypoints=[[1.5, 0.0], [0.8, 1.3, 0.0], [-0.8, 1.3]]),
+        "path.waypoints[1]: must have 2 entries",
+    ),
+    (
+        "repeated waypoint",
+        MOBILE,
+        updater("path", waypoints=[[1.5, 0.0], [0.8, 1.3], [0.8, 1.3], [-1.5, 0.0]]),
+        "path.waypoints[2]: repeats the point before it",
+    ),
+    (
+        "waypoint path clearance (as2)",
+        MOBILE,
+        updater("path", waypoints=[[1.5, 0.0], [1.6, 1.3], [-0.8, 1.3], [-1.5, 0.0]]),
+        "path: the reference path comes within",
+    ),
+    (
+        "3-D circle clearance (as2)",
+        SPATIAL,
+        lambda d: d["path"]["circle"].update(radius=0.22),
+        "path: the reference circle comes within",
+    ),
+    (
+        "joint waypoint entries",
+        SPATIAL,
+        lambda d: (
+            d["path"].pop("circle"),
+            d["path"].pop("direction"),
+            d["path"].update(joint_waypoints=[[0, -0.6], [0.3, -0.5], [-0.3, -0.5]]),
+        ),
+        "path.joint_waypoints[0]: must have 3 entries",
+    ),
+    (
+        "joint path clearance (as2)",
+        SPATIAL,
+        lambda d: (
+            d["path"].pop("circle"),
+            d["path"].pop("direction"),
+            d["path"].update(
+                joint_waypoints=[[0.0, -0.6, 1.4], [0.3, -0.5, 1.3], [-0.3, -0.5, 1.3]]
+            ),
+        ),
+        "path: the reference path f(phi(r)) comes within",
+    ),
+    (
+        "D1 entries",
+        SPATIAL,
+        updater("controller", D1=[40.0, 12.0]),
+        "controller.D1: must have 3 entries (one per joint)",
+    ),
+    (
+        "joint guess entries",
+        SPATIAL,
+        updater("initial", joint_guess=[0.0, -0.6]),
+        "initial.joint_guess: must have 3 entries",
+    ),
+    (
+        "elbow and joint guess",
+        SPATIAL,
+        updater("initial", elbow="positive"),
+        "initial: needs exactly one of elbow",
+    ),
+    (
+        "neither elbow nor joint guess",
+        SPATIAL,
+        lambda d: d["initial"].pop("joint_guess"),
+        "initial: needs exactly one of elbow",
+    ),
+    (
+        "elbow on a mobile base",
+        MOBILE,
+        lambda d: (
+            d["initial"].pop("joint_guess"),
+            d["initial"].update(elbow="positive"),
+        ),
+        "initial.elbow: is only for a two-joint planar arm",
+    ),
+    (
+        "path out of reach",
+        SPATIAL,
+        free_sphere([0.8, 0.0, 0.3], 0.3, 0.2, [0.8, 0.1, 0.3]),
+        "path: the inverse kinematics fails at r = 0.0000 on the path",
+    ),
+    (
+        "initial position out of reach",
+        SPATIAL,
+        free_sphere([0.8, 0.0, 0.3], 0.3, 0.1, [1.0, 0.0, 0.3]),
+        "initial.end_effector: the inverse kinematics from initial.joint_guess fails",
+    ),
+    (
+        "initial position near a singularity",
+        SPATIAL,
+        free_sphere([0.7, 0.0, 0.3], 0.3, 0.1, [0.9499, 0.0, 0.3]),
+        "initial.end_effector: q(0) = ",
+    ),
+    (
+        "path near a singularity",
+        SPATIAL,
+        free_sphere([0.7, 0.0, 0.3], 0.3, 0.2499, [0.7, 0.1, 0.3]),
+        "path: passes near a singular configuration at r = 0.0000",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    "rule, base, mutate, message", GENERIC_CASES, ids=[c[0] for c in GENERIC_CASES]
+)
+def test_rule_for_any_model(tmp_path, rule, base, mutate, message):
+    with pytest.raises(ScenarioError) as raised:
+        load_from(base, tmp_path, mutate)
+    assert str(raised.value).startswith(message), str(raised.value)
+    assert "\n" not in str(raised.value)
+
+
+@pytest.mark.parametrize(
+    "name", ["spatial_arm.yaml", "mobile_base.yaml", "paper_arm_spline.yaml"]
+)
+def test_example_scenarios_are_valid(name):
+    load_scenario(PAPER_SCENARIO.parent / name)
