@@ -1,14 +1,17 @@
-"""Simulate a scenario and write its summary.json.
+"""Simulate a scenario and write its summary.json (and, on request, the
+standard figures and a self-contained meshcat playback).
 
 Example:
-    python -m diagrams.run_scenario --scenario models/paper_experiment.yaml \
-        --output out/run
+    python -m diagrams.run_scenario --scenario models/spatial_arm.yaml \
+        --output out/spatial_arm --figures --playback
 """
 
 import argparse
+import os
 import sys
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +19,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
+from diagrams import robot
 from diagrams.atomic_files import write_json_atomically
 from diagrams.path_tracking import (
     PathTrackingHandles,
@@ -67,13 +71,21 @@ class Trajectory:
 
 @dataclass
 class Result:
-    """A finished run: the summary (the summary.json contract) and the data."""
+    """A finished run: the summary (the summary.json contract) and the data.
+
+    Attributes:
+        reference_points: f(phi(r)) over one lap, the task-space path the
+            controller tracks, shape (M, d).
+        reference: f(phi(r(t))) at each logged step, shape (N, d).
+    """
 
     scenario: Scenario
     summary: dict
     trajectory: Trajectory
     q0: np.ndarray
     r0: float
+    reference_points: np.ndarray | None = None
+    reference: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -256,9 +268,23 @@ class ScenarioSimulation:
             collision=self.monitor.collision,
             wall_time_s=wall_time,
         )
+        kinematics = self.handles.kinematics
         return Result(
-            scenario=self.scenario, summary=summary, trajectory=trajectory, q0=q0, r0=r0
+            scenario=self.scenario,
+            summary=summary,
+            trajectory=trajectory,
+            q0=q0,
+            r0=r0,
+            reference_points=self.reference_points,
+            reference=np.array([kinematics.forward(phi) for phi in trajectory.phi]),
         )
+
+    @cached_property
+    def reference_points(self) -> np.ndarray:
+        """f(phi(r)) over one lap of the path, shape (721, d)."""
+        return robot.reference_task_points(self.handles.path, self.handles.kinematics)[
+            1
+        ]
 
 
 def simulate(
@@ -377,6 +403,65 @@ def summarize(
     }
 
 
+def write_figures(result: Result, output_dir: Path) -> list[Path]:
+    """The standard figures of a run (diagrams.figures.STANDARD_FIGURES) as PNGs."""
+    from diagrams.figures import standard_figures, write_standard_figures
+
+    scenario = result.scenario
+    figures = standard_figures(
+        world=scenario.workspace.sphere_world(),
+        trajectory=result.trajectory,
+        summary=result.summary,
+        reference_points=result.reference_points,
+        v_d=scenario.path.speed,
+        speed_law=scenario.path.speed_law,
+        k=scenario.controller.k,
+        gamma4=scenario.controller.gamma4,
+    )
+    return write_standard_figures(figures, output_dir)
+
+
+def write_run_playback(result: Result, filename: Path, *, meshcat=None) -> Path:
+    """The run as a self-contained meshcat recording (diagrams.playback)."""
+    from pydrake.geometry import Rgba
+
+    from diagrams.playback import ArmStyle, PlaybackRun, write_playback
+
+    law = result.summary["controller"]
+    collision = result.summary["collision"]
+    tr = result.trajectory
+    run = PlaybackRun(
+        name=law,
+        t=tr.t,
+        q=tr.q,
+        p_WE=tr.p_WE,
+        exit_point=None if collision is None else np.array(collision["position"]),
+        reference=result.reference,
+    )
+    return write_playback(
+        result.scenario,
+        [run],
+        [ArmStyle(law, Rgba(0.1, 0.35, 0.8, 1.0))],
+        filename,
+        reference_points=result.reference_points,
+        meshcat=meshcat,
+    )
+
+
+def prepare_output_folder(output: str, flag: str = "--output") -> Path:
+    """Creates the output folder, or raises ScenarioError in one sentence."""
+    folder = Path(output)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ScenarioError(
+            f"{flag}: cannot create the folder {folder}: {error.strerror}"
+        ) from None
+    if not os.access(folder, os.W_OK):
+        raise ScenarioError(f"{flag}: the folder {folder} is not writable")
+    return folder
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -395,11 +480,23 @@ def main(argv=None) -> int:
         help="override simulation.duration [s]",
     )
     parser.add_argument("--output", required=True, help="folder for summary.json")
+    parser.add_argument(
+        "--figures",
+        action="store_true",
+        help="also write the standard figures (workspace, tracking_error, speed, "
+        "internals, torques) as PNGs to the output folder",
+    )
+    parser.add_argument(
+        "--playback",
+        action="store_true",
+        help="also write playback.html, the self-contained meshcat recording",
+    )
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
+        output_dir = prepare_output_folder(args.output)
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -410,9 +507,13 @@ def main(argv=None) -> int:
     except SimulationError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-    output = Path(args.output) / "summary.json"
-    write_json_atomically(result.summary, output)
-    print(f"wrote {output}")
+    written = [output_dir / "summary.json"]
+    write_json_atomically(result.summary, written[0])
+    if args.figures:
+        written += write_figures(result, output_dir)
+    if args.playback:
+        written.append(write_run_playback(result, output_dir / "playback.html"))
+    print("wrote " + ", ".join(str(path) for path in written))
     return 0
 
 

@@ -62,3 +62,18 @@ def load_continuous_paper_scenario():
 def continuous_scenario():
     """load_continuous_paper_scenario(), fresh for each test."""
     return load_continuous_paper_scenario()
+
+
+def assert_self_contained_html(html: str) -> None:
+    """Nothing to fetch: no external scripts, styles, images or frames."""
+    import re
+
+    assert not re.search(r"<script[^>]*\bsrc\s*=", html, re.I)
+    assert not re.search(
+        r"<(link|img|iframe|embed|object|source|audio|video)\b[^>]*"
+        r"\b(src|href|data)\s*=\s*[\"']?(https?:)?//",
+        html,
+        re.I,
+    )
+    assert not re.search(r"@import|url\(\s*[\"']?(https?:)?//", html, re.I)
+    assert "meshcat" in html.lower()  # meshcat.js is inlined

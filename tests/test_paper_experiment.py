@@ -23,7 +23,7 @@ from diagrams import paper_experiment as dut
 from diagrams.figures import FIGURE_DPI
 from diagrams.playback import BACKGROUND_RGB, CAMERA_POSITION, CAMERA_TARGET
 from diagrams.run_scenario import Trajectory
-from tests.conftest import REPO, SUMMARY_KEYS
+from tests.conftest import REPO, SUMMARY_KEYS, assert_self_contained_html
 
 OUTPUT_FILES = [f"{name}.png" for name in dut.FIGURE_SIZES] + [
     "r0_study.json",
@@ -202,16 +202,7 @@ def _messages(html: str) -> list[bytes]:
 
 def test_playback_is_self_contained_and_holds_the_recording(quick):
     html = (_output(quick) / "playback.html").read_text()
-    # Nothing to fetch: no external scripts, styles, images or frames.
-    assert not re.search(r"<script[^>]*\bsrc\s*=", html, re.I)
-    assert not re.search(
-        r"<(link|img|iframe|embed|object|source|audio|video)\b[^>]*"
-        r"\b(src|href|data)\s*=\s*[\"']?(https?:)?//",
-        html,
-        re.I,
-    )
-    assert not re.search(r"@import|url\(\s*[\"']?(https?:)?//", html, re.I)
-    assert "meshcat" in html.lower()  # meshcat.js is inlined
+    assert_self_contained_html(html)
     messages = _messages(html)
     (animation,) = [m for m in messages if b"set_animation" in m]
     # Both arms are animated; the trace segments appear over time.

@@ -5,9 +5,15 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from diagrams.run_scenario import Trajectory, summarize
-from tests.conftest import PAPER_SCENARIO, REPO, SUMMARY_KEYS
+from tests.conftest import (
+    PAPER_SCENARIO,
+    REPO,
+    SUMMARY_KEYS,
+    assert_self_contained_html,
+)
 
 
 def test_speed_mean_is_a_time_average():
@@ -89,3 +95,55 @@ def test_command_line_rejects_a_bad_scenario(tmp_path):
     assert "workspace.obstacles[0].radius: must be > 0, got -0.1" in completed.stderr
     assert "Traceback" not in completed.stderr
     assert not (tmp_path / "out").exists()
+
+
+def run_command_line(*arguments):
+    return subprocess.run(
+        [sys.executable, "-m", "diagrams.run_scenario", *arguments],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    "name", ["spatial_arm.yaml", "mobile_base.yaml", "paper_arm_spline.yaml"]
+)
+def test_example_scenarios_run_with_figures_and_playback(tmp_path, name):
+    from diagrams.figures import STANDARD_FIGURES
+
+    completed = run_command_line(
+        "--scenario",
+        str(REPO / "models" / name),
+        "--duration",
+        "0.3",
+        "--output",
+        str(tmp_path),
+        "--figures",
+        "--playback",
+    )
+    assert completed.returncode == 0, completed.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == SUMMARY_KEYS
+    assert summary["collided"] is False
+    np.testing.assert_allclose(summary["duration"], 0.3)
+    obstacles = {"spatial_arm.yaml": 3, "mobile_base.yaml": 3}.get(name, 2)
+    assert len(summary["min_clearance"]["obstacles"]) == obstacles
+    assert min(summary["min_clearance"]["obstacles"]) > 0
+    for figure in STANDARD_FIGURES:
+        assert (tmp_path / f"{figure}.png").stat().st_size > 10_000
+    page = (tmp_path / "playback.html").read_text()
+    assert_self_contained_html(page)
+    assert "embedded-json" in page and len(page) > 100_000  # meshcat.js and data
+
+
+def test_an_output_folder_that_cannot_be_created_is_one_sentence(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    completed = run_command_line(
+        "--scenario", str(PAPER_SCENARIO), "--output", str(blocker / "out")
+    )
+    assert completed.returncode == 2
+    assert completed.stderr.startswith("error: --output: cannot create the folder")
+    assert completed.stderr.count("\n") == 1 and "Traceback" not in completed.stderr
