@@ -38,7 +38,8 @@ from diagrams.atomic_files import write_json_atomically, write_text_atomically
 from diagrams.figures import draw_workspace, save_figure
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
-from diagrams.validation import SINGULAR_MARGIN, check_arm
+from diagrams.validation import SINGULAR_MARGIN, SINGULAR_VALUE_MARGIN, check_arm
+from systems.kinematics import IKError
 from systems.navigation_function import clearances
 
 CONVERGED_ERROR = 1e-3  # [rad], "converged": ||q - phi(r)|| below this for good
@@ -46,33 +47,64 @@ LAWS = ("proposed", "naive")
 PARTIAL_NAME = "monte_carlo.partial.jsonl"
 
 
-def sample_initial_positions(scenario: Scenario, samples: int, seed: int) -> list:
-    """Initial end-effector positions uniform in F, each with an elbow branch.
+def sample_initial_positions(
+    scenario: Scenario, samples: int, seed: int, *, rejected: dict | None = None
+) -> list:
+    """Initial end-effector positions uniform in F, each with its IK start.
 
-    Rejection sampling over the wall's bounding box; points within the
-    singular margin of the stretched or folded arm are rejected too (the
-    inverse kinematics is not a diffeomorphism there), as is anything within
-    1 mm of an obstacle (q(0) must lie in the interior of F).
+    Rejection sampling over the wall's bounding box in d dimensions; points
+    within 1 mm of an obstacle are rejected (q(0) must lie in the interior of
+    F), and so are points where the inverse kinematics is not a
+    diffeomorphism:
+      - two-joint planar arm (``initial.elbow``): within the singular margin
+        of the stretched or folded arm; the elbow branch is drawn at random
+        (both branches reach every such point of an arm without limits);
+      - any other model: where Newton's method from ``initial.joint_guess``
+        fails, or ends where sigma_min(J) < 0.01.
+
+    Args:
+        rejected: if given, filled with the number of rejected draws by
+            reason: "outside_F", "singular", "ik_failed".
 
     Returns:
-        A list of {"index", "initial_end_effector": [x, y], "elbow"}.
+        A list of {"index", "initial_end_effector": [...], "elbow"} (elbow
+        None for models without the closed form).
     """
-    _, kinematics = check_arm(scenario)
+    model = check_arm(scenario)
     world = scenario.workspace.sphere_world()
     rng = np.random.default_rng(seed)
     center, radius = world.boundary_center, world.boundary_radius
+    counts = {"outside_F": 0, "singular": 0, "ik_failed": 0}
+    guess = None
+    if model.two_link is None:
+        guess = np.asarray(scenario.initial.joint_guess, dtype=float)
     result = []
     while len(result) < samples:
-        p = center + rng.uniform(-radius, radius, 2)
-        cosine = kinematics.reach_cosine(p)
-        if np.min(clearances(p, world)) <= 1e-3 or 1.0 - cosine**2 < SINGULAR_MARGIN**2:
+        p = center + rng.uniform(-radius, radius, center.size)
+        if np.min(clearances(p, world)) <= 1e-3:
+            counts["outside_F"] += 1
             continue
-        # Both branches reach every such point of a two-link arm without
-        # joint limits.
-        elbow = "positive" if rng.random() < 0.5 else "negative"
+        if model.two_link is not None:
+            cosine = model.two_link.reach_cosine(p)
+            if 1.0 - cosine**2 < SINGULAR_MARGIN**2:
+                counts["singular"] += 1
+                continue
+            elbow = "positive" if rng.random() < 0.5 else "negative"
+        else:
+            elbow = None
+            try:
+                q = model.kinematics.inverse(p, guess)
+            except IKError:
+                counts["ik_failed"] += 1
+                continue
+            if model.kinematics.singular_values(q)[-1] < SINGULAR_VALUE_MARGIN:
+                counts["singular"] += 1
+                continue
         result.append(
             {"index": len(result), "initial_end_effector": p.tolist(), "elbow": elbow}
         )
+    if rejected is not None:
+        rejected.update(counts)
     return result
 
 
@@ -101,7 +133,8 @@ def _simulation(scenario: Scenario, law: str, elbow: str) -> ScenarioSimulation:
     if key not in cache:
         variant = scenario.copy()
         variant.controller.law = law
-        variant.initial.elbow = elbow
+        if elbow is not None:  # otherwise Newton from initial.joint_guess
+            variant.initial.elbow = elbow
         variant.initial.r0 = "nearest"
         cache[key] = ScenarioSimulation(variant)
     return cache[key]
@@ -306,7 +339,8 @@ def run(
     partial_path = output_dir / PARTIAL_NAME
     header = _header(scenario, samples, seed)
     finished = _read_partial(partial_path, header) if resume else {}
-    all_samples = sample_initial_positions(scenario, samples, seed)
+    rejected = {}
+    all_samples = sample_initial_positions(scenario, samples, seed, rejected=rejected)
     pending = [s for s in all_samples if s["index"] not in finished]
     if dask_scheduler is not None:
         stream = _run_dask(scenario, pending, dask_scheduler)
@@ -333,6 +367,7 @@ def run(
         "seed": seed,
         "samples": entries,
         "totals": totals(entries),
+        "rejected_draws": rejected,
     }
     write_json_atomically(result, output_dir / "monte_carlo.json")
     save_figure(figure_monte_carlo(scenario, result), output_dir / "monte_carlo.png")
@@ -359,11 +394,16 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
     duration = scenario.simulation.duration
     norm = Normalize(0.0, duration)
     cmap = colormaps["viridis"]
-    for elbow, marker in (("positive", "o"), ("negative", "^")):
+    # A 3-D workspace is drawn as its X-Y projection.
+    for elbow, marker, label in (
+        ("positive", "o", "start, elbow positive"),
+        ("negative", "^", "start, elbow negative"),
+        (None, "o", "start"),
+    ):
         chosen = [e for e in entries if e["elbow"] == elbow]
         if not chosen:
             continue
-        xy = np.array([e["initial_end_effector"] for e in chosen])
+        xy = np.array([e["initial_end_effector"] for e in chosen])[:, :2]
         times = [e["proposed"]["time_to_converge"] for e in chosen]
         colors = ["0.55" if t is None else cmap(norm(t)) for t in times]
         ax.scatter(
@@ -374,14 +414,14 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
             edgecolors="k",
             linewidths=0.3,
             zorder=4,
-            label=f"start, elbow {elbow}",
+            label=label,
         )
     for law, color, label in (
         ("naive", "C3", "naive law leaves F"),
         ("proposed", "k", "proposed law leaves F"),
     ):
         hits = np.array(
-            [e["initial_end_effector"] for e in entries if e[law]["collided"]]
+            [e["initial_end_effector"][:2] for e in entries if e[law]["collided"]]
         )
         if hits.size:
             ax.scatter(
@@ -411,9 +451,10 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
 def _print_progress(done, total, entry, eta):
     p, n = entry["proposed"], entry["naive"]
     converge = p["time_to_converge"]
+    x0 = ", ".join(f"{x:.3f}" for x in entry["initial_end_effector"])
+    elbow = f" {entry['elbow']:>8}" if entry["elbow"] else ""
     print(
-        f"[{done}/{total}] x0 = ({entry['initial_end_effector'][0]:.3f}, "
-        f"{entry['initial_end_effector'][1]:.3f}) {entry['elbow']:>8}: proposed "
+        f"[{done}/{total}] x0 = ({x0}){elbow}: proposed "
         f"{'COLLIDED' if p['collided'] else 'ok'}, converged "
         f"{'never' if converge is None else f'at {converge:.1f} s'}; naive "
         f"{'left F' if n['collided'] else 'ok'}; about {eta / 60:.1f} min left",

@@ -84,7 +84,7 @@ def test_two_workers_give_the_same_results(scenario, serial, tmp_path):
     assert without_wall_time(parallel) == without_wall_time(serial)
     assert parallel["totals"] == serial["totals"]
     written = json.loads((tmp_path / "monte_carlo.json").read_text())
-    assert set(written) == {"scenario", "seed", "samples", "totals"}
+    assert set(written) == {"scenario", "seed", "samples", "totals", "rejected_draws"}
     assert (tmp_path / "monte_carlo.png").stat().st_size > 10_000
     assert not (tmp_path / PARTIAL_NAME).exists()
 
@@ -304,3 +304,23 @@ def test_resume_of_a_different_run_is_refused(tmp_path):
     )
     assert completed.returncode == 2
     assert "belongs to a different run" in completed.stderr
+
+
+def test_samples_in_3d_start_from_the_joint_guess():
+    # The spatial arm: uniform in the wall's sphere, every accepted start in F
+    # and reached by Newton's method from initial.joint_guess; the rejected
+    # draws are counted.
+    from diagrams.scenario import load_scenario
+
+    scenario = load_scenario(REPO / "models" / "spatial_arm.yaml")
+    rejected = {}
+    dut = sample_initial_positions(scenario, 200, seed=2, rejected=rejected)
+    points = np.array([s["initial_end_effector"] for s in dut])
+    assert points.shape == (200, 3)
+    assert np.all(clearances(points, scenario.workspace.sphere_world()) > 1e-3)
+    assert all(s["elbow"] is None for s in dut)
+    # Outside F: the bounding cube's corners (1 - pi/6) and the obstacles with
+    # their 1 mm margin (1.2 % of the sphere): 0.483. About 385 draws give a
+    # binomial standard deviation of 0.025; the tolerance is 4 of them.
+    draws = 200 + sum(rejected.values())
+    assert abs(rejected["outside_F"] / draws - (1 - np.pi / 6 * 0.988)) < 0.1
