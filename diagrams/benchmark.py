@@ -53,17 +53,18 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.atomic_files import write_json_atomically
+from diagrams.monte_carlo import sample_initial_positions
 from diagrams.path_tracking import (
     PathTrackingHandles,
     add_torque_hold,
     add_velocity_filter,
     initial_configuration,
-    load_arm,
     make_path_tracking_diagram,
-    register_workspace_geometry,
     set_initial_conditions,
 )
 from diagrams.scenario import Scenario, load_scenario
+from diagrams.workspace_geometry import register_workspace_geometry
+from models import load_arm
 from systems.navigation_function import (
     SphereWorld,
     clearances,
@@ -412,19 +413,6 @@ def _start_worker(scenario_yaml: str, duration: float, ready) -> None:
     ready.wait()
 
 
-def random_initial_positions(world: SphereWorld, kinematics, count: int, seed: int):
-    """End-effector positions uniform in F (and in the arm's regular reach)."""
-    rng = np.random.default_rng(seed)
-    lower = world.boundary_center - world.boundary_radius
-    upper = world.boundary_center + world.boundary_radius
-    points = []
-    while len(points) < count:
-        p = rng.uniform(lower, upper)
-        if np.min(clearances(p, world)) > 0.0 and abs(kinematics.reach_cosine(p)) < 1:
-            points.append(p)
-    return np.array(points)
-
-
 def _monte_carlo_sample(p_WE) -> tuple[float, float]:
     scenario, handles = _worker["scenario"], _worker["handles"]
     simulator, diagram = _worker["simulator"], _worker["diagram"]
@@ -446,7 +434,10 @@ def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
     """Samples per minute on all local cores, and the peak RSS of a worker."""
     workers = len(os.sched_getaffinity(0))
     diagram, handles = make_path_tracking_diagram(scenario)
-    starts = random_initial_positions(handles.world, handles.kinematics, samples, 1)
+    starts = [
+        sample["initial_end_effector"]
+        for sample in sample_initial_positions(scenario, samples, seed=1)
+    ]
     context = multiprocessing.get_context("spawn")
     ready = context.Barrier(workers + 1)
     with context.Pool(

@@ -391,7 +391,7 @@ def _solve(a, b):
     det = a[0].dot(np.cross(a[1], a[2]))
     columns = []
     for j in range(3):
-        replaced = a.copy()
+        replaced = np.array(a, dtype=object)
         replaced[:, j] = b
         columns.append(replaced[0].dot(np.cross(replaced[1], replaced[2])) / det)
     return np.array(columns)

@@ -18,14 +18,35 @@ from diagrams.path_tracking import (
 )
 
 
-def test_autodiff_diagram_derivatives_match_finite_differences(paper_scenario):
-    diagram, handles = make_analysis_diagram(paper_scenario)
+def load_example(name):
+    from diagrams.scenario import load_scenario
+    from tests.conftest import REPO
+
+    return load_scenario(REPO / "models" / name, check_navigation_function=False)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "paper_experiment.yaml",
+        "spatial_arm.yaml",
+        "mobile_base.yaml",
+        "paper_arm_spline.yaml",
+    ],
+)
+def test_autodiff_diagram_derivatives_match_finite_differences(name):
+    # Every model and path kind: the AutoDiffXd diagram goes through the
+    # generic inverse kinematics (one Newton step in AutoDiffXd), the plant's
+    # AutoDiffXd copy and the gravity compensation.
+    scenario = load_example(name)
+    diagram, handles = make_analysis_diagram(scenario)
     context = diagram.CreateDefaultContext()
-    q0, r0 = initial_configuration(paper_scenario, handles)
+    q0, r0 = initial_configuration(scenario, handles)
     set_initial_conditions(diagram, handles, context, q0, r0)
     context.SetTime(0.7)
     x = context.get_continuous_state_vector().CopyToVector()
-    x[2:4] = [0.3, -0.2]  # moving, so every term of (19) is active
+    nq = handles.plant.num_positions()
+    x[nq : 2 * nq] = [0.3, -0.2, 0.1][:nq]  # moving: every term of (19) is active
     n = x.size
 
     dut = diagram.ToAutoDiffXd()
@@ -97,3 +118,12 @@ def test_error_system_floquet_rate_is_converged(paper_scenario):
     np.testing.assert_allclose(coarse.period, 2 * np.pi * 0.3 / 0.5, rtol=1e-9)
     np.testing.assert_allclose(coarse.rate, fine.rate, atol=1e-6)
     assert fine.rate > 0
+
+
+def test_frozen_path_linearisation_of_the_spatial_arm_matches_the_closed_form():
+    # With gravity cancelled by -tau_g(q), the target's linearisation is the
+    # same closed form as for the paper's arm: AutoDiffXd through Newton's
+    # inverse kinematics and CalcGravityGeneralizedForces must reproduce it.
+    lin = linearize_frozen_path(load_example("spatial_arm.yaml"), r=1.0)
+    assert np.all(lin.qv_eigenvalues.real < 0)
+    np.testing.assert_allclose(lin.qv_eigenvalues, lin.predicted_eigenvalues, rtol=1e-9)

@@ -5,16 +5,16 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from diagrams.benchmark import (
     joint_trajectory,
     make_inverse_dynamics_diagram,
-    random_initial_positions,
     time_inverse_dynamics,
     time_path_tracking,
 )
 from diagrams.path_tracking import make_path_tracking_diagram
-from systems.navigation_function import clearances
+from diagrams.scenario import load_scenario
 from tests.conftest import REPO
 
 KEYS = {
@@ -47,25 +47,20 @@ def test_command_line_quick(tmp_path):
         assert results[key] > 0.0
 
 
-def test_inverse_dynamics_twin_follows_the_recorded_reference(paper_scenario):
+@pytest.mark.parametrize("name", ["paper_experiment.yaml", "spatial_arm.yaml"])
+def test_inverse_dynamics_twin_follows_the_recorded_reference(name):
     # The twin starts where our run starts and tracks phi(r(t)) of that run.
-    diagram, handles = make_path_tracking_diagram(paper_scenario)
-    ours = time_path_tracking(diagram, handles, paper_scenario, 0.02)
+    scenario = load_scenario(REPO / "models" / name, check_navigation_function=False)
+    diagram, handles = make_path_tracking_diagram(scenario)
+    n = handles.plant.num_positions()
+    ours = time_path_tracking(diagram, handles, scenario, 0.02)
     desired = joint_trajectory(ours)
     np.testing.assert_allclose(
-        desired.value(ours.t[-1]).ravel(), ours.reference[-1, :2], atol=1e-12
+        desired.value(ours.t[-1]).ravel(), ours.reference[-1, :n], atol=1e-12
     )
-    twin_diagram, twin_handles = make_inverse_dynamics_diagram(paper_scenario, desired)
+    twin_diagram, twin_handles = make_inverse_dynamics_diagram(scenario, desired)
     twin = time_inverse_dynamics(
-        twin_diagram, twin_handles, paper_scenario, ours.x[0, :2], 0.02
+        twin_diagram, twin_handles, scenario, ours.x[0, :n], 0.02
     )
     np.testing.assert_array_equal(twin.x[0], ours.x[0])
     assert twin.t[-1] == ours.t[-1] == 0.02
-
-
-def test_monte_carlo_starts_are_inside_F(paper_scenario):
-    _, handles = make_path_tracking_diagram(paper_scenario)
-    starts = random_initial_positions(handles.world, handles.kinematics, 200, seed=3)
-    assert np.all(clearances(starts, handles.world) > 0.0)
-    cosines = [handles.kinematics.reach_cosine(p) for p in starts]
-    assert np.all(np.abs(cosines) < 1.0)
