@@ -41,3 +41,27 @@ def write_text_atomically(text: str, filename) -> None:
 def write_json_atomically(data, filename) -> None:
     """Writes `data` as indented JSON to `filename` atomically."""
     write_text_atomically(json.dumps(data, indent=2) + "\n", filename)
+
+
+class OutputFolderError(ValueError):
+    """An output folder that cannot be created or written; one sentence."""
+
+
+def prepare_output_folder(output, flag: str = "--output") -> Path:
+    """Creates the output folder before anything is simulated.
+
+    Raises:
+        OutputFolderError: it cannot be created or is not writable, naming
+            the flag.
+    """
+    folder = Path(output)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise OutputFolderError(
+            f"{flag}: cannot create the folder {folder}: {reason}"
+        ) from None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputFolderError(f"{flag}: the folder {folder} is not writable")
+    return folder

@@ -34,7 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-from diagrams.atomic_files import write_json_atomically, write_text_atomically
+from diagrams.atomic_files import (
+    OutputFolderError,
+    prepare_output_folder,
+    write_json_atomically,
+    write_text_atomically,
+)
 from diagrams.figures import draw_workspace, save_figure
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
@@ -572,12 +577,13 @@ def _main(args) -> int:
         if args.continuous:
             scenario.implementation.filter_time_constant = 0.0
             scenario.implementation.sample_period = 0.0
+        prepare_output_folder(args.output)
         if args.resume:
             _read_partial(
                 Path(args.output) / PARTIAL_NAME,
                 _header(scenario, args.samples, args.seed),
             )
-    except ScenarioError as error:
+    except (ScenarioError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     try:

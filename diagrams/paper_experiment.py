@@ -47,7 +47,12 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import Meshcat, Rgba
 
 from diagrams import figures as blocks
-from diagrams.atomic_files import write_bytes_atomically, write_json_atomically
+from diagrams.atomic_files import (
+    OutputFolderError,
+    prepare_output_folder,
+    write_bytes_atomically,
+    write_json_atomically,
+)
 from diagrams.figures import (
     PlottedRun,
     draw_workspace,
@@ -1084,7 +1089,8 @@ def main(argv=None) -> int:
             )
         if args.workers is not None and args.workers < 1:
             raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
-    except ScenarioError as error:
+        prepare_output_folder(args.output)
+    except (ScenarioError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
 

@@ -7,7 +7,6 @@ Example:
 """
 
 import argparse
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -20,7 +19,11 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from diagrams import robot
-from diagrams.atomic_files import write_json_atomically
+from diagrams.atomic_files import (
+    OutputFolderError,
+    prepare_output_folder,
+    write_json_atomically,
+)
 from diagrams.path_tracking import (
     PathTrackingHandles,
     initial_configuration,
@@ -448,20 +451,6 @@ def write_run_playback(result: Result, filename: Path, *, meshcat=None) -> Path:
     )
 
 
-def prepare_output_folder(output: str, flag: str = "--output") -> Path:
-    """Creates the output folder, or raises ScenarioError in one sentence."""
-    folder = Path(output)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ScenarioError(
-            f"{flag}: cannot create the folder {folder}: {error.strerror}"
-        ) from None
-    if not os.access(folder, os.W_OK):
-        raise ScenarioError(f"{flag}: the folder {folder} is not writable")
-    return folder
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -497,7 +486,7 @@ def main(argv=None) -> int:
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
         output_dir = prepare_output_folder(args.output)
-    except ScenarioError as error:
+    except (ScenarioError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     try:

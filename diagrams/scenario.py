@@ -31,6 +31,7 @@ __all__ = [
     "NavigationFunctionWarning",
     "Scenario",
     "ScenarioError",
+    "ScenarioWarning",
     "load_scenario",
     "validate_scenario",
 ]
@@ -269,9 +270,10 @@ def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenar
         raise ScenarioError(
             f"{filename}: must be a mapping of the scenario's keys, got {data!r:.60}"
         )
+    _drop_removed_simulator_keys(data)
     check_structure(data, Scenario)
     try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(data))
     except Exception as error:
         raise ScenarioError(f"{filename}: {error}") from None
     urdf = scenario.arm.urdf
@@ -279,6 +281,33 @@ def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenar
         scenario.arm.urdf = str((path.parent / urdf).resolve())
     validate_scenario(scenario, check_navigation_function=check_navigation_function)
     return scenario
+
+
+REMOVED_SIMULATOR_KEYS = ("publish_every_time_step",)
+"""SimulatorConfig keys that newer drake releases removed (1.58 removed
+publish_every_time_step); a scenario may still give them."""
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario key that is accepted but has no effect here."""
+
+
+def _drop_removed_simulator_keys(data: dict) -> None:
+    """Removes, with a warning, SimulatorConfig keys this drake does not have."""
+    config = (data.get("simulation") or {}).get("simulator_config")
+    if not isinstance(config, dict):
+        return
+    known = {f.name for f in SimulatorConfig.__fields__}
+    for key in REMOVED_SIMULATOR_KEYS:
+        if key in config and key not in known:
+            value = config.pop(key)
+            warnings.warn(
+                f"simulation.simulator_config.{key}: has no effect with this drake "
+                f"release, which removed it from SimulatorConfig (got {value!r}); "
+                "ignored",
+                ScenarioWarning,
+                stacklevel=3,
+            )
 
 
 def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = True):

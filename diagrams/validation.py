@@ -33,6 +33,9 @@ from systems.navigation_function import (
 from systems.path_tracking_controller import LAWS
 from systems.reference_path import CirclePath, TwoLinkKinematics
 
+MAX_SAMPLES = 1e8
+"""The most zero-order-hold samples a run may take (a day of CPU at 1 us each)."""
+
 SINGULAR_MARGIN = 0.01
 """|sin(theta_2)| below this counts as the singular (stretched or folded) arm."""
 
@@ -285,6 +288,16 @@ def check_values(scenario) -> None:
         "implementation.sample_period",
         f"must be >= 0, got {impl.sample_period}",
     )
+    duration = scenario.simulation.duration
+    if impl.sample_period > 0 and duration > 0:
+        count = duration / impl.sample_period
+        _check(
+            count <= MAX_SAMPLES,
+            "implementation.sample_period",
+            f"{impl.sample_period:g} s gives {count:.3g} samples in "
+            f"simulation.duration = {duration:g} s; at most {MAX_SAMPLES:.0e} are "
+            "allowed",
+        )
     _check(
         all(x >= 0 for x in impl.coulomb_friction),
         "implementation.coulomb_friction",

@@ -138,11 +138,34 @@ def test_example_scenarios_run_with_figures_and_playback(tmp_path, name):
     assert "embedded-json" in page and len(page) > 100_000  # meshcat.js and data
 
 
-def test_an_output_folder_that_cannot_be_created_is_one_sentence(tmp_path):
+@pytest.mark.parametrize(
+    "module, extra",
+    [
+        ("diagrams.run_scenario", []),
+        ("diagrams.paper_experiment", ["--quick", "--no-meshcat"]),
+        ("diagrams.monte_carlo", ["--samples", "1"]),
+    ],
+)
+def test_an_output_folder_that_cannot_be_created_is_one_sentence(
+    tmp_path, module, extra
+):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    completed = run_command_line(
-        "--scenario", str(PAPER_SCENARIO), "--output", str(blocker / "out")
+    completed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            module,
+            "--scenario",
+            str(PAPER_SCENARIO),
+            "--output",
+            str(blocker / "out"),
+            *extra,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert completed.returncode == 2
     assert completed.stderr.startswith("error: --output: cannot create the folder")

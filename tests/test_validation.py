@@ -668,3 +668,42 @@ def test_rule_for_any_model(tmp_path, rule, base, mutate, message):
 )
 def test_example_scenarios_are_valid(name):
     load_scenario(PAPER_SCENARIO.parent / name)
+
+
+def test_sample_period_that_implies_too_many_samples_is_refused(tmp_path):
+    # 0.3 s at 1e-12 s would be 3e11 samples: the run would never end.
+    def mutate(data):
+        data["implementation"]["sample_period"] = 1e-12
+        data["simulation"]["duration"] = 0.3
+
+    with pytest.raises(ScenarioError) as raised:
+        load(tmp_path, mutate)
+    assert str(raised.value) == (
+        "implementation.sample_period: 1e-12 s gives 3e+11 samples in "
+        "simulation.duration = 0.3 s; at most 1e+08 are allowed"
+    )
+
+
+def test_publish_every_time_step_is_accepted_on_every_drake(tmp_path):
+    # drake 1.58 removed SimulatorConfig.publish_every_time_step; a scenario
+    # that sets it loads everywhere, with a warning where it has no effect.
+    from pydrake.systems.analysis import SimulatorConfig
+
+    from diagrams.scenario import ScenarioWarning
+
+    has_key = "publish_every_time_step" in {f.name for f in SimulatorConfig.__fields__}
+    mutate = setter(
+        "simulation", "simulator_config", value={"publish_every_time_step": True}
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scenario = load(tmp_path, mutate)
+    ours = [w for w in caught if issubclass(w.category, ScenarioWarning)]
+    if has_key:
+        assert not ours
+        assert scenario.simulation.simulator_config.publish_every_time_step is True
+    else:
+        (warning,) = ours
+        assert str(warning.message).startswith(
+            "simulation.simulator_config.publish_every_time_step: has no effect"
+        )
