@@ -28,6 +28,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -42,7 +43,12 @@ from diagrams.atomic_files import (
 )
 from diagrams.figures import draw_workspace, save_figure
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
-from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.scenario import (
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    scenario_from_yaml,
+)
 from diagrams.validation import SINGULAR_MARGIN, SINGULAR_VALUE_MARGIN, check_arm
 from systems.kinematics import IKError
 from systems.navigation_function import clearances
@@ -185,12 +191,47 @@ def totals(entries: list) -> dict:
     }
 
 
+def portable_scenario(scenario: Scenario) -> tuple[str, str | None]:
+    """What a worker on another host needs: the scenario's YAML and, when its
+    model is a file rather than a ``package://`` URL, the file's text.
+
+    A relative or absolute ``arm.urdf`` path is resolved on the client; a
+    worker elsewhere may not have that file, so its text travels with the
+    task (meshes it references must be reachable as ``package://`` URLs).
+    """
+    urdf = scenario.arm.urdf
+    text = None if "://" in urdf else Path(urdf).read_text()
+    return scenario.to_yaml(), text
+
+
+_worker_models = {}  # model text digest -> this process's copy of the file
+
+
+def scenario_on_worker(portable: tuple[str, str | None]) -> Scenario:
+    """The scenario of portable_scenario(), its model file written locally."""
+    text, model = portable
+    scenario = scenario_from_yaml(text)
+    if model is not None:
+        digest = hashlib.sha256(model.encode()).hexdigest()[:16]
+        if digest not in _worker_models:
+            folder = Path(tempfile.mkdtemp(prefix="navtrack-model-"))
+            path = folder / Path(scenario.arm.urdf).name
+            path.write_text(model)
+            _worker_models[digest] = path
+        scenario.arm.urdf = str(_worker_models[digest])
+    return scenario
+
+
+def _dask_task(portable: tuple[str, str | None], sample: dict) -> dict:
+    return run_sample(scenario_on_worker(portable), sample)
+
+
 _worker_scenario = None
 
 
-def _init_worker(scenario: Scenario) -> None:
+def _init_worker(portable: tuple[str, str | None]) -> None:
     global _worker_scenario
-    _worker_scenario = scenario
+    _worker_scenario = scenario_on_worker(portable)
     # Ctrl-C reaches the whole process group: the parent stops the pool and
     # reports; the workers stay quiet instead of each printing a traceback.
     # A worker is born with SIGINT blocked (see _run_local), so one that
@@ -215,7 +256,9 @@ def _run_local(scenario, pending, workers):
     # the parent the signal stays pending and is raised once unblocked.
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        pool = context.Pool(workers, initializer=_init_worker, initargs=(scenario,))
+        pool = context.Pool(
+            workers, initializer=_init_worker, initargs=(portable_scenario(scenario),)
+        )
     finally:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     with pool:
@@ -231,10 +274,9 @@ def _run_dask(scenario, pending, address):
     from dask.distributed import Client, as_completed
 
     with Client(address) as client:
-        remote_scenario = client.scatter(scenario, broadcast=True)
-        futures = [
-            client.submit(run_sample, remote_scenario, s, pure=False) for s in pending
-        ]
+        # A list: scatter would send the pair's two items separately.
+        [remote] = client.scatter([portable_scenario(scenario)], broadcast=True)
+        futures = [client.submit(_dask_task, remote, s, pure=False) for s in pending]
         try:
             for future in as_completed(futures):
                 yield future.result()

@@ -24,7 +24,7 @@ def scenario():
 
 
 def without_wall_time(result):
-    """The results with the (machine-dependent) wall times removed."""
+    """The samples of `result` without their (machine-dependent) wall times."""
     entries = json.loads(json.dumps(result["samples"]))
     for entry in entries:
         for law in ("proposed", "naive"):
@@ -324,3 +324,50 @@ def test_samples_in_3d_start_from_the_joint_guess():
     # binomial standard deviation of 0.025; the tolerance is 4 of them.
     draws = 200 + sum(rejected.values())
     assert abs(rejected["outside_F"] / draws - (1 - np.pi / 6 * 0.988)) < 0.1
+
+
+def test_workers_do_not_need_the_clients_model_file(tmp_path):
+    # A relative arm.urdf is resolved on the client; a worker on another host
+    # may not have it. The model's text travels with the task: here the file
+    # is deleted once the task is made, and process and Dask workers (whose
+    # working directory is not the scenario's) still run the sample.
+    import multiprocessing
+    import shutil
+
+    from diagrams.monte_carlo import (
+        _dask_task,
+        _init_worker,
+        _pool_task,
+        portable_scenario,
+        run_sample,
+    )
+    from diagrams.scenario import load_scenario
+
+    distributed = pytest.importorskip("dask.distributed")
+    (tmp_path / "model").mkdir()
+    shutil.copy(REPO / "models" / "two_link_arm.urdf", tmp_path / "model" / "arm.urdf")
+    text = (REPO / "models" / "paper_experiment.yaml").read_text()
+    text = text.replace("package://navtrack/two_link_arm.urdf", "model/arm.urdf")
+    (tmp_path / "s.yaml").write_text(text.replace("duration: 20.0", "duration: 0.3"))
+    scenario = load_scenario(tmp_path / "s.yaml")
+    sample = sample_initial_positions(scenario, 1, seed=SEED)[0]
+    expected = without_wall_time({"samples": [run_sample(scenario, sample)]})
+    portable = portable_scenario(scenario)
+    shutil.rmtree(tmp_path / "model")
+
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(1, initializer=_init_worker, initargs=(portable,)) as pool:
+        pooled = pool.map(_pool_task, [sample])
+    assert without_wall_time({"samples": pooled}) == expected
+    with (
+        distributed.LocalCluster(
+            n_workers=1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = client.submit(_dask_task, portable, sample).result()
+    assert without_wall_time({"samples": [remote]}) == expected
