@@ -32,6 +32,7 @@ from diagrams.scenario import Scenario
 from diagrams.workspace_geometry import register_workspace_geometry
 from models import load_arm
 from systems.coulomb_friction import CoulombFriction
+from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import PathTrackingController
@@ -54,6 +55,8 @@ class PathTrackingHandles:
         zero_order_hold: the torque hold, or None.
         velocity_filter: the low-pass filter, or None.
         visualizer: the MeshcatVisualizer, or None.
+        free_space_monitor: the witness that ends the run when the end
+            effector leaves F, or None.
     """
 
     plant: MultibodyPlant
@@ -67,6 +70,7 @@ class PathTrackingHandles:
     zero_order_hold: ZeroOrderHold | None = None
     velocity_filter: FirstOrderLowPassFilter | None = None
     visualizer: MeshcatVisualizer | None = None
+    free_space_monitor: FreeSpaceMonitor | None = None
 
 
 def add_velocity_filter(builder, state, time_constant: float, nq: int, nv: int):
@@ -107,13 +111,20 @@ def add_torque_hold(builder, torque, sample_period: float, nv: int):
 
 
 def make_path_tracking_diagram(
-    scenario: Scenario, *, meshcat: Meshcat | None = None
+    scenario: Scenario,
+    *,
+    meshcat: Meshcat | None = None,
+    stop_on_exit: bool = False,
 ) -> tuple[Diagram, PathTrackingHandles]:
     """Builds the closed loop of the scenario.
 
     Args:
         scenario: the scenario (see diagrams/scenario.py).
         meshcat: when given, a MeshcatVisualizer draws the arm and workspace.
+        stop_on_exit: add a FreeSpaceMonitor, whose witness function ends a
+            simulation when the end effector leaves F (the context needs an
+            accuracy, ``context.SetAccuracy``). It is float only: analysis
+            diagrams leave it out.
 
     Returns:
         (diagram, handles).
@@ -180,6 +191,14 @@ def make_path_tracking_diagram(
     for name, logger in loggers.items():
         logger.set_name(f"{name}_log")
 
+    free_space_monitor = None
+    if stop_on_exit:
+        free_space_monitor = builder.AddNamedSystem(
+            "free_space_monitor",
+            FreeSpaceMonitor(plant, scenario.arm.end_effector_frame, world),
+        )
+        builder.Connect(state, free_space_monitor.get_input_port())
+
     visualizer = None
     if meshcat is not None:
         visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
@@ -198,6 +217,7 @@ def make_path_tracking_diagram(
         zero_order_hold=zero_order_hold,
         velocity_filter=velocity_filter,
         visualizer=visualizer,
+        free_space_monitor=free_space_monitor,
     )
     return diagram, handles
 

@@ -7,6 +7,7 @@ Example:
 """
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -96,31 +97,23 @@ class SimulationError(RuntimeError):
 
 
 class RunMonitor:
-    """A Simulator monitor: ends the run when the end effector leaves F, and
-    fails it at once when a state becomes NaN or infinite.
+    """A Simulator monitor: fails the run at once when a state becomes NaN or
+    infinite (the plant model would assert on it).
 
-    After each step it evaluates the clearance of p_WE to every circle; when
-    one is <= 0 it records which, and refines the time and position by linear
-    interpolation between the last two steps (steps are at most 1 ms).
+    Leaving F is not checked here: the diagram's FreeSpaceMonitor finds it
+    with a witness function (systems/free_space_monitor.py).
     """
 
-    def __init__(self, diagram, handles: PathTrackingHandles, frame_name: str):
+    def __init__(self, diagram, handles: PathTrackingHandles):
         self._diagram = diagram
         self._plant = handles.plant
-        self._frame = self._plant.GetFrameByName(frame_name)
-        self._world = handles.world
-        self._dimension = handles.world.boundary_center.size
         self._states = {"plant": handles.plant, "controller": handles.controller}
         if handles.velocity_filter is not None:
             self._states["velocity_filter"] = handles.velocity_filter
+        self._hold_context = None
         if handles.zero_order_hold is not None:
             self._states["zero_order_hold"] = handles.zero_order_hold
-        self.reset()
-
-    def reset(self) -> None:
-        """Forgets the previous run."""
-        self._previous = None
-        self.collision = None
+            self._hold_context = handles.zero_order_hold.GetMyContextFromRoot
 
     def non_finite_signal(self, root_context) -> str | None:
         """Names the first state entry that is NaN or infinite, or None."""
@@ -148,43 +141,18 @@ class RunMonitor:
                     return f"{name} {label} = {values.tolist()}"
         return None
 
-    def _position(self, root_context):
-        context = self._plant.GetMyContextFromRoot(root_context)
-        return self._plant.CalcPointsPositions(
-            context, self._frame, np.zeros(3), self._plant.world_frame()
-        )[: self._dimension, 0]
-
     def __call__(self, root_context):
-        t = root_context.get_time()
+        # One check of the whole state; the names only when it fails.
+        total = root_context.get_continuous_state_vector().CopyToVector().sum()
+        if self._hold_context is not None:
+            total += self._hold_context(root_context).get_discrete_state_vector()[0]
+        if math.isfinite(total):
+            return EventStatus.DidNothing()
         bad = self.non_finite_signal(root_context)
-        if bad is not None:
-            return EventStatus.Failed(
-                self._diagram, f"a state became non-finite at t = {t:.6g} s: {bad}"
-            )
-        p = self._position(root_context)
-        c = clearances(p, self._world)
-        if np.min(c) <= 0.0 and self.collision is None:
-            if self._previous is None:
-                t_hit, p_hit, index = t, p, int(np.argmin(c))
-            else:
-                t_prev, p_prev, c_prev = self._previous
-                fractions = np.where(
-                    c <= 0.0, c_prev / np.maximum(c_prev - c, 1e-300), np.inf
-                )
-                index = int(np.argmin(fractions))
-                s = float(np.clip(fractions[index], 0.0, 1.0))
-                t_hit = t_prev + s * (t - t_prev)
-                p_hit = p_prev + s * (p - p_prev)
-            self.collision = {
-                "time": float(t_hit),
-                "obstacle": "boundary" if index == 0 else index - 1,
-                "position": [float(x) for x in p_hit],
-            }
-            return EventStatus.ReachedTermination(
-                self._diagram, f"the end effector left F at t = {t_hit:.4f} s"
-            )
-        self._previous = (t, p, c)
-        return EventStatus.DidNothing()
+        t = root_context.get_time()
+        return EventStatus.Failed(
+            self._diagram, f"a state became non-finite at t = {t:.6g} s: {bad}"
+        )
 
 
 class ScenarioSimulation:
@@ -196,12 +164,12 @@ class ScenarioSimulation:
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario.copy()
-        self.diagram, self.handles = make_path_tracking_diagram(self.scenario)
+        self.diagram, self.handles = make_path_tracking_diagram(
+            self.scenario, stop_on_exit=True
+        )
         self.simulator = Simulator(self.diagram)
         ApplySimulatorConfig(self.scenario.simulation.simulator_config, self.simulator)
-        self.monitor = RunMonitor(
-            self.diagram, self.handles, self.scenario.arm.end_effector_frame
-        )
+        self.monitor = RunMonitor(self.diagram, self.handles)
         self.simulator.set_monitor(self.monitor)
         self._default_context = self.diagram.CreateDefaultContext()
 
@@ -221,9 +189,11 @@ class ScenarioSimulation:
         ApplySimulatorConfig(self.scenario.simulation.simulator_config, self.simulator)
         context = self.simulator.get_mutable_context()
         context.SetTimeStateAndParametersFrom(self._default_context)
+        # The witness isolates the exit from F to 0.01 accuracy in time.
+        context.SetAccuracy(self.scenario.simulation.simulator_config.accuracy)
         for logger in self.handles.loggers.values():
             logger.FindMutableLog(context).Clear()
-        self.monitor.reset()
+        self.handles.free_space_monitor.reset()
         q0, r0 = initial_configuration(initial, self.handles)
         set_initial_conditions(self.diagram, self.handles, context, q0, r0)
         return q0, r0
@@ -239,7 +209,10 @@ class ScenarioSimulation:
         start = time.perf_counter()
         try:
             self.simulator.Initialize()
+            integrator = self.simulator.get_mutable_integrator()
+            integrator.StartDenseIntegration()
             self.simulator.AdvanceTo(duration)
+            self._dense_output = integrator.StopDenseIntegration()
         except Exception as error:
             bad = self.monitor.non_finite_signal(context)
             reason = str(error).strip().splitlines()[0] if str(error) else repr(error)
@@ -261,14 +234,15 @@ class ScenarioSimulation:
         q0, r0 = self.prepare(end_effector=end_effector, r0=r0)
         duration = self.scenario.simulation.duration if duration is None else duration
         wall_time = self.advance(duration)
-        context = self.simulator.get_context()
+        rows = _logged_rows(self.handles, self.simulator.get_context())
+        extra = _dense_rows(self.handles, self.diagram, rows, self._dense_output)
         trajectory = _trajectory(
-            self.handles, context, self.scenario.arm.end_effector_frame
+            self.handles, _merge_rows(rows, extra), self.scenario.arm.end_effector_frame
         )
         summary = summarize(
             trajectory,
             law=self.scenario.controller.law,
-            collision=self.monitor.collision,
+            collision=self.handles.free_space_monitor.exit,
             wall_time_s=wall_time,
         )
         kinematics = self.handles.kinematics
@@ -318,12 +292,76 @@ def simulate(
     return ScenarioSimulation(scenario).run()
 
 
-def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Trajectory:
+REFINE_SPACING = 1e-3
+"""[s] Steps longer than this are filled in from the integrator's dense output,
+so that every extreme of the summary is taken over points at most this far
+apart in time (the paper's sampling period)."""
+
+
+def _logged_rows(handles: PathTrackingHandles, context) -> dict:
+    """The loggers' columns: t, plant state, torque and controller outputs."""
     logs = {name: logger.FindLog(context) for name, logger in handles.loggers.items()}
+    rows = {"t": logs["state"].sample_times()}
+    for name, log in logs.items():
+        rows[name] = log.data().T
+    return rows
+
+
+def _dense_rows(handles: PathTrackingHandles, diagram, rows: dict, dense) -> dict:
+    """Log rows inside the steps longer than REFINE_SPACING, from dense output.
+
+    The dense output interpolates the diagram's continuous state within each
+    step (the integrator's own Hermite interpolant); the torque behind a
+    zero-order hold is the held value of the step's start.
+    """
+    t = rows["t"]
+    times = []
+    for a, b in zip(t[:-1], t[1:], strict=True):
+        pieces = math.ceil((b - a) / REFINE_SPACING - 1e-9)
+        if pieces > 1:
+            times.extend(a + (b - a) * np.arange(1, pieces) / pieces)
+    extra = {name: [] for name in rows}
+    if not times:
+        return {name: np.empty((0,) + np.shape(v)[1:]) for name, v in rows.items()}
+    context = diagram.CreateDefaultContext()
+    controller, plant = handles.controller, handles.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    controller_context = controller.GetMyContextFromRoot(context)
+    hold = handles.zero_order_hold
+    states = dense.vector_values(times)
+    for i, at in enumerate(times):
+        context.SetTime(at)
+        context.SetContinuousState(states[:, i])
+        if hold is not None:
+            start = int(np.searchsorted(t, at, side="right")) - 1
+            hold.SetVectorState(
+                hold.GetMyMutableContextFromRoot(context), rows["torque"][start]
+            )
+            torque = rows["torque"][start]
+        else:
+            torque = controller.GetOutputPort("generalized_force").Eval(
+                controller_context
+            )
+        extra["t"].append(at)
+        extra["state"].append(plant.GetPositionsAndVelocities(plant_context))
+        extra["torque"].append(torque)
+        for name in ("navigation_value", "path_parameter", "reference_state", "g"):
+            extra[name].append(controller.GetOutputPort(name).Eval(controller_context))
+    return {name: np.array(values) for name, values in extra.items()}
+
+
+def _merge_rows(rows: dict, extra: dict) -> dict:
+    order = np.argsort(np.concatenate([rows["t"], extra["t"]]), kind="stable")
+    return {name: np.concatenate([rows[name], extra[name]])[order] for name in rows}
+
+
+def _trajectory(
+    handles: PathTrackingHandles, rows: dict, frame_name: str
+) -> Trajectory:
     plant = handles.plant
     nq = plant.num_positions()
-    t = logs["state"].sample_times()
-    x = logs["state"].data().T
+    t = rows["t"]
+    x = rows["state"]
     q, v = x[:, :nq], x[:, nq:]
     plant_context = plant.CreateDefaultContext()
     frame = plant.GetFrameByName(frame_name)
@@ -345,21 +383,21 @@ def _trajectory(handles: PathTrackingHandles, context, frame_name: str) -> Traje
             world_frame,
         )
         speed[i] = np.linalg.norm(J[:d] @ v[i])
-    path_parameter = logs["path_parameter"].data()
-    reference = logs["reference_state"].data().T
-    r = path_parameter[0]
+    path_parameter = rows["path_parameter"]
+    reference = rows["reference_state"]
+    r = path_parameter[:, 0]
     return Trajectory(
         t=t,
         q=q,
         v=v,
         p_WE=p_WE,
         speed=speed,
-        torque=logs["torque"].data().T,
-        W=logs["navigation_value"].data()[0],
-        g=logs["g"].data()[0],
+        torque=rows["torque"],
+        W=rows["navigation_value"][:, 0],
+        g=rows["g"][:, 0],
         r=r,
-        rdot=path_parameter[1],
-        v_path=np.array([handles.path.evaluate(ri).v for ri in r]),
+        rdot=path_parameter[:, 1],
+        v_path=np.array([handles.path.evaluate(float(ri)).v for ri in r]),
         phi=reference[:, :nq],
         phi_dot=reference[:, nq:],
         clearance=clearances(p_WE, handles.world),

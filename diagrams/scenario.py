@@ -157,11 +157,14 @@ class Implementation:
 
 
 def _default_simulator_config() -> SimulatorConfig:
-    # Error-controlled RK3 with steps of at most 1 ms: every maximum in the
-    # summary is taken over steps no longer than the paper's sampling period.
+    # Error-controlled RK3 at accuracy 1e-7, with steps as long as the
+    # accuracy allows (up to Drake's default 0.1 s): leaving F is found by a
+    # witness function inside any step, and the summary's extremes are taken
+    # over points at most 1 ms apart (the integrator's dense output fills in
+    # longer steps; diagrams/run_scenario.py).
     return SimulatorConfig(
         integration_scheme="runge_kutta3",
-        max_step_size=1e-3,
+        max_step_size=0.1,
         accuracy=1e-7,
         use_error_control=True,
     )
