@@ -16,7 +16,7 @@ costs about half of ``a @ b`` on such arrays, and the LeafSystem computes
 what one context needs once (see its docstring).
 """
 
-import dataclasses
+import copy
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -121,6 +121,7 @@ class ControlTerms:
         u: the generalized force (19).
         point: the path at the state r.
         inputs: the ControllerInputs these terms were computed from.
+        factors: the factors of (33) (proposed law), kept for rddot.
     """
 
     W: object = 0.0
@@ -137,6 +138,7 @@ class ControlTerms:
     u: np.ndarray = None
     point: PathPoint = None
     inputs: ControllerInputs = _NO_INPUTS
+    factors: object = None
 
 
 def beta(W, gamma4: float):
@@ -181,6 +183,7 @@ def path_rate(
         ControlTerms without rddot, phi_ddot and u.
     """
     p = params
+    factors = None
     if p.law == "proposed":
         factors = _rate_factors(t=t, g=g, W=W, params=p)
         rdot = point.v * factors.b * factors.e * factors.h
@@ -200,6 +203,7 @@ def path_rate(
         phi=point.phi,
         phi_dot=phi_dot,
         point=point,
+        factors=factors,
     )
 
 
@@ -225,7 +229,7 @@ class _RateFactors(NamedTuple):
 def _rate_factors(*, t, g, W, params) -> _RateFactors:
     p = params
     b, db = beta(W, p.gamma4)
-    decay = np.exp(-p.gamma1 * t)
+    decay = math.exp(-p.gamma1 * t) if isinstance(t, float) else np.exp(-p.gamma1 * t)
     n = p.k - g
     if W > 0.0:
         w_pow = W**p.gamma3
@@ -270,7 +274,7 @@ def path_acceleration(*, t, g, point: PathPoint, terms: ControlTerms, params):
     rdot = terms.rdot
     if p.law != "proposed":
         return point.dv * rdot
-    f = _rate_factors(t=t, g=g, W=terms.W, params=p)
+    f = terms.factors or _rate_factors(t=t, g=g, W=terms.W, params=p)
     a, da = point.v, point.dv
     W_dot = terms.dW_dqbar.dot(terms.qbar_dot) + terms.dW_dphi.dot(point.dphi) * rdot
     if f.den > 0.0:
@@ -326,11 +330,10 @@ def control_law(
 def _with_acceleration(*, t, g, point, terms, params) -> ControlTerms:
     """A copy of `terms` (from path_rate) with rddot and phi_ddot filled in."""
     rddot = path_acceleration(t=t, g=g, point=point, terms=terms, params=params)
-    return dataclasses.replace(
-        terms,
-        rddot=rddot,
-        phi_ddot=point.ddphi * terms.rdot**2 + point.dphi * rddot,
-    )
+    result = copy.copy(terms)
+    result.rddot = rddot
+    result.phi_ddot = point.ddphi * terms.rdot**2 + point.dphi * rddot
+    return result
 
 
 def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params, tau_g=None):

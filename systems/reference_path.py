@@ -600,8 +600,9 @@ class TaskSpacePath(ReferencePath):
         # The last row is the first one a lap later: store it exactly so.
         self._phi[-1] = phi[0] + winding
 
-    def _branch_point(self, r: float) -> np.ndarray:
-        """phi(r) for a float r: Newton from the table's Hermite interpolation."""
+    def _branch_point(self, r: float):
+        """(phi(r), J(phi(r))) for a float r: Newton from the table's Hermite
+        interpolation (accurate to ~h^4, so one or two steps reach 1e-12 m)."""
         lap = 0.0
         s = r
         if self.period is not None:
@@ -619,24 +620,23 @@ class TaskSpacePath(ReferencePath):
             + h01 * self._phi[j + 1]
             + h11 * h * self._dphi[j + 1]
         )
-        return self.kinematics.inverse(self.curve.evaluate(s)[0], guess) + (
-            lap * self._winding
-        )
+        q, _, J = self.kinematics.refine(self.curve.evaluate(s)[0], guess)
+        return q + lap * self._winding, J
 
     def evaluate(self, r) -> PathPoint:
         kin = self.kinematics
         if isinstance(r, float):
-            phi = self._branch_point(r)
+            phi, J = self._branch_point(r)
             x, dx, ddx = self.curve.evaluate(r)
         else:
             # AutoDiffXd: one Newton step from the float solution carries the
             # exact first derivatives, dphi/dr = J^-1 phi_x'.
             value = float(r.value())
-            phi_value = self._branch_point(value)
+            phi_value, J_value = self._branch_point(value)
             x, dx, ddx = self.curve.evaluate(r)
             residual = x - kin.forward(phi_value)
-            phi = phi_value + _solve(kin.jacobian(phi_value), residual)
-        J = kin.jacobian(phi)
+            phi = phi_value + _solve(J_value, residual)
+            J = kin.jacobian(phi)
         dphi = _solve(J, dx)
         ddphi = _solve(J, ddx - kin.jacobian_dot_times(phi, dphi))
         if self.speed_law == "task":
