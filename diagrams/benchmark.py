@@ -28,7 +28,6 @@ Example:
 
 import argparse
 import importlib.metadata
-import multiprocessing
 import os
 import platform
 import resource
@@ -39,7 +38,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
@@ -53,7 +51,6 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams.atomic_files import write_json_atomically
-from diagrams.monte_carlo import sample_initial_positions
 from diagrams.path_tracking import (
     PathTrackingHandles,
     add_torque_hold,
@@ -74,6 +71,7 @@ from systems.navigation_function import (
 PAPER_SCENARIO = (
     Path(__file__).resolve().parents[1] / "models" / "paper_experiment.yaml"
 )
+SPATIAL_SCENARIO = PAPER_SCENARIO.parent / "spatial_arm.yaml"
 SAMPLE_PERIOD_US = 1000.0  # the paper's 1 ms sampling period
 OBSTACLE_COUNTS = (1, 4, 16, 64)
 # Gains of the C++ twin: critically damped second-order error dynamics with a
@@ -392,70 +390,31 @@ def navigation_function_us(
     return result
 
 
-# Monte Carlo: each worker process builds the diagram and its Simulator once
-# and resets the context for every sample (building diagrams in a loop leaks
-# memory in Drake).
-_worker = {}
-
-
-def _start_worker(scenario_yaml: str, duration: float, ready) -> None:
-    scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
-    diagram, handles = make_path_tracking_diagram(scenario)
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulation.simulator_config, simulator)
-    _worker.update(
-        scenario=scenario,
-        diagram=diagram,
-        handles=handles,
-        simulator=simulator,
-        duration=duration,
-    )
-    ready.wait()
-
-
-def _monte_carlo_sample(p_WE) -> tuple[float, float]:
-    scenario, handles = _worker["scenario"], _worker["handles"]
-    simulator, diagram = _worker["simulator"], _worker["diagram"]
-    scenario.initial.end_effector = [float(x) for x in p_WE]
-    scenario.initial.r0 = "nearest"
-    context = simulator.get_mutable_context()
-    context.SetTime(0.0)
-    for logger in handles.loggers.values():
-        logger.FindMutableLog(context).Clear()
-    q0, r0 = initial_configuration(scenario, handles)
-    set_initial_conditions(diagram, handles, context, q0, r0)
-    simulator.Initialize()
-    simulator.AdvanceTo(_worker["duration"])
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return float(context.get_time()), peak_mb
-
-
 def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
-    """Samples per minute on all local cores, and the peak RSS of a worker."""
+    """Samples per minute of the Monte Carlo tool itself on all local cores.
+
+    diagrams.monte_carlo.run on the continuous configuration: both laws,
+    `duration` seconds each, sampling, inverse kinematics and r0 = nearest
+    included, as a user runs it.
+    """
+    import tempfile
+
+    from diagrams import monte_carlo as tool
+
     workers = len(os.sched_getaffinity(0))
-    diagram, handles = make_path_tracking_diagram(scenario)
-    starts = [
-        sample["initial_end_effector"]
-        for sample in sample_initial_positions(scenario, samples, seed=1)
-    ]
-    context = multiprocessing.get_context("spawn")
-    ready = context.Barrier(workers + 1)
-    with context.Pool(
-        workers,
-        initializer=_start_worker,
-        initargs=(yaml_dump_typed(scenario), duration, ready),
-    ) as pool:
-        ready.wait()  # every worker has built its diagram
+    study = continuous_configuration(scenario)
+    study.simulation.duration = duration
+    with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
-        results = pool.map(_monte_carlo_sample, list(starts), chunksize=1)
+        tool.run(scenario=study, samples=samples, workers=workers, output_dir=folder)
         wall = time.perf_counter() - start
-    if any(t != duration for t, _ in results):
-        raise RuntimeError("a Monte Carlo sample stopped before its duration")
+    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     return {
         "samples_per_minute": 60.0 * samples / wall,
-        "peak_rss_mb_per_worker": max(mb for _, mb in results),
+        "peak_rss_mb_per_worker": peak_mb,
         "workers": workers,
         "samples": samples,
+        "laws": list(tool.LAWS),
     }
 
 
@@ -518,8 +477,26 @@ def run(
         for _ in range(repeats)
     ]
     nav_us = {key: statistics.median(n[key] for n in nav) for key in nav[0]}
+    say(f"spatial arm (3 joints, 3-D), continuous, {repeats} x {duration:g} s")
+    spatial_scenario = load_scenario(SPATIAL_SCENARIO, check_navigation_function=False)
+    spatial, spatial_run = compare_with_inverse_dynamics(
+        continuous_configuration(spatial_scenario), duration, repeats
+    )
+    _, spatial_handles = make_path_tracking_diagram(spatial_scenario)
+    spatial["controller_eval_us"] = statistics.median(
+        controller_evaluation_us(
+            spatial_run, spatial_handles.controller, samples, batches
+        )
+        for _ in range(repeats)
+    )
+    spatial["controller_derivatives_eval_us"] = statistics.median(
+        controller_evaluation_us(
+            spatial_run, spatial_handles.controller, samples, batches, with_force=False
+        )
+        for _ in range(repeats)
+    )
     workers = len(os.sched_getaffinity(0))
-    say(f"Monte Carlo, {workers * repeats} samples of {duration:g} s")
+    say(f"Monte Carlo, {workers * repeats} samples of both laws, {duration:g} s each")
     mc = monte_carlo(scenario, samples=workers * repeats, duration=duration)
     return {
         "realtime_factor_experiment": experiment["realtime_factor"],
@@ -536,6 +513,7 @@ def run(
             "controller_derivatives_eval_us": derivatives_us,
             "experiment": experiment,
             "continuous": continuous,
+            "spatial_arm": spatial,
             "monte_carlo": mc,
         },
     }
@@ -544,7 +522,7 @@ def run(
 def format_table(results: dict) -> str:
     """The benchmark as a Markdown table, with the issue's targets."""
     d = results["details"]
-    e, c = d["experiment"], d["continuous"]
+    e, c, sp = d["experiment"], d["continuous"], d["spatial_arm"]
     nav = results["navigation_function_us"]
     m = results["machine"]
     rows = [
@@ -558,7 +536,7 @@ def format_table(results: dict) -> str:
         (
             "experiment: real-time factor",
             f"{results['realtime_factor_experiment']:.2f}",
-            ">= 10",
+            ">= 15",
         ),
         (
             "experiment, C++ InverseDynamicsController: wall time",
@@ -585,11 +563,23 @@ def format_table(results: dict) -> str:
             "one controller evaluation (output + derivatives)",
             f"{results['controller_eval_us']:.1f} us "
             f"({results['controller_eval_us'] / SAMPLE_PERIOD_US:.1%} of 1 ms)",
-            "<= 50 us",
+            "<= 20 us",
         ),
         (
             "time derivatives alone (a stage behind the hold)",
             f"{d['controller_derivatives_eval_us']:.1f} us",
+            "<= 10 us",
+        ),
+        (
+            "spatial arm, continuous: wall time ours / C++ (ratio)",
+            f"{sp['wall_time_s']:.2f} s / {sp['cpp_wall_time_s']:.2f} s "
+            f"({sp['ratio']:.2f})",
+            "",
+        ),
+        (
+            "spatial arm: one evaluation / time derivatives alone",
+            f"{sp['controller_eval_us']:.1f} / "
+            f"{sp['controller_derivatives_eval_us']:.1f} us",
             "",
         ),
         (
@@ -598,9 +588,10 @@ def format_table(results: dict) -> str:
             "linear",
         ),
         (
-            f"Monte Carlo, {d['monte_carlo']['workers']} workers",
+            f"Monte Carlo, {d['monte_carlo']['workers']} workers, both laws, "
+            "continuous",
             f"{results['monte_carlo_samples_per_minute']:.1f} samples/min",
-            "",
+            ">= 60",
         ),
         (
             "peak memory per worker",

@@ -45,6 +45,12 @@ def test_command_line_quick(tmp_path):
     assert set(results["machine"]) == {"cores", "cpu", "python", "drake"}
     for key in KEYS - {"navigation_function_us", "machine"}:
         assert results[key] > 0.0
+    spatial = results["details"]["spatial_arm"]
+    assert spatial["ratio"] > 0 and spatial["controller_eval_us"] > 0
+    assert results["details"]["monte_carlo"]["laws"] == ["proposed", "naive"]
+    assert (
+        "| spatial arm: one evaluation / time derivatives alone |" in completed.stdout
+    )
 
 
 @pytest.mark.parametrize("name", ["paper_experiment.yaml", "spatial_arm.yaml"])
