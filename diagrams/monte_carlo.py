@@ -119,16 +119,22 @@ def sample_initial_positions(
     return result
 
 
+def converged_after(t, error, threshold: float) -> float | None:
+    """The first time after which `error` stays below `threshold` until the
+    end (the last sample), or None when the last sample is not below it."""
+    above = np.nonzero(np.asarray(error) >= threshold)[0]
+    if above.size == 0:
+        return 0.0
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
 def time_to_converge(trajectory, summary: dict) -> float | None:
     """First time after which ||q - phi(r)|| stays below CONVERGED_ERROR, or None."""
     if summary["collided"]:
         return None
-    above = np.nonzero(trajectory.tracking_error >= CONVERGED_ERROR)[0]
-    if above.size == 0:
-        return 0.0
-    if above[-1] == trajectory.t.size - 1:
-        return None
-    return float(trajectory.t[above[-1] + 1])
+    return converged_after(trajectory.t, trajectory.tracking_error, CONVERGED_ERROR)
 
 
 # Each worker process (or Dask worker thread) keeps its simulations: Drake

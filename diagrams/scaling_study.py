@@ -69,6 +69,7 @@ from pathlib import Path
 import numpy as np
 
 from diagrams.atomic_files import write_json_atomically
+from diagrams.monte_carlo import converged_after
 from diagrams.run_scenario import (
     ScenarioSimulation,
     SimulationError,
@@ -183,7 +184,8 @@ def gains_for(
         length_scale: L, new lengths over the reference's.
         inertia_scale: mu, new inertia over the reference's.
         damping: the new model's joint damping D (D1 = (mu / tau) (D0 + D1_0)
-            - D, so that D + D1 follows the rule whatever D is).
+            - D, so that D + D1 follows the rule whatever D is; D1 < 0 when
+            D is larger, and the controller then cancels part of D).
         lambda_scale: lambda / lambda0: similar_world_lambda_scale() for a
             world that is the reference's scaled, mapping_scales()'s
             "lambda_scale" for another one.
@@ -194,16 +196,21 @@ def gains_for(
         The new Gains (their `damping` is `damping`).
 
     Raises:
-        ValueError: a scale is not a finite number > 0, or the new D + D1 >
-            D2 > 0 fails.
+        ValueError: a scale is not a finite number > 0, or the reference
+            breaks D + D1 > D2 > 0 (then so would the result).
     """
     sigma = energy_scale(length_scale, inertia_scale, time_scale)
     if not (math.isfinite(lambda_scale) and lambda_scale > 0):
         raise ValueError(
             f"lambda_scale must be a finite number > 0, got {lambda_scale}"
         )
-    rate = inertia_scale / time_scale  # the factor on every damping
     r = reference
+    if not r.damping + r.D1 > r.D2 > 0.0:
+        raise ValueError(
+            f"the reference gains break D + D1 > D2 > 0: D = {r.damping}, "
+            f"D1 = {r.D1}, D2 = {r.D2}"
+        )
+    rate = inertia_scale / time_scale  # the factor on every damping
     gains = Gains(
         kappa=r.kappa,
         lambda_=r.lambda_ * lambda_scale,
@@ -216,11 +223,6 @@ def gains_for(
         gamma4=sigma * r.gamma4,
         damping=float(damping),
     )
-    if not gains.damping + gains.D1 > gains.D2 > 0.0:
-        raise ValueError(
-            f"the carried-over gains break D + D1 > D2 > 0: D = {gains.damping}, "
-            f"D1 = {gains.D1}, D2 = {gains.D2}"
-        )
     return gains
 
 
@@ -585,20 +587,6 @@ def rule_gains(reference: Scenario, scenario: Scenario, *, grid: int = 100) -> d
 # The study.
 
 
-def time_to_converge(t, error, threshold: float) -> float | None:
-    """The first time after which `error` stays below `threshold`, or None.
-
-    As diagrams.monte_carlo's, with the threshold as an argument: None when
-    the last sample is not below it.
-    """
-    above = np.nonzero(np.asarray(error) >= threshold)[0]
-    if above.size == 0:
-        return 0.0
-    if above[-1] == len(t) - 1:
-        return None
-    return float(t[above[-1] + 1])
-
-
 def starts_at_distances(
     scenario: Scenario, distances, *, r0: float, margin: float = 0.1
 ) -> list[list[float]]:
@@ -638,7 +626,7 @@ CURVE_STEP = 0.25
 def _run_record(result, threshold: float) -> dict:
     tr, summary = result.trajectory, result.summary
     error = tr.tracking_error
-    converge = None if summary["collided"] else time_to_converge(tr.t, error, threshold)
+    converge = None if summary["collided"] else converged_after(tr.t, error, threshold)
     curve_t = np.arange(0.0, tr.t[-1] + 1e-9, CURVE_STEP)
     clearance = summary["min_clearance"]
     return {
@@ -787,7 +775,7 @@ def run(
     workers: int = 2,
     grid: int = 100,
     similarity_scales: tuple[float, float, float] = (2.0, 3.0, 1.0),
-    similarity_duration: float = 2.0,
+    similarity_duration: float = 5.0,
     accuracy: float | None = None,
     max_step: float | None = None,
 ) -> dict:
@@ -872,7 +860,7 @@ def run(
     write_json_atomically(result, output_dir / "scaling_study.json")
     from diagrams.figures import save_figure
 
-    save_figure(figure_time_to_converge(result), output_dir / FIGURE_NAMES[0])
+    save_figure(figure_time_to_converge(result, scenario), output_dir / FIGURE_NAMES[0])
     save_figure(figure_similarity(result, scenario), output_dir / FIGURE_NAMES[1])
     return result
 
@@ -885,34 +873,39 @@ _STYLES = {
 }
 
 
-def figure_time_to_converge(result: dict):
-    """Time to converge against start distance, and the tracking errors."""
+def figure_time_to_converge(result: dict, scenario: Scenario):
+    """The starts, time to converge against start distance, the tracking errors."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(14, 4.6), layout="constrained")
-    ax, *curves = fig.subplots(1, 3)
+    fig = Figure(figsize=(18, 4.6), layout="constrained")
+    starts, ax, *curves = fig.subplots(1, 4)
     duration, threshold = result["duration"], result["threshold"]
-    for name in GAIN_SETS:
+    distances = [e["rule"]["distance"] for e in result["starts"]]
+    colors = _distance_colors(distances)
+    _draw_starts(starts, result, scenario, colors)
+    for offset, name in enumerate(GAIN_SETS):
         style = _STYLES[name]
         d = [e[name]["distance"] for e in result["starts"]]
         t = [e[name]["time_to_converge"] for e in result["starts"]]
-        ax.plot(
-            [x for x, y in zip(d, t, strict=True) if y is not None],
-            [y for y in t if y is not None],
-            color=style["color"],
-            marker=style["marker"],
-            label=style["label"],
-        )
+        if any(y is not None for y in t):
+            ax.plot(
+                [x for x, y in zip(d, t, strict=True) if y is not None],
+                [y for y in t if y is not None],
+                color=style["color"],
+                marker=style["marker"],
+                label=style["label"],
+            )
         stalled = [x for x, y in zip(d, t, strict=True) if y is None]
-        ax.plot(
-            stalled,
-            [duration] * len(stalled),
-            linestyle="none",
-            marker="x",
-            markersize=9,
-            color=style["color"],
-            label=f"{style['label']}: not within {duration:g} s",
-        )
+        if stalled:
+            ax.plot(
+                stalled,
+                [duration * (1.0 + 0.03 * offset)] * len(stalled),
+                linestyle="none",
+                marker="x",
+                markersize=9,
+                color=style["color"],
+                label=f"{style['label']}: not within {duration:g} s",
+            )
     ax.axhline(duration, color="0.6", linewidth=0.8, linestyle=":")
     ax.set_xlabel("start distance ||q(0) - phi(r(0))|| [m]")
     ax.set_ylabel(f"time to converge to {threshold:g} m [s]")
@@ -920,8 +913,6 @@ def figure_time_to_converge(result: dict):
     ax.set_title(f"mobile base, r(0) = {result['r0']:g}")
     ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
-    distances = [e["rule"]["distance"] for e in result["starts"]]
-    colors = _distance_colors(distances)
     for axis, name in zip(curves, GAIN_SETS, strict=True):
         for entry, color in zip(result["starts"], colors, strict=True):
             curve = entry[name]["error_curve"]
@@ -938,6 +929,27 @@ def figure_time_to_converge(result: dict):
         axis.grid(alpha=0.3, which="both")
     curves[1].legend(fontsize=7, title="start distance", loc="lower left", ncol=2)
     return fig
+
+
+def _draw_starts(ax, result: dict, scenario: Scenario, colors) -> None:
+    """F, the path, phi(r(0)) and the starts coloured by their distance."""
+    from diagrams.figures import draw_workspace, set_workspace_limits
+
+    world = scenario.workspace.sphere_world()
+    model = check_arm(scenario)
+    r = _path_samples(model, 361)
+    path = np.array([model.kinematics.forward(model.path.phi(float(x))) for x in r])
+    draw_workspace(ax, world, np.vstack([path, path[:1]]))
+    target = model.kinematics.forward(model.path.phi(result["r0"]))
+    ax.plot(*target, marker="*", markersize=14, color="k", label="phi(r(0))")
+    for entry, color in zip(result["starts"], colors, strict=True):
+        ax.plot(*entry["start"], marker="o", color=color, markeredgecolor="k")
+    set_workspace_limits(ax, world)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("starts (coloured by distance)")
+    ax.legend(fontsize=8, loc="upper left")
 
 
 def _distance_colors(distances):
@@ -1098,7 +1110,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--similarity-duration",
         type=_positive,
-        default=2.0,
+        default=5.0,
         help="simulated time of the similarity check's unscaled run [s]",
     )
     parser.add_argument(

@@ -371,3 +371,12 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
     ):
         remote = client.submit(_dask_task, portable, sample).result()
     assert without_wall_time({"samples": [remote]}) == expected
+
+
+def test_converged_after_is_the_last_exit_from_above():
+    from diagrams.monte_carlo import converged_after
+
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    assert converged_after(t, [5, 0.5, 2, 0.5, 0.1], threshold=1.0) == 3.0
+    assert converged_after(t, [0.5, 0.5, 0.5, 0.5, 0.1], threshold=1.0) == 0.0
+    assert converged_after(t, [0.5, 0.5, 0.5, 0.5, 1.0], threshold=1.0) is None

@@ -1,5 +1,6 @@
 """The scaling rule: hand-computed gains, invariance of U, similar simulations."""
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -18,7 +19,6 @@ from diagrams.scaling_study import (
     scaled_urdf,
     similarity_check,
     starts_at_distances,
-    time_to_converge,
     with_gains,
 )
 from diagrams.scenario import load_scenario
@@ -88,6 +88,9 @@ def test_gains_for_the_paper_gains_by_hand():
     assert dut.D2 == pytest.approx(300.0)
     assert dut.lambda_ == pytest.approx(768.0)
     assert (dut.kappa, dut.gamma1, dut.gamma3, dut.damping) == (8, 1.0, 0.8, 5.0)
+    # D + D1 follows the rule whatever D is: a model damped more than
+    # mu (D0 + D1_0) gets a negative D1.
+    assert gains_for(1.0, 1.0, damping=100.0, lambda_scale=1.0).D1 == -39.25
     # The identity gives the reference back.
     same = gains_for(1.0, 1.0, damping=PAPER_GAINS.damping, lambda_scale=1.0)
     assert same == PAPER_GAINS
@@ -105,7 +108,16 @@ def test_gains_for_the_paper_gains_by_hand():
             "time_scale must be a finite number > 0, got nan",
         ),
         (lambda b: gains_for(2.0, 1.0, damping=0.0, lambda_scale=0.0), "lambda_scale"),
-        (lambda b: gains_for(1.0, 1.0, damping=100.0, lambda_scale=1.0), "D + D1"),
+        (
+            lambda b: gains_for(
+                1.0,
+                1.0,
+                damping=1.0,
+                lambda_scale=1.0,
+                reference=dataclasses.replace(PAPER_GAINS, D2=61.0),
+            ),
+            "reference gains break D \\+ D1 > D2 > 0: D = 0.75, D1 = 60.0, D2 = 61.0",
+        ),
     ],
 )
 def test_bad_scales_are_one_sentence(base, call, message):
@@ -127,7 +139,7 @@ def test_navigation_function_is_invariant_under_the_rule(base):
     # of degree 0), so W = sigma W0 and dW/dq = (sigma / L) dW0/dq~. Only
     # rounding separates them: each O_i, s and the logs in U carry a relative
     # error of a few 1e-16, and kappa = 8 and l = 4 products and sums of them
-    # stay below 1e-14; 1e-12 leaves room.
+    # stay below 1e-14 (measured 5e-15); 1e-12 leaves room.
     L, mu = 2.0, 3.0
     sigma = mu * L**2
     scaled = scaled_scenario(base, length_scale=L, inertia_scale=mu)
@@ -141,7 +153,10 @@ def test_navigation_function_is_invariant_under_the_rule(base):
     checked = 0
     while checked < 40:
         q, phi = rng.uniform(-2.5, 2.5, (2, 2))
-        if min(clearances(q, worlds[0])) <= 1e-3 or min(clearances(phi, worlds[0])) <= 0:
+        if (
+            min(clearances(q, worlds[0])) <= 1e-3
+            or min(clearances(phi, worlds[0])) <= 0
+        ):
             continue
         W0, dq0, dphi0 = navigation_value_and_gradients(
             q - phi, q, J, worlds[0], **gains[0]
@@ -164,7 +179,9 @@ def test_scaled_urdf_scales_the_mass_matrix_and_damping(tmp_path):
 
     text = (MODELS_DIR / "mobile_base.urdf").read_text()
     path = tmp_path / "scaled.urdf"
-    path.write_text(scaled_urdf(text, length_scale=2.0, inertia_scale=3.0, time_scale=1.5))
+    path.write_text(
+        scaled_urdf(text, length_scale=2.0, inertia_scale=3.0, time_scale=1.5)
+    )
     plants = []
     for urdf in ("package://navtrack/mobile_base.urdf", str(path)):
         plant = MultibodyPlant(0.0)
@@ -172,7 +189,9 @@ def test_scaled_urdf_scales_the_mass_matrix_and_damping(tmp_path):
         plant.Finalize()
         plants.append(plant)
     contexts = [p.CreateDefaultContext() for p in plants]
-    for plant, context, q in zip(plants, contexts, ([0.3, -0.7], [0.6, -1.4]), strict=True):
+    for plant, context, q in zip(
+        plants, contexts, ([0.3, -0.7], [0.6, -1.4]), strict=True
+    ):
         plant.SetPositions(context, q)
     M0, M = (p.CalcMassMatrix(c) for p, c in zip(plants, contexts, strict=True))
     # The specification: M = diag(21, 20) kg, D = diag(5, 5) N s/m.
@@ -193,7 +212,7 @@ def test_fixed_step_runs_are_similar_to_rounding(base, time_scale):
     # With fixed steps (1 ms, and tau ms for the scaled copy) RK3 maps the
     # scaled state through the same arithmetic as the unscaled one, so the
     # rule must hold to rounding: about 1e-16 per operation over 1000 steps
-    # (measured 4e-15 of the motion); 1e-11 leaves room.
+    # (measured 8e-15 of the motion); 1e-11 leaves room.
     scenario = base.copy()
     scenario.simulation.simulator_config.use_error_control = False
     scenario.simulation.simulator_config.max_step_size = 1e-3
@@ -215,7 +234,7 @@ def test_error_controlled_runs_are_similar_to_the_integrator_accuracy(base):
     # which bounds each step's error in q (absolute, in the run's own metres)
     # and in g and v (relative above 1). The scaled run therefore takes other
     # steps, and the two runs differ by their integration errors: 1e-6 of the
-    # motion is ten times that accuracy (measured: about 1e-7).
+    # motion is ten times that accuracy (measured: 3e-9 in q, 3e-8 in g).
     dut = similarity_check(base, length_scale=2.0, inertia_scale=3.0, duration=1.0)
     assert dut["steps"][0] != dut["steps"][1]  # not the same arithmetic
     assert dut["motion_extent"] > 0.05
@@ -247,13 +266,6 @@ def test_mobile_base_yaml_is_tuned_by_the_rule(base, paper):
     np.testing.assert_allclose(c.D2, [dut.D2] * 2, rtol=1e-5)
     # The configured base is the gains applied to it.
     assert with_gains(base, dut).controller.k == dut.k
-
-
-def test_time_to_converge_is_the_last_exit_from_above():
-    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
-    assert time_to_converge(t, [5, 0.5, 2, 0.5, 0.1], threshold=1.0) == 3.0
-    assert time_to_converge(t, [0.5, 0.5, 0.5, 0.5, 0.1], threshold=1.0) == 0.0
-    assert time_to_converge(t, [0.5, 0.5, 0.5, 0.5, 1.0], threshold=1.0) is None
 
 
 def test_starts_lie_at_the_distances_and_clear_of_the_circles(base):
@@ -325,5 +337,7 @@ def test_command_line_rejects_bad_flags(tmp_path):
         timeout=300,
     )
     assert completed.returncode == 2
-    assert "--max-distance: must be >= --min-distance = 2.0, got 1.0" in completed.stderr
+    assert (
+        "--max-distance: must be >= --min-distance = 2.0, got 1.0" in completed.stderr
+    )
     assert not (tmp_path / "out").exists()
