@@ -29,7 +29,7 @@ from diagrams.scenario import Scenario
 from systems.navigation_function import SphereWorld
 
 if TYPE_CHECKING:
-    from diagrams.run_scenario import Trajectory
+    from diagrams.trajectory import Trajectory
 
 FIGURE_DPI = 100
 
@@ -49,7 +49,7 @@ class PlottedRun:
     """One logged run as the figures draw it.
 
     Attributes:
-        trajectory: the run's logged signals (diagrams.run_scenario.Trajectory).
+        trajectory: the run's logged signals (diagrams.trajectory.Trajectory).
         summary: the run's summary (the summary.json keys; the figures read
             ``controller`` and ``collision``).
         label: the legend entry of its curves, e.g. "proposed (33)".

@@ -62,8 +62,9 @@ from diagrams.figures import (
 )
 from diagrams.path_tracking import initial_configuration, make_path_tracking_diagram
 from diagrams.playback import ArmStyle, Playback, PlaybackRun, start_meshcat
-from diagrams.run_scenario import ScenarioSimulation, Trajectory
+from diagrams.run_scenario import ScenarioSimulation
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.trajectory import Trajectory
 from models import MODELS_DIR
 
 DEFAULT_SCENARIO = MODELS_DIR / "paper_experiment.yaml"

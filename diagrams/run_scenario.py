@@ -32,45 +32,9 @@ from diagrams.path_tracking import (
     set_initial_conditions,
 )
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.trajectory import Trajectory
 from systems.navigation_function import clearances
 from systems.path_tracking_controller import LAWS
-
-
-@dataclass
-class Trajectory:
-    """The logged signals of a run, one column per integrator step.
-
-    Attributes:
-        t: times [s], shape (N,).
-        q, v: joint positions and velocities, shape (N, n).
-        p_WE, speed: end-effector position (N, d) [m], the first d world
-            coordinates of the end-effector frame, and ||xdot|| (N,) [m/s].
-        torque: torque applied to the plant, shape (N, n) [N m].
-        W, g: k U and g, shape (N,).
-        r, rdot, v_path: path parameter, its rate and v(r), shape (N,).
-        phi, phi_dot: reference phi(r) and phi'(r) rdot, shape (N, n).
-        clearance: distance to the wall and each obstacle, shape (N, l) [m].
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    v: np.ndarray
-    p_WE: np.ndarray
-    speed: np.ndarray
-    torque: np.ndarray
-    W: np.ndarray
-    g: np.ndarray
-    r: np.ndarray
-    rdot: np.ndarray
-    v_path: np.ndarray
-    phi: np.ndarray
-    phi_dot: np.ndarray
-    clearance: np.ndarray
-
-    @property
-    def tracking_error(self) -> np.ndarray:
-        """||q - phi(r)|| [rad], shape (N,)."""
-        return np.linalg.norm(self.q - self.phi, axis=1)
 
 
 @dataclass

@@ -11,7 +11,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from diagrams import figures as dut
-from diagrams.run_scenario import Trajectory
+from diagrams.trajectory import Trajectory
 from systems.navigation_function import SphereWorld, clearances
 
 # The paper's workspace (models/paper_experiment.yaml), and a 3-D one: a

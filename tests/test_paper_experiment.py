@@ -22,7 +22,7 @@ import pytest
 from diagrams import paper_experiment as dut
 from diagrams.figures import FIGURE_DPI
 from diagrams.playback import BACKGROUND_RGB, CAMERA_POSITION, CAMERA_TARGET
-from diagrams.run_scenario import Trajectory
+from diagrams.trajectory import Trajectory
 from tests.conftest import REPO, SUMMARY_KEYS, assert_self_contained_html
 
 OUTPUT_FILES = [f"{name}.png" for name in dut.FIGURE_SIZES] + [

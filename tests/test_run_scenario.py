@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from diagrams.run_scenario import Trajectory, summarize
+from diagrams.run_scenario import summarize
+from diagrams.trajectory import Trajectory
 from tests.conftest import (
     PAPER_SCENARIO,
     REPO,
