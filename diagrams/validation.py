@@ -24,13 +24,16 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes
 
+from diagrams import robot
+from diagrams.robot import task_curve
+from systems.kinematics import IKError
 from systems.navigation_function import (
     SphereWorld,
     clearances,
     navigation_value_and_gradients,
     navigation_values,
 )
-from systems.path_tracking_controller import LAWS
+from systems.path_tracking_controller import LAWS, joint_damping
 from systems.reference_path import CirclePath, TwoLinkKinematics
 
 MAX_SAMPLES = 1e8
@@ -426,8 +429,6 @@ PATH_SAMPLES = 3600
 
 def _path_points(scenario, count: int = PATH_SAMPLES):
     """(r, phi_x(r)) on a grid over one lap of the task-space path."""
-    from diagrams.robot import task_curve
-
     curve = task_curve(scenario.path)
     start, end = curve.domain
     r = np.linspace(start, end, count, endpoint=curve.period is None)
@@ -474,8 +475,6 @@ def _check_clearance_along(scenario, r, points, position_of, what: str) -> None:
 
 def _check_path_clearance(scenario) -> None:
     """Assumption (as2): phi_x stays at least epsilon inside F."""
-    from diagrams.robot import task_curve
-
     curve = task_curve(scenario.path)
     r, points = _path_points(scenario)
     what = "the reference circle" if scenario.path.circle else "the reference path"
@@ -504,10 +503,6 @@ def check_arm(scenario):
             reach, near a singular configuration, or the inverse kinematics
             fails or does not close.
     """
-    from diagrams import robot
-    from systems.kinematics import IKError
-    from systems.path_tracking_controller import joint_damping
-
     urdf = scenario.arm.urdf
     if "://" not in urdf and not Path(urdf).is_file():
         _fail("arm.urdf", f"no such file: {urdf}")
