@@ -36,7 +36,7 @@ from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import PathTrackingController
-from systems.reference_path import ReferencePath, TwoLinkKinematics
+from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
 
 @dataclass
@@ -244,17 +244,7 @@ def initial_configuration(
 
     period = handles.path.period or 2.0 * np.pi
     grid = np.linspace(0.0, period, 720, endpoint=False)
-    best = grid[int(np.argmin([cost(r) for r in grid]))]
-    step = grid[1] - grid[0]
-    lo, hi = best - step, best + step
-    golden = (np.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(60):
-        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
-        if cost(a) < cost(b):
-            hi = b
-        else:
-            lo = a
-    return q0, float(0.5 * (lo + hi))
+    return q0, minimize_over_r(cost, grid)[0]
 
 
 def set_initial_conditions(

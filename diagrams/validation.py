@@ -34,7 +34,7 @@ from systems.navigation_function import (
     navigation_values,
 )
 from systems.path_tracking_controller import LAWS, joint_damping
-from systems.reference_path import CirclePath, TwoLinkKinematics
+from systems.reference_path import CirclePath, TwoLinkKinematics, minimize_over_r
 
 MAX_SAMPLES = 1e8
 """The most zero-order-hold samples a run may take (a day of CPU at 1 us each)."""
@@ -435,31 +435,12 @@ def _path_points(scenario, count: int = PATH_SAMPLES):
     return r, np.array([curve.evaluate(float(ri))[0] for ri in r])
 
 
-def _refine_minimum(function, r: np.ndarray, values: np.ndarray) -> tuple:
-    """(r, value) of the least of `values` (samples of `function` on the grid
-    `r`), refined by golden-section search between its two neighbours."""
-    i = int(np.argmin(values))
-    step = r[1] - r[0]
-    lo, hi = r[i] - step, r[i] + step
-    golden = (np.sqrt(5.0) - 1.0) / 2.0
-    for _ in range(50):
-        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
-        if function(a) < function(b):
-            hi = b
-        else:
-            lo = a
-    best = 0.5 * (lo + hi)
-    value = function(best)
-    return (best, value) if value < values[i] else (float(r[i]), float(values[i]))
-
-
-def _check_clearance_along(scenario, r, points, position_of, what: str) -> None:
-    """Assumption (as2) on sampled task points, refined near the closest one."""
+def _check_clearance_along(scenario, r, position_of, what: str) -> None:
+    """Assumption (as2): the least clearance of position_of(r) over the grid
+    `r`, refined near the closest point, is at least path.epsilon."""
     world = scenario.workspace.sphere_world()
-    c = clearances(points, world)
-    lowest = c.min(axis=1)
-    r_min, value = _refine_minimum(
-        lambda s: float(np.min(clearances(position_of(s), world))), r, lowest
+    r_min, value = minimize_over_r(
+        lambda s: float(np.min(clearances(position_of(s), world))), r
     )
     x = position_of(r_min)
     j = int(np.argmin(clearances(x, world)))
@@ -476,11 +457,10 @@ def _check_clearance_along(scenario, r, points, position_of, what: str) -> None:
 def _check_path_clearance(scenario) -> None:
     """Assumption (as2): phi_x stays at least epsilon inside F."""
     curve = task_curve(scenario.path)
-    r, points = _path_points(scenario)
+    start, end = curve.domain
+    r = np.linspace(start, end, PATH_SAMPLES, endpoint=curve.period is None)
     what = "the reference circle" if scenario.path.circle else "the reference path"
-    _check_clearance_along(
-        scenario, r, points, lambda s: curve.evaluate(float(s))[0], what
-    )
+    _check_clearance_along(scenario, r, lambda s: curve.evaluate(float(s))[0], what)
 
 
 def _first_line(error: Exception) -> str:
@@ -619,11 +599,10 @@ def check_arm(scenario):
     if two_link is None:
         _check_conditioning(scenario, kinematics, path, q0)
     if scenario.path.joint_waypoints is not None:
-        r, points = robot.reference_task_points(path, kinematics, PATH_SAMPLES)
+        r = np.linspace(0.0, path.period, PATH_SAMPLES, endpoint=False)
         _check_clearance_along(
             scenario,
             r,
-            points,
             lambda s: kinematics.forward(path.phi(float(s))),
             "the reference path f(phi(r))",
         )

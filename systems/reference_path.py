@@ -397,7 +397,21 @@ def _solve(a, b):
     return np.array(columns)
 
 
-class JointSpacePath(ReferencePath):
+class _CurvePath(ReferencePath):
+    """A path defined by a curve in r: its size and period are the curve's."""
+
+    curve = None
+
+    @property
+    def num_positions(self) -> int:
+        return self.curve.dimension
+
+    @property
+    def period(self) -> float | None:
+        return self.curve.period
+
+
+class JointSpacePath(_CurvePath):
     """A path given directly in joint space: phi(r) is a curve in R^n.
 
     `joint_waypoints` is a closed C^2 spline through joint positions; any
@@ -426,14 +440,6 @@ class JointSpacePath(ReferencePath):
         self.speed_law = speed_law
         self.kinematics = kinematics
 
-    @property
-    def num_positions(self) -> int:
-        return self.curve.dimension
-
-    @property
-    def period(self) -> float | None:
-        return self.curve.period
-
     def evaluate(self, r) -> PathPoint:
         phi, dphi, ddphi = self.curve.evaluate(r)
         if self.speed_law == "task":
@@ -447,7 +453,7 @@ class JointSpacePath(ReferencePath):
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
 
 
-class TaskSpacePath(ReferencePath):
+class TaskSpacePath(_CurvePath):
     """A task-space curve phi_x(r) mapped to joint space by Newton's method.
 
     phi(r) solves f(phi) = phi_x(r) on one branch, continued along r from a
@@ -506,14 +512,6 @@ class TaskSpacePath(ReferencePath):
         start, end = curve.domain
         self._start, self._step = start, (end - start) / samples
         self._tabulate(np.asarray(guess, dtype=float), samples)
-
-    @property
-    def num_positions(self) -> int:
-        return self.curve.dimension
-
-    @property
-    def period(self) -> float | None:
-        return self.curve.period
 
     @property
     def winding(self) -> np.ndarray:
@@ -644,3 +642,28 @@ class TaskSpacePath(ReferencePath):
         else:
             v, dv = _speed_terms(self.speed, dphi, ddphi)
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
+
+
+def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60):
+    """(r, function(r)) at the least of `function` over a path parameter.
+
+    The least value on `grid` (evenly spaced), refined by golden-section
+    search between its two neighbours; the grid point is kept if the search
+    does not improve on it.
+    """
+    values = [function(float(r)) for r in grid]
+    i = int(np.argmin(values))
+    step = grid[1] - grid[0]
+    lo, hi = grid[i] - step, grid[i] + step
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(iterations):
+        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        if function(a) < function(b):
+            hi = b
+        else:
+            lo = a
+    best = 0.5 * (lo + hi)
+    value = function(best)
+    if value <= values[i]:
+        return float(best), value
+    return float(grid[i]), values[i]

@@ -41,15 +41,16 @@ def contexts_along_a_run(scenario, times):
     return diagram, handles, contexts
 
 
-def test_rddot_is_the_time_derivative_of_rdot(continuous_scenario):
-    # Central difference along the vector field: x(t +- h) = x +- h f(x).
-    # Truncation is O(h^2) (~1e-10 for h = 1e-5), rounding ~eps/h ~ 1e-11.
-    diagram, handles, contexts = contexts_along_a_run(
-        continuous_scenario, [0.3, 2.0, 3.0, 4.0, 5.0]
-    )
+def rddot_against_finite_differences(scenario, times):
+    """(rddot, central difference of rdot) along a run, and the terms, per time.
+
+    Central difference along the vector field: x(t +- h) = x +- h f(x).
+    Truncation is O(h^2) (~1e-10 for h = 1e-5), rounding ~eps/h ~ 1e-11.
+    """
+    diagram, handles, contexts = contexts_along_a_run(scenario, times)
     controller = handles.controller
     h = 1e-5
-    checked = 0
+    checked = []
     for context in contexts:
         x = context.get_continuous_state_vector().CopyToVector()
         xdot = diagram.EvalTimeDerivatives(context).CopyToVector()
@@ -61,11 +62,18 @@ def test_rddot_is_the_time_derivative_of_rdot(continuous_scenario):
             sub = controller.GetMyContextFromRoot(shifted)
             rdots.append(controller.EvalControlTerms(sub).rdot)
         terms = controller.EvalControlTerms(controller.GetMyContextFromRoot(context))
-        fd = (rdots[0] - rdots[1]) / (2 * h)
-        np.testing.assert_allclose(terms.rddot, fd, rtol=1e-5, atol=1e-8)
-        checked += terms.rdot != 0.0
+        checked.append((terms.rddot, (rdots[0] - rdots[1]) / (2 * h), terms))
+    return checked
+
+
+def test_rddot_is_the_time_derivative_of_rdot(continuous_scenario):
+    checked = rddot_against_finite_differences(
+        continuous_scenario, [0.3, 2.0, 3.0, 4.0, 5.0]
+    )
+    for rddot, fd, _ in checked:
+        np.testing.assert_allclose(rddot, fd, rtol=1e-5, atol=1e-8)
     # r is frozen at 0.3 s (kU >= gamma4) and moves from about 1.5 s on.
-    assert checked == 4
+    assert sum(terms.rdot != 0.0 for _, _, terms in checked) == 4
 
 
 def test_error_system_20_holds_along_a_run(continuous_scenario):
@@ -249,28 +257,13 @@ def test_error_system_20_holds_on_other_models(name):
 def test_rddot_is_the_time_derivative_of_rdot_on_a_spline_path():
     # As test_rddot_is_the_time_derivative_of_rdot, on the paper arm's spline
     # path (Newton's inverse kinematics, a spline's v(r) is not constant).
-    scenario = load_continuous("paper_arm_spline.yaml")
-    diagram, handles, contexts = contexts_along_a_run(scenario, [0.3, 1.0, 2.0, 3.5])
-    controller = handles.controller
-    h = 1e-5
-    moving = 0
-    for context in contexts:
-        x = context.get_continuous_state_vector().CopyToVector()
-        xdot = diagram.EvalTimeDerivatives(context).CopyToVector()
-        rdots = []
-        for sign in (1.0, -1.0):
-            shifted = context.Clone()
-            shifted.SetTime(context.get_time() + sign * h)
-            shifted.SetContinuousState(x + sign * h * xdot)
-            sub = controller.GetMyContextFromRoot(shifted)
-            rdots.append(controller.EvalControlTerms(sub).rdot)
-        terms = controller.EvalControlTerms(controller.GetMyContextFromRoot(context))
+    checked = rddot_against_finite_differences(
+        load_continuous("paper_arm_spline.yaml"), [0.3, 1.0, 2.0, 3.5]
+    )
+    for rddot, fd, terms in checked:
         assert terms.point.dv != 0.0  # the spline's speed law varies with r
-        np.testing.assert_allclose(
-            terms.rddot, (rdots[0] - rdots[1]) / (2 * h), rtol=1e-5, atol=1e-8
-        )
-        moving += terms.rdot != 0.0
-    assert moving >= 3
+        np.testing.assert_allclose(rddot, fd, rtol=1e-5, atol=1e-8)
+    assert sum(terms.rdot != 0.0 for _, _, terms in checked) >= 3
 
 
 def test_gravity_is_compensated_exactly():
