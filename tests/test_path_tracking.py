@@ -1,8 +1,8 @@
 """The closed loop: properties of simulated trajectories against the paper.
 
 Reference numbers are PAPER_NOTES.md's (an independent implementation, RK4 at
-0.1 ms converged to 1e-10). Our runs use error-controlled RK3 (accuracy 1e-7,
-steps <= 1 ms); each tolerance below says where it comes from.
+0.1 ms converged to 1e-10). Our runs use error-controlled RK3 (accuracy 1e-7);
+each tolerance below says where it comes from.
 """
 
 import numpy as np
@@ -146,7 +146,7 @@ def test_proposed_law_matches_the_reference(proposed_run):
 
 def test_naive_law_leaves_F_into_obstacle_1(continuous_scenario):
     # Reference: into O_3 (0-based obstacle 1) at t = 0.232 s, x = (0.8964,
-    # -0.1047). Our time is interpolated between steps of <= 1 ms: 1 ms.
+    # -0.1047), quoted to 1 ms; ours is the witness function's crossing.
     s = simulate(scenario=continuous_scenario, controller="naive", duration=2.0).summary
     assert s["collided"] and s["collision"]["obstacle"] == 1
     np.testing.assert_allclose(s["collision"]["time"], 0.232, atol=1e-3)
