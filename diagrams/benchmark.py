@@ -73,6 +73,8 @@ PAPER_SCENARIO = (
 )
 SPATIAL_SCENARIO = PAPER_SCENARIO.parent / "spatial_arm.yaml"
 SAMPLE_PERIOD_US = 1000.0  # the paper's 1 ms sampling period
+# The README's Monte Carlo study: --continuous --accuracy 1e-5 --max-step 0.01.
+MONTE_CARLO_ACCURACY, MONTE_CARLO_MAX_STEP = 1e-5, 0.01
 OBSTACLE_COUNTS = (1, 4, 16, 64)
 # Gains of the C++ twin: critically damped second-order error dynamics with a
 # 10 rad/s natural frequency, well inside what the 5 ms filter and 1 ms hold
@@ -393,9 +395,10 @@ def navigation_function_us(
 def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
     """Samples per minute of the Monte Carlo tool itself on all local cores.
 
-    diagrams.monte_carlo.run on the continuous configuration: both laws,
-    `duration` seconds each, sampling, inverse kinematics and r0 = nearest
-    included, as a user runs it.
+    diagrams.monte_carlo.run as the README's study runs it: continuous
+    configuration, error-controlled RK3 at accuracy MONTE_CARLO_ACCURACY with
+    steps of at most MONTE_CARLO_MAX_STEP, both laws, `duration` seconds
+    each, sampling, inverse kinematics and r0 = nearest included.
     """
     import tempfile
 
@@ -404,6 +407,8 @@ def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
     workers = len(os.sched_getaffinity(0))
     study = continuous_configuration(scenario)
     study.simulation.duration = duration
+    study.simulation.simulator_config.accuracy = MONTE_CARLO_ACCURACY
+    study.simulation.simulator_config.max_step_size = MONTE_CARLO_MAX_STEP
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         tool.run(scenario=study, samples=samples, workers=workers, output_dir=folder)
@@ -589,7 +594,7 @@ def format_table(results: dict) -> str:
         ),
         (
             f"Monte Carlo, {d['monte_carlo']['workers']} workers, both laws, "
-            "continuous",
+            "continuous, accuracy 1e-5, steps <= 10 ms",
             f"{results['monte_carlo_samples_per_minute']:.1f} samples/min",
             ">= 60",
         ),
