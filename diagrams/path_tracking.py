@@ -38,6 +38,15 @@ from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import PathTrackingController
 from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
+CONTROLLER_LOGS = (
+    "navigation_value",
+    "path_parameter",
+    "path_speed",
+    "reference_state",
+    "g",
+)
+"""The controller outputs that the diagram logs (besides state and torque)."""
+
 
 @dataclass
 class PathTrackingHandles:
@@ -50,8 +59,7 @@ class PathTrackingHandles:
         two_link: the two-joint planar arm's closed form (scenarios with
             ``initial.elbow``), or None.
         loggers: VectorLogSinks by signal: "state" (plant q, v), "torque"
-            (the torque applied to the plant), "navigation_value",
-            "path_parameter", "reference_state", "g".
+            (the torque applied to the plant), and CONTROLLER_LOGS.
         zero_order_hold: the torque hold, or None.
         velocity_filter: the low-pass filter, or None.
         visualizer: the MeshcatVisualizer, or None.
@@ -186,7 +194,7 @@ def make_path_tracking_diagram(
         "state": LogVectorOutput(state, builder),
         "torque": LogVectorOutput(torque, builder),
     }
-    for name in ("navigation_value", "path_parameter", "reference_state", "g"):
+    for name in CONTROLLER_LOGS:
         loggers[name] = LogVectorOutput(controller.GetOutputPort(name), builder)
     for name, logger in loggers.items():
         logger.set_name(f"{name}_log")

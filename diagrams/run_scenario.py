@@ -7,6 +7,7 @@ Example:
 """
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -26,6 +27,7 @@ from diagrams.atomic_files import (
     write_json_atomically,
 )
 from diagrams.path_tracking import (
+    CONTROLLER_LOGS,
     PathTrackingHandles,
     initial_configuration,
     make_path_tracking_diagram,
@@ -198,11 +200,15 @@ class ScenarioSimulation:
         q0, r0 = self.prepare(end_effector=end_effector, r0=r0)
         duration = self.scenario.simulation.duration if duration is None else duration
         wall_time = self.advance(duration)
+        frame = self.scenario.arm.end_effector_frame
         rows = _logged_rows(self.handles, self.simulator.get_context())
-        extra = _dense_rows(self.handles, self.diagram, rows, self._dense_output)
-        trajectory = _trajectory(
-            self.handles, _merge_rows(rows, extra), self.scenario.arm.end_effector_frame
-        )
+        trajectory = _trajectory(self.handles, rows, frame)
+        steps = _intervals_near_extremes(trajectory)
+        if steps:
+            extra = _dense_rows(
+                self.handles, self.diagram, rows, self._dense_output, steps
+            )
+            trajectory = _merge(trajectory, _trajectory(self.handles, extra, frame))
         summary = summarize(
             trajectory,
             law=self.scenario.controller.law,
@@ -257,9 +263,8 @@ def simulate(
 
 
 REFINE_SPACING = 1e-3
-"""[s] Steps longer than this are filled in from the integrator's dense output,
-so that every extreme of the summary is taken over points at most this far
-apart in time (the paper's sampling period)."""
+"""[s] Around each extreme of the summary, steps longer than this are filled
+in from the integrator's dense output at points at most this far apart."""
 
 
 def _logged_rows(handles: PathTrackingHandles, context) -> dict:
@@ -271,19 +276,38 @@ def _logged_rows(handles: PathTrackingHandles, context) -> dict:
     return rows
 
 
-def _dense_rows(handles: PathTrackingHandles, diagram, rows: dict, dense) -> dict:
-    """Log rows inside the steps longer than REFINE_SPACING, from dense output.
+def _intervals_near_extremes(trajectory: Trajectory) -> list[int]:
+    """Steps i (from t_i to t_i+1) longer than REFINE_SPACING next to an extreme.
+
+    The extremes of the summary: the least clearance to each circle, the
+    largest kU and g, the largest |torque| of each joint. A smooth signal's
+    extreme between samples lies in a step next to its largest sample.
+    """
+    tr = trajectory
+    indices = [int(i) for i in np.argmin(tr.clearance, axis=0)]
+    indices += [int(np.argmax(tr.W)), int(np.argmax(tr.g))]
+    indices += [int(i) for i in np.argmax(np.abs(tr.torque), axis=0)]
+    long_steps = np.diff(tr.t) > REFINE_SPACING
+    steps = {j for i in indices for j in (i - 1, i) if 0 <= j < long_steps.size}
+    return sorted(j for j in steps if long_steps[j])
+
+
+def _dense_rows(
+    handles: PathTrackingHandles, diagram, rows: dict, dense, steps: list[int]
+) -> dict:
+    """Log rows inside the given steps, from the integrator's dense output.
 
     The dense output interpolates the diagram's continuous state within each
     step (the integrator's own Hermite interpolant); the torque behind a
     zero-order hold is the held value of the step's start.
     """
     t = rows["t"]
-    times = []
-    for a, b in zip(t[:-1], t[1:], strict=True):
+    times, starts = [], []
+    for j in steps:
+        a, b = t[j], t[j + 1]
         pieces = math.ceil((b - a) / REFINE_SPACING - 1e-9)
-        if pieces > 1:
-            times.extend(a + (b - a) * np.arange(1, pieces) / pieces)
+        times.extend(a + (b - a) * np.arange(1, pieces) / pieces)
+        starts.extend([j] * (pieces - 1))
     extra = {name: [] for name in rows}
     if not times:
         return {name: np.empty((0,) + np.shape(v)[1:]) for name, v in rows.items()}
@@ -293,11 +317,10 @@ def _dense_rows(handles: PathTrackingHandles, diagram, rows: dict, dense) -> dic
     controller_context = controller.GetMyContextFromRoot(context)
     hold = handles.zero_order_hold
     states = dense.vector_values(times)
-    for i, at in enumerate(times):
+    for i, (at, start) in enumerate(zip(times, starts, strict=True)):
         context.SetTime(at)
         context.SetContinuousState(states[:, i])
         if hold is not None:
-            start = int(np.searchsorted(t, at, side="right")) - 1
             hold.SetVectorState(
                 hold.GetMyMutableContextFromRoot(context), rows["torque"][start]
             )
@@ -309,14 +332,22 @@ def _dense_rows(handles: PathTrackingHandles, diagram, rows: dict, dense) -> dic
         extra["t"].append(at)
         extra["state"].append(plant.GetPositionsAndVelocities(plant_context))
         extra["torque"].append(torque)
-        for name in ("navigation_value", "path_parameter", "reference_state", "g"):
+        for name in CONTROLLER_LOGS:
             extra[name].append(controller.GetOutputPort(name).Eval(controller_context))
     return {name: np.array(values) for name, values in extra.items()}
 
 
-def _merge_rows(rows: dict, extra: dict) -> dict:
-    order = np.argsort(np.concatenate([rows["t"], extra["t"]]), kind="stable")
-    return {name: np.concatenate([rows[name], extra[name]])[order] for name in rows}
+def _merge(first: Trajectory, second: Trajectory) -> Trajectory:
+    """Both trajectories' rows, in time order."""
+    order = np.argsort(np.concatenate([first.t, second.t]), kind="stable")
+    return Trajectory(
+        **{
+            f.name: np.concatenate([getattr(first, f.name), getattr(second, f.name)])[
+                order
+            ]
+            for f in dataclasses.fields(Trajectory)
+        }
+    )
 
 
 def _trajectory(
@@ -361,7 +392,7 @@ def _trajectory(
         g=rows["g"][:, 0],
         r=r,
         rdot=path_parameter[:, 1],
-        v_path=np.array([handles.path.evaluate(float(ri)).v for ri in r]),
+        v_path=rows["path_speed"][:, 0],
         phi=reference[:, :nq],
         phi_dot=reference[:, nq:],
         clearance=clearances(p_WE, handles.world),

@@ -418,6 +418,7 @@ def PathTrackingController_(T):
             - generalized_force
             - navigation_value
             - path_parameter
+            - path_speed
             - reference_state
             - g
 
@@ -458,6 +459,7 @@ def PathTrackingController_(T):
             generalized_force: u of (1), nv.
             navigation_value: W = k U, 1.
             path_parameter: (r, rdot), 2.
+            path_speed: v(r), the assigned path rate at the state r, 1.
             reference_state: (phi(r), phi'(r) rdot), nq + nv.
             g: the state g of (28), 1.
         """
@@ -529,6 +531,9 @@ def PathTrackingController_(T):
             )
             self.DeclareVectorOutputPort(
                 "path_parameter", 2, self._calc_path_parameter, rate_ticket
+            )
+            self.DeclareVectorOutputPort(
+                "path_speed", 1, self._calc_path_speed, rate_ticket
             )
             self.DeclareVectorOutputPort(
                 "reference_state", nq + nv, self._calc_reference_state, rate_ticket
@@ -683,6 +688,9 @@ def PathTrackingController_(T):
 
         def _calc_navigation_value(self, context, output):
             output.SetAtIndex(0, self._rate_terms.Eval(context).W)
+
+        def _calc_path_speed(self, context, output):
+            output.SetAtIndex(0, self._rate_terms.Eval(context).point.v)
 
         def _calc_path_parameter(self, context, output):
             terms = self._rate_terms.Eval(context)

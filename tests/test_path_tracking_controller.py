@@ -50,6 +50,7 @@ def test_ports_and_state():
         "generalized_force",
         "navigation_value",
         "path_parameter",
+        "path_speed",
         "reference_state",
         "g",
     ]
