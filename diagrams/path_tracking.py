@@ -11,6 +11,7 @@ hold when ``implementation.sample_period > 0``, the friction when any
 MeshcatVisualizer only when a Meshcat is given.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,8 +132,10 @@ def make_path_tracking_diagram(
         meshcat: when given, a MeshcatVisualizer draws the arm and workspace.
         stop_on_exit: add a FreeSpaceMonitor, whose witness function ends a
             simulation when the end effector leaves F (the context needs an
-            accuracy, ``context.SetAccuracy``). It is float only: analysis
-            diagrams leave it out.
+            accuracy, ``context.SetAccuracy``); integrator stages beyond the
+            boundary then get the boundary value of (26) instead of an error
+            (ControllerParameters.continue_outside_F). It is float only:
+            analysis diagrams leave it out.
 
     Returns:
         (diagram, handles).
@@ -154,7 +157,9 @@ def make_path_tracking_diagram(
             scenario.arm.end_effector_frame,
             path,
             world,
-            scenario.controller_parameters(),
+            dataclasses.replace(
+                scenario.controller_parameters(), continue_outside_F=stop_on_exit
+            ),
         ),
     )
 

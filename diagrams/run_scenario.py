@@ -209,11 +209,23 @@ class ScenarioSimulation:
                 self.handles, self.diagram, rows, self._dense_output, steps
             )
             trajectory = _merge(trajectory, _trajectory(self.handles, extra, frame))
+        saturation = first_saturation(self.handles.plant, trajectory)
+        collision = self.handles.free_space_monitor.exit
+        if collision is not None:
+            impl = self.scenario.implementation
+            collision = dict(collision)
+            collision["cause"] = exit_cause(
+                law=self.scenario.controller.law,
+                saturated=saturation is not None and saturation < collision["time"],
+                sample_period=impl.sample_period,
+                filter_time_constant=impl.filter_time_constant,
+            )
         summary = summarize(
             trajectory,
             law=self.scenario.controller.law,
-            collision=self.handles.free_space_monitor.exit,
+            collision=collision,
             wall_time_s=wall_time,
+            actuator_saturated=saturation is not None,
         )
         kinematics = self.handles.kinematics
         return Result(
@@ -399,8 +411,64 @@ def _trajectory(
     )
 
 
+EXIT_CAUSES = {
+    "law": "the law has no avoidance guarantee (naive and quadratic)",
+    "actuator_saturation": "the plant clipped the commanded torque to the "
+    "model's effort limits, so the loop was not the law (19) any more",
+    "sampling": "the zero-order hold: the proposed law's guarantee is for the "
+    "continuous-time loop, and implementation.sample_period is too long for "
+    "these gains near an obstacle",
+    "velocity_filter": "the velocity filter: the guarantee assumes the true "
+    "qdot, and implementation.filter_time_constant delays it",
+    "integration": "the integrator's error (the continuous-time loop cannot "
+    "leave F); tighten simulation.simulator_config.accuracy",
+}
+"""Why a run left F (summary.json ``collision.cause``), and what it means."""
+
+
+def exit_cause(
+    *, law: str, saturated: bool, sample_period: float, filter_time_constant: float
+) -> str:
+    """The cause of an exit from F, one of EXIT_CAUSES.
+
+    Theorem 1 guarantees that the proposed law's continuous-time loop never
+    leaves F, so an exit of the proposed law is never the law's: it is the
+    first of torque saturation before the exit, the zero-order hold, the
+    velocity filter, or else the integration. (Measured on the paper's
+    scenario: k = 1e12 exits because the URDF's 1000 N m effort limit clips
+    u, at every sample period and accuracy tried; kappa = 200 exits with the
+    1 ms hold only, not at 0.1 ms, nor without the hold at any accuracy.)
+    """
+    if law != "proposed":
+        return "law"
+    if saturated:
+        return "actuator_saturation"
+    if sample_period > 0.0:
+        return "sampling"
+    if filter_time_constant > 0.0:
+        return "velocity_filter"
+    return "integration"
+
+
+def first_saturation(plant, trajectory: Trajectory) -> float | None:
+    """The first logged time at which a commanded actuator effort exceeds the
+    model's effort limit (MultibodyPlant then clips it), or None."""
+    upper, lower = plant.GetEffortUpperLimits(), plant.GetEffortLowerLimits()
+    if np.all(np.isinf(upper)) and np.all(np.isinf(lower)):
+        return None
+    B = plant.MakeActuationMatrix()
+    effort = trajectory.torque @ np.linalg.pinv(B).T
+    over = np.nonzero(np.any((effort > upper) | (effort < lower), axis=1))[0]
+    return float(trajectory.t[over[0]]) if over.size else None
+
+
 def summarize(
-    trajectory: Trajectory, *, law: str, collision: dict | None, wall_time_s: float
+    trajectory: Trajectory,
+    *,
+    law: str,
+    collision: dict | None,
+    wall_time_s: float,
+    actuator_saturated: bool = False,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
@@ -436,6 +504,7 @@ def summarize(
         "max_abs_torque": [float(x) for x in np.abs(tr.torque).max(axis=0)],
         "path_rate_ratio_final": float(tr.rdot[-1] / v_end) if v_end != 0 else None,
         "wall_time_s": float(wall_time_s),
+        "actuator_saturated": bool(actuator_saturated),
     }
 
 
@@ -529,6 +598,17 @@ def main(argv=None) -> int:
     except SimulationError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    collision = result.summary["collision"]
+    if collision is not None:
+        obstacle = collision["obstacle"]
+        into = (
+            "the wall" if obstacle == "boundary" else f"workspace.obstacles[{obstacle}]"
+        )
+        print(
+            f"note: the end effector left F at t = {collision['time']:.6g} s into "
+            f"{into}; cause: {collision['cause']} ({EXIT_CAUSES[collision['cause']]})",
+            file=sys.stderr,
+        )
     written = [output_dir / "summary.json"]
     write_json_atomically(result.summary, written[0])
     if args.figures:

@@ -18,17 +18,20 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from diagrams.validation import (
     NavigationFunctionWarning,
+    NumericalExitWarning,
     ScenarioError,
     check_arm,
     check_structure,
     check_values,
     find_spurious_minima,
+    numerical_exit_risks,
 )
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import ControllerParameters
 
 __all__ = [
     "NavigationFunctionWarning",
+    "NumericalExitWarning",
     "Scenario",
     "ScenarioError",
     "ScenarioWarning",
@@ -327,6 +330,8 @@ def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = T
     model = check_arm(scenario)
     if check_navigation_function and scenario.controller.law != "quadratic":
         warn_about_spurious_minima(scenario, model)
+    for risk in numerical_exit_risks(scenario, model):
+        warnings.warn(risk, NumericalExitWarning, stacklevel=3)
     return model
 
 

@@ -32,6 +32,7 @@ from systems.navigation_function import (
     clearances,
     navigation_value_and_gradients,
     navigation_values,
+    obstacle_functions,
 )
 from systems.path_tracking_controller import LAWS, joint_damping
 from systems.reference_path import CirclePath, TwoLinkKinematics, minimize_over_r
@@ -49,6 +50,11 @@ class ScenarioError(ValueError):
 
 class NavigationFunctionWarning(UserWarning):
     """(26) has a minimum other than the target: kappa may be too small."""
+
+
+class NumericalExitWarning(UserWarning):
+    """The gains make a run likely to leave F through the implementation (torque
+    saturation, the zero-order hold), although the continuous-time law cannot."""
 
 
 def _fail(key: str, message: str):
@@ -758,3 +764,85 @@ def _potential(q, phi, world, kinematics, kappa, lam, k):
         lam=lam,
         k=k,
     )
+
+
+def numerical_exit_risks(scenario, model) -> list[str]:
+    """Why a run of this scenario may leave F although the law cannot.
+
+    Two checks, at the start (q(0), r(0), at rest):
+      - the commanded torque u(0) against the model's effort limits, which
+        MultibodyPlant enforces by clipping (then the loop is not (19));
+      - with a zero-order hold, the spectral radius of the held loop at the
+        target phi(r(0)) (systems/sampled_loop.py), with the navigation
+        function's Hessian there, K = 2 k Psi(phi)^(-1/kappa) I.
+    Measured on the paper's scenario: k = 1e12 gives |u(0)| = 1.7e8 times the
+    1000 N m limit and a spectral radius of 7.8e6; the shipped gains give
+    0.0017 and 0.99965. A steep navigation function near an obstacle (kappa =
+    200 with the 1 ms hold) is not seen here: run time reports it
+    (summary.json collision.cause "sampling").
+
+    Returns:
+        One sentence per risk found (empty: none).
+    """
+    from systems.path_tracking_controller import PathTrackingController
+    from systems.sampled_loop import held_loop_spectral_radius
+
+    c, impl = scenario.controller, scenario.implementation
+    plant, path, q0 = model.plant, model.path, model.q0
+    params = scenario.controller_parameters()
+    world = scenario.workspace.sphere_world()
+    controller = PathTrackingController(
+        plant, scenario.arm.end_effector_frame, path, world, params
+    )
+    r0 = scenario.initial.r0
+    if r0 == "nearest":
+        period = path.period or 2.0 * np.pi
+        grid = np.linspace(0.0, period, 720, endpoint=False)
+        r0 = minimize_over_r(lambda r: controller.potential(q0, r)[0], grid)[0]
+    r0 = float(r0)
+    context = controller.CreateDefaultContext()
+    controller.get_input_port().FixValue(
+        context, np.concatenate([q0, np.zeros(plant.num_velocities())])
+    )
+    controller.SetInitialState(context, q0, r0)
+    u0 = controller.GetOutputPort("generalized_force").Eval(context)
+    risks = []
+    effort = np.abs(np.linalg.pinv(plant.MakeActuationMatrix()) @ u0)
+    limit = plant.GetEffortUpperLimits()
+    ratio = float(np.max(effort / limit))
+    if ratio >= 1.0:
+        j = int(np.argmax(effort / limit))
+        risks.append(
+            f"controller: the commanded torque at t = 0 is {effort[j]:.3g} on "
+            f"actuator {j} (0-based), {ratio:.3g} times the model's effort limit of "
+            f"{limit[j]:g} (arm.urdf); the plant clips it, and a clipped loop is "
+            "not the law (19), which may leave F"
+        )
+    if impl.sample_period > 0.0:
+        q_d = path.phi(r0)
+        plant_context = plant.CreateDefaultContext()
+        plant.SetPositions(plant_context, q_d)
+        M = plant.CalcMassMatrix(plant_context)
+        if c.law == "quadratic":
+            hessian = 2.0
+        else:
+            values, _ = obstacle_functions(model.kinematics.forward(q_d), world)
+            psi = c.lambda_ * float(np.prod(values))
+            hessian = 2.0 * psi ** (-1.0 / c.kappa)
+        rho = held_loop_spectral_radius(
+            M=M,
+            D=joint_damping(plant),
+            D1=np.diag(c.D1),
+            stiffness=c.k * hessian * np.eye(plant.num_positions()),
+            sample_period=impl.sample_period,
+            filter_time_constant=impl.filter_time_constant,
+        )
+        if rho >= 1.0:
+            risks.append(
+                f"implementation.sample_period: with {impl.sample_period:g} s (and "
+                f"the {impl.filter_time_constant:g} s filter) the held loop is "
+                f"unstable at the target for these gains (spectral radius "
+                f"{rho:.3g} >= 1, controller.k = {c.k:g}); a run may leave F "
+                "through the hold, not through the law"
+            )
+    return risks

@@ -60,6 +60,12 @@ class ControllerParameters:
             controller compensates (zero: no compensation).
         friction_smoothing_velocity: velocity scale of the smooth sign
             tanh(v / scale) [rad/s].
+        continue_outside_F: where (26) is undefined (an integrator stage
+            beyond the boundary of F, in the step that crosses it), use the
+            boundary value W = k with no potential force instead of raising
+            ValueError. For diagrams whose FreeSpaceMonitor's witness
+            function localises the crossing, where (26) is defined (float
+            only).
     """
 
     law: str = "proposed"
@@ -74,6 +80,7 @@ class ControllerParameters:
     gamma4: float = 5.0
     friction_coefficients: np.ndarray = field(default_factory=lambda: np.zeros(2))
     friction_smoothing_velocity: float = 0.01
+    continue_outside_F: bool = False
 
     def __post_init__(self):
         if self.law not in LAWS:
@@ -584,9 +591,15 @@ def PathTrackingController_(T):
                 world_frame,
                 world_frame,
             )[:d]
-            return navigation_value_and_gradients(
-                qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
-            )
+            try:
+                return navigation_value_and_gradients(
+                    qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
+                )
+            except ValueError:
+                if T is not float or not p.continue_outside_F:
+                    raise
+                zero = np.zeros_like(qbar)
+                return p.k, zero, zero.copy()
 
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.

@@ -25,6 +25,7 @@ SUMMARY_KEYS = {
     "max_abs_torque",
     "path_rate_ratio_final",
     "wall_time_s",
+    "actuator_saturated",
 }
 
 

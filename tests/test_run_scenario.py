@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from diagrams.run_scenario import summarize
+from diagrams.run_scenario import simulate, summarize
 from diagrams.trajectory import Trajectory
 from tests.conftest import (
     PAPER_SCENARIO,
@@ -171,3 +171,83 @@ def test_an_output_folder_that_cannot_be_created_is_one_sentence(
     assert completed.returncode == 2
     assert completed.stderr.startswith("error: --output: cannot create the folder")
     assert completed.stderr.count("\n") == 1 and "Traceback" not in completed.stderr
+
+
+def test_exit_cause_order():
+    from diagrams.run_scenario import EXIT_CAUSES, exit_cause
+
+    def cause(**changes):
+        options = dict(
+            law="proposed", saturated=False, sample_period=0.0, filter_time_constant=0.0
+        )
+        options.update(changes)
+        return exit_cause(**options)
+
+    assert cause(law="naive", saturated=True, sample_period=1e-3) == "law"
+    assert cause(saturated=True, sample_period=1e-3) == "actuator_saturation"
+    assert cause(sample_period=1e-3, filter_time_constant=5e-3) == "sampling"
+    assert cause(filter_time_constant=5e-3) == "velocity_filter"
+    assert cause() == "integration"
+    assert set(EXIT_CAUSES) == {
+        "law",
+        "actuator_saturation",
+        "sampling",
+        "velocity_filter",
+        "integration",
+    }
+
+
+@pytest.mark.parametrize(
+    "change, continuous, cause, saturated",
+    [
+        # The URDF's 1000 N m effort limit clips u (1.7e11 N m at t = 0): the
+        # arm meets the wall at 0.444 s continuous, 0.125 s with the hold.
+        ({"k": 1e12}, True, "actuator_saturation", True),
+        ({"k": 1e12}, False, "actuator_saturation", True),
+        # Unclipped (at most 76 N m), but the 1 ms hold cannot follow the
+        # steep navigation function near O_3: into O_3 at 0.172 s. Without
+        # the hold it passes 4e-5 m from O_3 and stays in F.
+        ({"kappa": 200}, False, "sampling", False),
+        ({"kappa": 200}, True, None, False),
+    ],
+)
+def test_an_exit_of_the_proposed_law_names_its_cause(
+    paper_scenario, change, continuous, cause, saturated
+):
+    scenario = paper_scenario.copy()
+    for key, value in change.items():
+        setattr(scenario.controller, key, value)
+    if continuous:
+        scenario.implementation.filter_time_constant = 0.0
+        scenario.implementation.sample_period = 0.0
+    summary = simulate(scenario=scenario, duration=0.5).summary
+    assert summary["actuator_saturated"] is saturated
+    if cause is None:
+        assert not summary["collided"]
+        assert 0 < summary["min_clearance"]["obstacles"][1] < 1e-4
+    else:
+        assert summary["collision"]["cause"] == cause
+
+
+def test_the_naive_law_exits_by_the_law(paper_scenario):
+    summary = simulate(
+        scenario=paper_scenario, controller="naive", duration=0.5
+    ).summary
+    assert summary["collision"]["cause"] == "law"
+    assert summary["actuator_saturated"] is False
+
+
+def test_gains_that_clip_or_destabilise_the_hold_warn_at_load(tmp_path):
+    from diagrams.scenario import NumericalExitWarning, load_scenario
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PAPER_SCENARIO.read_text().replace("k: 10.0", "k: 1.0e12"))
+    with pytest.warns(NumericalExitWarning) as caught:
+        load_scenario(bad, check_navigation_function=False)
+    messages = [str(w.message) for w in caught]
+    assert any(
+        m.startswith("controller: the commanded torque at t = 0") for m in messages
+    )
+    assert any(
+        m.startswith("implementation.sample_period: with 0.001 s") for m in messages
+    )
