@@ -300,9 +300,12 @@ class ScenarioWarning(UserWarning):
 
 def _drop_removed_simulator_keys(data: dict) -> None:
     """Removes, with a warning, SimulatorConfig keys this drake does not have."""
-    config = (data.get("simulation") or {}).get("simulator_config")
+    simulation = data.get("simulation")
+    config = (
+        simulation.get("simulator_config") if isinstance(simulation, dict) else None
+    )
     if not isinstance(config, dict):
-        return
+        return  # check_structure names what is wrong
     known = {f.name for f in SimulatorConfig.__fields__}
     for key in REMOVED_SIMULATOR_KEYS:
         if key in config and key not in known:

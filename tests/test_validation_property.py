@@ -1,6 +1,7 @@
 """Property: loading a randomly mutated scenario succeeds or raises ScenarioError."""
 
 import copy
+import os
 import warnings
 
 from hypothesis import HealthCheck, given, settings
@@ -66,7 +67,7 @@ def mutations(draw):
 
 
 @settings(
-    max_examples=60,
+    max_examples=int(os.environ.get("NAVTRACK_PROPERTY_EXAMPLES", "60")),
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
