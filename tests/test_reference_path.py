@@ -293,3 +293,39 @@ def test_a_branch_that_does_not_close_is_refused():
         )
     # The lift of the unit circle from (1, 0) ends at (-1, 0).
     assert "[-2.0, 0.0]" in str(raised.value)
+
+
+def test_any_drake_trajectory_is_a_path(arm_kinematics):
+    # The waypoint spline as a user's own PiecewisePolynomial (task space,
+    # periodic) gives the same joint-space path as path.waypoints; an open
+    # BezierCurve in joint space is followed as given.
+    from pydrake.trajectories import BezierCurve, PiecewisePolynomial
+
+    from systems.reference_path import JointSpacePath, TaskSpacePath
+    from systems.task_curves import PeriodicSplineCurve, TrajectoryCurve
+
+    points = np.array([[0.82, 0.05], [0.68, 0.27], [0.38, 0.3], [0.2, 0.05]])
+    samples = np.vstack([points, points[:1]]).T
+    breaks = 2 * np.pi * np.arange(5) / 4
+    user = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        breaks, samples, periodic_end_condition=True
+    )
+    guess = ARM.inverse(points[0])
+    options = dict(kinematics=arm_kinematics, guess=guess, speed=0.5)
+    dut = TaskSpacePath(curve=TrajectoryCurve(user, periodic=True), **options)
+    reference = TaskSpacePath(curve=PeriodicSplineCurve(points), **options)
+    for r in [0.1, 1.7, 4.0, 8.5]:
+        got, want = dut.evaluate(r), reference.evaluate(r)
+        np.testing.assert_allclose(got.phi, want.phi, atol=1e-12)
+        np.testing.assert_allclose(got.ddphi, want.ddphi, atol=1e-9)
+        assert got.dv == pytest.approx(want.dv, abs=1e-9)
+    control = np.array([[-0.5, 0.0, 0.4], [1.2, 1.5, 1.1]])
+    bezier = BezierCurve(0.0, 3.0, control)
+    joint = JointSpacePath(
+        curve=TrajectoryCurve(bezier, periodic=False),
+        speed=0.3,
+        kinematics=arm_kinematics,
+    )
+    assert joint.period is None
+    for r in [0.0, 1.2, 3.0]:
+        np.testing.assert_allclose(joint.phi(r), bezier.value(r).ravel(), atol=1e-15)
