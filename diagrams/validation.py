@@ -491,7 +491,7 @@ def check_arm(scenario):
     """
     urdf = scenario.arm.urdf
     if "://" not in urdf and not Path(urdf).is_file():
-        _fail("arm.urdf", f"no such file: {urdf}")
+        _fail("arm.urdf", f"no such file: {_describe(urdf)}")
     try:
         plant = robot.load_plant(urdf)
     except Exception as error:  # Drake's parser raises RuntimeError or worse

@@ -66,8 +66,14 @@ def mutations(draw):
     return data
 
 
+# The suite's run is derandomized, so it is the same on every machine and
+# every run; NAVTRACK_PROPERTY_EXAMPLES=N explores N random examples instead.
+EXPLORE = os.environ.get("NAVTRACK_PROPERTY_EXAMPLES")
+
+
 @settings(
-    max_examples=int(os.environ.get("NAVTRACK_PROPERTY_EXAMPLES", "60")),
+    max_examples=int(EXPLORE or 60),
+    derandomize=EXPLORE is None,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
