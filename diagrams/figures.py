@@ -533,6 +533,19 @@ def _time_figure(figsize, rows: int, zoom_end, default_height: float) -> tuple:
     return fig, time_axes(fig, rows, zoom_end)
 
 
+def joint_units(angular: Sequence[bool] | None, joints: int) -> list[tuple[str, str]]:
+    """(position, force) units of each joint: (rad, N m) for an angle, (m, N)
+    for a prismatic coordinate; angles when `angular` is None."""
+    if angular is None:
+        angular = [True] * joints
+    return [("rad", "N m") if a else ("m", "N") for a in angular]
+
+
+def _norm_unit(units: list[tuple[str, str]]) -> str:
+    kinds = sorted({position for position, _ in units})
+    return kinds[0] if len(kinds) == 1 else " or ".join(kinds)
+
+
 def figure_tracking_error(
     runs: Sequence[PlottedRun],
     *,
@@ -540,10 +553,12 @@ def figure_tracking_error(
     zoom_end: float | None = None,
     title: str = "Tracking error",
     figsize: tuple[float, float] | None = None,
+    angular: Sequence[bool] | None = None,
 ) -> Figure:
     """||q - phi(r)|| against t (log scale), and each q_i - phi_i(r) first
-    when `per_joint`."""
+    when `per_joint`. `angular` marks the revolute coordinates (for units)."""
     joints = runs[0].trajectory.q.shape[1]
+    units = joint_units(angular, joints)
     rows = (joints if per_joint else 0) + 1
     fig, axes = _time_figure(figsize, rows, zoom_end, 2.6)
     if per_joint:
@@ -554,7 +569,7 @@ def figure_tracking_error(
                 lambda tr, j=j: tr.q[:, j] - tr.phi[:, j],
                 label=j == 0,
             )
-            axes[j, 0].set_ylabel(rf"$\theta_{j + 1} - \phi_{j + 1}(r)$ [rad]")
+            axes[j, 0].set_ylabel(rf"$q_{j + 1} - \phi_{j + 1}(r)$ [{units[j][0]}]")
     plot_runs(
         axes[-1],
         runs,
@@ -562,7 +577,7 @@ def figure_tracking_error(
         label=not per_joint,
         semilogy=True,
     )
-    axes[-1, 0].set_ylabel(r"$\|q - \phi(r)\|$ [rad]")
+    axes[-1, 0].set_ylabel(rf"$\|q - \phi(r)\|$ [{_norm_unit(units)}]")
     row_legend(axes[0])
     axes[0, 0].set_title(title)
     return fig
@@ -615,13 +630,15 @@ def figure_torques(
     zoom_end: float | None = None,
     title: str = "Joint torques",
     figsize: tuple[float, float] | None = None,
+    angular: Sequence[bool] | None = None,
 ) -> Figure:
-    """Each joint's torque against t."""
+    """Each joint's torque (or force, for a prismatic joint) against t."""
     joints = runs[0].trajectory.torque.shape[1]
+    units = joint_units(angular, joints)
     fig, axes = _time_figure(figsize, joints, zoom_end, 2.6)
     for j in range(joints):
         plot_runs(axes[j], runs, lambda tr, j=j: tr.torque[:, j], label=j == 0)
-        axes[j, 0].set_ylabel(rf"$\tau_{j + 1}$ [N m]")
+        axes[j, 0].set_ylabel(rf"$\tau_{j + 1}$ [{units[j][1]}]")
     row_legend(axes[0])
     axes[0, 0].set_title(title)
     return fig
@@ -744,6 +761,7 @@ def standard_figures(
     k: float,
     gamma4: float,
     title: str = "",
+    angular: Sequence[bool] | None = None,
 ) -> dict[str, Figure]:
     """The five figures of one run, for a task space of 2 or 3 dimensions.
 
@@ -758,6 +776,8 @@ def standard_figures(
         k, gamma4: the controller's level k and threshold gamma_4.
         title: a heading for every figure (e.g. the scenario's name); "" for
             none.
+        angular: which joint coordinates are angles (rad, N m) rather than
+            lengths (m, N); None for all angles.
 
     Returns:
         By name (STANDARD_FIGURES): "workspace" (the trace, start, exit and
@@ -790,7 +810,7 @@ def standard_figures(
             if title
             else "End-effector path in F",
         ),
-        "tracking_error": figure_tracking_error([run]),
+        "tracking_error": figure_tracking_error([run], angular=angular),
         "speed": figure_speed([run], v_d=v_d, speed_law=speed_law),
         "internals": figure_internals(
             [run],
@@ -798,7 +818,7 @@ def standard_figures(
             gamma4=gamma4,
             title=f"Inside the controller: max $g - k$ = {max_g_minus_k:.3g}",
         ),
-        "torques": figure_torques([run]),
+        "torques": figure_torques([run], angular=angular),
     }
     if title:
         for name, fig in figures.items():

@@ -47,6 +47,7 @@ class Result:
         reference_points: f(phi(r)) over one lap, the task-space path the
             controller tracks, shape (M, d).
         reference: f(phi(r(t))) at each logged step, shape (N, d).
+        angular: which joint coordinates are angles (the rest are lengths).
     """
 
     scenario: Scenario
@@ -56,6 +57,7 @@ class Result:
     r0: float
     reference_points: np.ndarray | None = None
     reference: np.ndarray | None = None
+    angular: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -236,6 +238,7 @@ class ScenarioSimulation:
             r0=r0,
             reference_points=self.reference_points,
             reference=np.array([kinematics.forward(phi) for phi in trajectory.phi]),
+            angular=kinematics.angular,
         )
 
     @cached_property
@@ -522,6 +525,7 @@ def write_figures(result: Result, output_dir: Path) -> list[Path]:
         speed_law=scenario.path.speed_law,
         k=scenario.controller.k,
         gamma4=scenario.controller.gamma4,
+        angular=result.angular,
     )
     return write_standard_figures(figures, output_dir)
 
