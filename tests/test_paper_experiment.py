@@ -11,6 +11,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -234,30 +235,61 @@ def _chromium() -> str | None:
     return None
 
 
+HEADLESS_ATTEMPTS, HEADLESS_TIMEOUT = 3, 90  # [s] per attempt
+
+
 def _headless(html: Path, workdir: Path, virtual_time_ms: int, *extra: str):
-    """Runs chromium headless and offline on `html` for `virtual_time_ms`."""
-    return subprocess.run(
-        [
-            _chromium(),
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--no-first-run",
-            "--disable-quic",
-            "--disable-sync",
-            f"--user-data-dir={workdir / 'profile'}",
-            "--window-size=1024,768",
-            f"--virtual-time-budget={virtual_time_ms}",
-            *extra,
-            html.as_uri(),
-        ],
-        capture_output=True,
+    """Runs chromium headless and offline on `html` for `virtual_time_ms`.
+
+    Headless chromium now and then never ends a --virtual-time-budget run of
+    this WebGL page (seen once in eight suite runs: the process sat until
+    the timeout, its renderer idle); such a hung browser says nothing about
+    the page, so it is killed and started again with a fresh profile. A
+    normal run takes 2 to 10 s.
+    """
+    for attempt in range(HEADLESS_ATTEMPTS):
+        try:
+            return _headless_once(
+                html, workdir / f"attempt_{attempt}", virtual_time_ms, *extra
+            )
+        except subprocess.TimeoutExpired:
+            if attempt == HEADLESS_ATTEMPTS - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _headless_once(html: Path, workdir: Path, virtual_time_ms: int, *extra: str):
+    """One chromium run; on timeout its whole process group is killed."""
+    command = [
+        _chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--no-first-run",
+        "--disable-quic",
+        "--disable-sync",
+        f"--user-data-dir={workdir / 'profile'}",
+        "--window-size=1024,768",
+        f"--virtual-time-budget={virtual_time_ms}",
+        *extra,
+        html.as_uri(),
+    ]
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=180,
-        check=False,
+        start_new_session=True,
     )
+    try:
+        stdout, stderr = process.communicate(timeout=HEADLESS_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        raise
+    return subprocess.CompletedProcess(command, process.returncode, stdout, stderr)
 
 
 def _pixel(p_W, width=1024, height=768, fov_deg=75.0):
