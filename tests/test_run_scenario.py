@@ -47,23 +47,24 @@ def test_speed_mean_is_a_time_average():
     assert set(summary) == SUMMARY_KEYS
 
 
-def test_command_line_smoke(tmp_path):
-    completed = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "diagrams.run_scenario",
-            "--scenario",
-            str(PAPER_SCENARIO),
-            "--duration",
-            "0.1",
-            "--output",
-            str(tmp_path),
-        ],
+def run_command_line(*arguments):
+    return subprocess.run(
+        [sys.executable, "-m", "diagrams.run_scenario", *arguments],
         cwd=REPO,
         capture_output=True,
         text=True,
         timeout=300,
+    )
+
+
+def test_command_line_smoke(tmp_path):
+    completed = run_command_line(
+        "--scenario",
+        str(PAPER_SCENARIO),
+        "--duration",
+        "0.1",
+        "--output",
+        str(tmp_path),
     )
     assert completed.returncode == 0, completed.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -77,35 +78,13 @@ def test_command_line_smoke(tmp_path):
 def test_command_line_rejects_a_bad_scenario(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(PAPER_SCENARIO.read_text().replace("radius: 0.09", "radius: -0.1"))
-    completed = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "diagrams.run_scenario",
-            "--scenario",
-            str(bad),
-            "--output",
-            str(tmp_path / "out"),
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    completed = run_command_line(
+        "--scenario", str(bad), "--output", str(tmp_path / "out")
     )
     assert completed.returncode == 2
     assert "workspace.obstacles[0].radius: must be > 0, got -0.1" in completed.stderr
     assert "Traceback" not in completed.stderr
     assert not (tmp_path / "out").exists()
-
-
-def run_command_line(*arguments):
-    return subprocess.run(
-        [sys.executable, "-m", "diagrams.run_scenario", *arguments],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 @pytest.mark.parametrize(
