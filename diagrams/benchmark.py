@@ -12,7 +12,9 @@ run, so that the ratios compare runs made under the same machine load:
    hold, the scenario's error-controlled integrator on both sides);
 4. one controller evaluation (generalized_force and time derivatives, on a
    context whose inputs change on every call), and the time derivatives
-   alone (what an integrator stage needs behind the hold);
+   alone (what an integrator stage needs behind the hold), beside the floor
+   of any Python controller that uses the plant's kinematics: a LeafSystem
+   whose time derivatives only read the state and compute p_WE and J_WE;
 5. the navigation function's value and gradients for 1, 4, 16 and 64
    obstacles inside the wall;
 6. Monte Carlo throughput on all local cores (cores x repeats samples of
@@ -38,10 +40,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     FirstOrderLowPassFilter,
     LogVectorOutput,
@@ -62,6 +65,7 @@ from diagrams.path_tracking import (
 from diagrams.scenario import Scenario, load_scenario
 from diagrams.workspace_geometry import register_workspace_geometry
 from models import load_arm
+from systems import float_kernel
 from systems.navigation_function import (
     SphereWorld,
     clearances,
@@ -349,6 +353,42 @@ def controller_evaluation_us(
     ) - _best_microseconds(write_inputs, n, batches)
 
 
+class KinematicsFloor(LeafSystem):
+    """The least a Python controller of this design does at a stage.
+
+    Its time derivatives read the estimated state and the continuous state,
+    update the plant's kinematics at q (p_WE and J_WE, as the controller's
+    navigation function needs) and write two numbers. The ports and state
+    are the controller's (generalized_force is zero).
+    """
+
+    def __init__(self, plant: MultibodyPlant, end_effector_frame: str):
+        super().__init__()
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self._plant = plant.Clone()
+        self._plant_context = self._plant.CreateDefaultContext()
+        self._frame = self._plant.GetFrameByName(end_effector_frame)
+        self._nq = nq
+        self._state_port = self.DeclareVectorInputPort("estimated_state", nq + nv)
+        self.DeclareContinuousState(2)
+        self.DeclareVectorOutputPort(
+            "generalized_force", nv, lambda context, output: output.SetZero()
+        )
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = self._state_port.Eval(context)
+        g, r = context.get_continuous_state_vector().CopyToVector().tolist()
+        plant, plant_context = self._plant, self._plant_context
+        world = plant.world_frame()
+        plant.SetPositions(plant_context, x[: self._nq])
+        origin = np.zeros(3)
+        plant.CalcPointsPositions(plant_context, self._frame, origin, world)
+        plant.CalcJacobianTranslationalVelocity(
+            plant_context, JacobianWrtVariable.kV, self._frame, origin, world, world
+        )
+        derivatives.SetFromVector([g, r])
+
+
 def scattered_world(count: int, rng) -> SphereWorld:
     """The paper's wall with `count` small obstacles scattered inside it."""
     center, radius = np.array([0.5, 0.0]), 0.5
@@ -476,6 +516,11 @@ def run(
         )
         for _ in range(repeats)
     )
+    floor = KinematicsFloor(handles.plant, scenario.arm.end_effector_frame)
+    floor_us = statistics.median(
+        controller_evaluation_us(first_run, floor, samples, batches, with_force=False)
+        for _ in range(repeats)
+    )
     say("navigation function")
     nav = [
         navigation_function_us(OBSTACLE_COUNTS, scenario, samples, batches)
@@ -516,6 +561,8 @@ def run(
             "repeats": repeats,
             "duration_s": duration,
             "controller_derivatives_eval_us": derivatives_us,
+            "kinematics_floor_derivatives_us": floor_us,
+            "float_kernel": float_kernel.ENABLED,
             "experiment": experiment,
             "continuous": continuous,
             "spatial_arm": spatial,
@@ -576,6 +623,11 @@ def format_table(results: dict) -> str:
             "<= 10 us",
         ),
         (
+            "floor: time derivatives that only compute p_WE and J_WE",
+            f"{d['kinematics_floor_derivatives_us']:.1f} us",
+            "",
+        ),
+        (
             "spatial arm, continuous: wall time ours / C++ (ratio)",
             f"{sp['wall_time_s']:.2f} s / {sp['cpp_wall_time_s']:.2f} s "
             f"({sp['ratio']:.2f})",
@@ -608,7 +660,8 @@ def format_table(results: dict) -> str:
     lines.append("")
     lines.append(
         f"Machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, "
-        f"drake {m['drake']}; median of {d['repeats']} runs."
+        f"drake {m['drake']}; median of {d['repeats']} runs; compiled float "
+        f"kernel {'on' if d['float_kernel'] else 'off (numba not installed)'}."
     )
     return "\n".join(lines)
 

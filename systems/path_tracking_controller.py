@@ -30,6 +30,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from systems import float_kernel
 from systems.coulomb_friction import coulomb_friction_force
 from systems.navigation_function import (
     SphereWorld,
@@ -357,13 +358,25 @@ def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params, tau_g=
     horizontal arm). The last term compensates Coulomb friction (Section 5)
     and is zero unless coefficients are given.
     """
-    u = (
-        M.dot(terms.phi_ddot)
-        + C_phi_dot
-        + D.dot(terms.phi_dot)
-        - terms.dW_dqbar
-        - params.D1.dot(terms.qbar_dot)
-    )
+    if float_kernel.ENABLED and M.dtype == np.float64:
+        u = float_kernel.force(
+            M,
+            C_phi_dot,
+            D,
+            params.D1,
+            terms.phi_dot,
+            terms.phi_ddot,
+            terms.dW_dqbar,
+            terms.qbar_dot,
+        )
+    else:
+        u = (
+            M.dot(terms.phi_ddot)
+            + C_phi_dot
+            + D.dot(terms.phi_dot)
+            - terms.dW_dqbar
+            - params.D1.dot(terms.qbar_dot)
+        )
     if tau_g is not None:
         u = u - tau_g
     if params.compensates_friction:
@@ -405,6 +418,30 @@ def has_gravity_forces(plant: MultibodyPlant, samples: int = 8) -> bool:
         if np.any(plant.CalcGravityGeneralizedForces(context) != 0.0):
             return True
     return False
+
+
+def _kernel_arguments(world: SphereWorld, params: ControllerParameters) -> tuple:
+    """The arguments of float_kernel.rate_and_acceleration after p and J."""
+    from systems.navigation_function import _NEAR_BOUNDARY
+
+    p = params
+    return (
+        np.ascontiguousarray(world.centers),
+        np.ascontiguousarray(world.signs),
+        np.ascontiguousarray(world.radii**2),
+        # as in _interior_value_and_gradients: below this the O_i are
+        # evaluated exactly, by the general code
+        10.0 * _NEAR_BOUNDARY * world.boundary_radius**2,
+        float_kernel.LAW_CODES[p.law],
+        float(p.kappa),
+        float(p.lam),
+        float(p.k),
+        float(p.gamma1),
+        float(p.gamma2),
+        float(p.gamma3),
+        float(p.gamma4),
+        np.ascontiguousarray(p.D2, dtype=float),
+    )
 
 
 @TemplateSystem.define("PathTrackingController_", T_list=[float, AutoDiffXd])
@@ -509,7 +546,17 @@ def PathTrackingController_(T):
             self._dimension = world.boundary_center.size
             self._D = joint_damping(plant)
             self._has_gravity = has_gravity_forces(plant)
+            self._kernel_arguments = (
+                _kernel_arguments(world, params)
+                if T is float and float_kernel.ENABLED
+                else None
+            )
 
+            # the quadratic law has no use for f(q) and df/dq
+            self._no_kinematics = (
+                np.zeros(self._dimension),
+                np.zeros((self._dimension, nq)),
+            )
             self._state_port = self.DeclareVectorInputPort("estimated_state", nq + nv)
             self.DeclareContinuousState(2)  # (g, r)
             inputs = {self.time_ticket(), self._state_port.ticket(), self.xc_ticket()}
@@ -577,6 +624,19 @@ def PathTrackingController_(T):
             p = self._params
             if p.law == "quadratic":
                 return quadratic_value_and_gradients(qbar, k=p.k)
+            p_WE, J_WE = self._task_kinematics(q)
+            try:
+                return navigation_value_and_gradients(
+                    qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
+                )
+            except ValueError:
+                if T is not float or not p.continue_outside_F:
+                    raise
+                zero = np.zeros_like(qbar)
+                return p.k, zero, zero.copy()
+
+        def _task_kinematics(self, q):
+            """(p_WE, J_WE): the task point f(q), shape (d,), and df/dq, (d, n)."""
             plant, context = self._plant, self._plant_context
             self._set_positions(q)
             world_frame, origin, d = self._world_frame, self._origin, self._dimension
@@ -591,15 +651,60 @@ def PathTrackingController_(T):
                 world_frame,
                 world_frame,
             )[:d]
-            try:
-                return navigation_value_and_gradients(
-                    qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
-                )
-            except ValueError:
-                if T is not float or not p.continue_outside_F:
-                    raise
-                zero = np.zeros_like(qbar)
-                return p.k, zero, zero.copy()
+            return p_WE, J_WE
+
+        def _kernel_rate_terms(self, t, q, v, g, point) -> ControlTerms | None:
+            """The rate terms, with rddot and phi_ddot, from the compiled kernel.
+
+            None where the kernel declines (outside the interior of F, at
+            qbar = 0, near a circle): the general code serves there.
+            """
+            if self._params.law == "quadratic":
+                p_WE, J_WE = self._no_kinematics
+            else:
+                p_WE, J_WE = self._task_kinematics(q)
+            (
+                ok,
+                W,
+                rdot,
+                gdot,
+                rddot,
+                qbar,
+                dW_dqbar,
+                dW_dphi,
+                qbar_dot,
+                phi_dot,
+                phi_ddot,
+            ) = float_kernel.rate_and_acceleration(
+                t,
+                q,
+                v,
+                g,
+                point.phi,
+                point.dphi,
+                point.ddphi,
+                float(point.v),
+                float(point.dv),
+                p_WE,
+                J_WE,
+                *self._kernel_arguments,
+            )
+            if not ok:
+                return None
+            return ControlTerms(
+                W=W,
+                dW_dqbar=dW_dqbar,
+                dW_dphi=dW_dphi,
+                qbar=qbar,
+                qbar_dot=qbar_dot,
+                rdot=rdot,
+                rddot=rddot,
+                gdot=gdot,
+                phi=point.phi,
+                phi_dot=phi_dot,
+                phi_ddot=phi_ddot,
+                point=point,
+            )
 
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.
@@ -647,6 +752,12 @@ def PathTrackingController_(T):
                 )
             q, v = x[: self._nq], x[self._nq :]
             point = self._path.evaluate(r)
+            if self._kernel_arguments is not None:
+                terms = self._kernel_rate_terms(t, q, v, g, point)
+                if terms is not None:
+                    terms.inputs = ControllerInputs(t, q, v, g, r, values)
+                    abstract_value.set_value(terms)
+                    return
             qbar = q - point.phi
             W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
             terms = path_rate(
@@ -669,9 +780,18 @@ def PathTrackingController_(T):
             if abstract_value.get_value().inputs is rate_terms.inputs:
                 return
             t, q, v, g, _, _ = rate_terms.inputs
-            terms = _with_acceleration(
-                t=t, g=g, point=rate_terms.point, terms=rate_terms, params=self._params
-            )
+            if rate_terms.phi_ddot is None:
+                terms = _with_acceleration(
+                    t=t,
+                    g=g,
+                    point=rate_terms.point,
+                    terms=rate_terms,
+                    params=self._params,
+                )
+            else:
+                # The kernel computed rddot and phi_ddot with the rate terms;
+                # u depends on the same inputs, so it joins the same object.
+                terms = rate_terms
             plant, plant_context = self._plant, self._plant_context
             self._set_positions(q)
             M = plant.CalcMassMatrix(plant_context)

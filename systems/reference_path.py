@@ -32,6 +32,8 @@ import pydrake.math as dmath
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame
 
+from systems import float_kernel
+
 
 @dataclass(frozen=True)
 class PathPoint:
@@ -303,58 +305,89 @@ class CirclePath(ReferencePath):
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
 
     def _evaluate_float(self, r: float) -> PathPoint:
-        """evaluate() for a float r, written out on the components.
-
-        Line by line the formulas of task_space, TwoLinkKinematics.inverse,
-        jacobian and jacobian_dot, and _solve2.
-        """
-        kin, radius, sense = self.kinematics, self.radius, self._sense
-        l1, l2 = kin.l1, kin.l2
-        cos_r, sin_r = math.cos(r), math.sin(r)
-        # (x, y) = phi_x - base, phi_x' and phi_x''
-        x = self.center[0] + radius * cos_r - kin.base[0]
-        y = self.center[1] + radius * sense * sin_r - kin.base[1]
-        dx, dy = -radius * sin_r, radius * sense * cos_r
-        ddx, ddy = -radius * cos_r, -radius * sense * sin_r
-        # phi = f^-1(phi_x), with the bearing measured from the reference angle
-        c2 = (x * x + y * y - l1**2 - l2**2) / (2.0 * l1 * l2)
-        if not -1.0 < c2 < 1.0:
-            kin.inverse(np.array([x, y]) + kin.base)  # raises the ValueError
-        theta2 = kin.elbow * math.acos(c2)
-        a, ca, sa = self._reference_angle, self._reference_cos, self._reference_sin
-        bearing = a + math.atan2(ca * y - sa * x, ca * x + sa * y)
-        theta1 = bearing - math.atan2(l2 * math.sin(theta2), l1 + l2 * math.cos(theta2))
-        # J(phi) and phi' = J^-1 phi_x'
-        c1, s1 = math.cos(theta1), math.sin(theta1)
-        c12, s12 = math.cos(theta1 + theta2), math.sin(theta1 + theta2)
-        j00, j01 = -l1 * s1 - l2 * s12, -l2 * s12
-        j10, j11 = l1 * c1 + l2 * c12, l2 * c12
-        det = j00 * j11 - j01 * j10
-        dphi1 = (j11 * dx - j01 * dy) / det
-        dphi2 = (j00 * dy - j10 * dx) / det
-        # phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi')
-        w1, w12 = dphi1, dphi1 + dphi2
-        jd00 = -l1 * c1 * w1 - l2 * c12 * w12
-        jd01 = -l2 * c12 * w12
-        jd10 = -l1 * s1 * w1 - l2 * s12 * w12
-        jd11 = -l2 * s12 * w12
-        bx = ddx - (jd00 * dphi1 + jd01 * dphi2)
-        by = ddy - (jd10 * dphi1 + jd11 * dphi2)
-        ddphi1 = (j11 * bx - j01 * by) / det
-        ddphi2 = (j00 * by - j10 * bx) / det
-        if self.speed_law == "task":
-            tx, ty, cx, cy = dx, dy, ddx, ddy
-        else:
-            tx, ty, cx, cy = dphi1, dphi2, ddphi1, ddphi2
-        norm2 = tx * tx + ty * ty
-        norm = math.sqrt(norm2)
-        return PathPoint(
-            phi=np.array([theta1, theta2]),
-            dphi=np.array([dphi1, dphi2]),
-            ddphi=np.array([ddphi1, ddphi2]),
-            v=self.speed / norm,
-            dv=-self.speed * (tx * cx + ty * cy) / (norm2 * norm),
+        """evaluate() for a float r: _two_link_circle_point, compiled."""
+        kin = self.kinematics
+        ok, phi, dphi, ddphi, v, dv = _two_link_circle_point(
+            r,
+            self.center[0] - kin.base[0],
+            self.center[1] - kin.base[1],
+            self.radius,
+            self._sense,
+            kin.l1,
+            kin.l2,
+            float(kin.elbow),
+            self._reference_angle,
+            self._reference_cos,
+            self._reference_sin,
+            self.speed_law == "task",
+            self.speed,
         )
+        if not ok:
+            task_point = self.task_space(r)[0]
+            kin.inverse(task_point, self._reference_angle)  # raises the ValueError
+        return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
+
+
+@float_kernel.compiled
+def _two_link_circle_point(
+    r, center_x, center_y, radius, sense, l1, l2, elbow, a, ca, sa, task_law, speed
+):
+    """CirclePath.evaluate for a float r, written out on the components.
+
+    Line by line the formulas of task_space, TwoLinkKinematics.inverse,
+    jacobian and jacobian_dot, and _solve2; (center_x, center_y) is the
+    circle's centre relative to the base. ok is False where the circle
+    point is out of the arm's reach.
+    """
+    cos_r, sin_r = math.cos(r), math.sin(r)
+    # (x, y) = phi_x - base, phi_x' and phi_x''
+    x = center_x + radius * cos_r
+    y = center_y + radius * sense * sin_r
+    dx, dy = -radius * sin_r, radius * sense * cos_r
+    ddx, ddy = -radius * cos_r, -radius * sense * sin_r
+    # phi = f^-1(phi_x), with the bearing measured from the reference angle
+    c2 = (x * x + y * y - l1**2 - l2**2) / (2.0 * l1 * l2)
+    phi, dphi, ddphi = np.zeros(2), np.zeros(2), np.zeros(2)
+    if not -1.0 < c2 < 1.0:
+        return False, phi, dphi, ddphi, 0.0, 0.0
+    theta2 = elbow * math.acos(c2)
+    bearing = a + math.atan2(ca * y - sa * x, ca * x + sa * y)
+    theta1 = bearing - math.atan2(l2 * math.sin(theta2), l1 + l2 * math.cos(theta2))
+    # J(phi) and phi' = J^-1 phi_x'
+    c1, s1 = math.cos(theta1), math.sin(theta1)
+    c12, s12 = math.cos(theta1 + theta2), math.sin(theta1 + theta2)
+    j00, j01 = -l1 * s1 - l2 * s12, -l2 * s12
+    j10, j11 = l1 * c1 + l2 * c12, l2 * c12
+    det = j00 * j11 - j01 * j10
+    dphi1 = (j11 * dx - j01 * dy) / det
+    dphi2 = (j00 * dy - j10 * dx) / det
+    # phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi')
+    w1, w12 = dphi1, dphi1 + dphi2
+    jd00 = -l1 * c1 * w1 - l2 * c12 * w12
+    jd01 = -l2 * c12 * w12
+    jd10 = -l1 * s1 * w1 - l2 * s12 * w12
+    jd11 = -l2 * s12 * w12
+    bx = ddx - (jd00 * dphi1 + jd01 * dphi2)
+    by = ddy - (jd10 * dphi1 + jd11 * dphi2)
+    ddphi1 = (j11 * bx - j01 * by) / det
+    ddphi2 = (j00 * by - j10 * bx) / det
+    if task_law:
+        tx, ty, cx, cy = dx, dy, ddx, ddy
+    else:
+        tx, ty, cx, cy = dphi1, dphi2, ddphi1, ddphi2
+    norm2 = tx * tx + ty * ty
+    norm = math.sqrt(norm2)
+    phi[0], phi[1] = theta1, theta2
+    dphi[0], dphi[1] = dphi1, dphi2
+    ddphi[0], ddphi[1] = ddphi1, ddphi2
+    return (
+        True,
+        phi,
+        dphi,
+        ddphi,
+        speed / norm,
+        -speed * (tx * cx + ty * cy) / (norm2 * norm),
+    )
 
 
 def _solve2(a: np.ndarray, b: np.ndarray) -> np.ndarray:

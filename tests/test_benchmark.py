@@ -51,6 +51,8 @@ def test_command_line_quick(tmp_path):
     assert (
         "| spatial arm: one evaluation / time derivatives alone |" in completed.stdout
     )
+    assert results["details"]["kinematics_floor_derivatives_us"] > 0.0
+    assert isinstance(results["details"]["float_kernel"], bool)
 
 
 @pytest.mark.parametrize("name", ["paper_experiment.yaml", "spatial_arm.yaml"])

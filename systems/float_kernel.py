@@ -1,0 +1,254 @@
+"""The controller's float arithmetic in one compiled kernel (numba, optional).
+
+At every integrator stage the controller evaluates the navigation function
+(26), the path-parameter law (33), the g-dynamics (28) and the time
+derivative of (33) on vectors of two or three elements. In numpy each of
+the few dozen operations costs about 0.4 us of fixed overhead, whatever
+the size; compiled, the whole of it costs about 1 us. The formulas are
+those of systems/navigation_function.py and
+systems/path_tracking_controller.py, where they are derived; here they are
+written out on float arrays, and the tests check both against each other.
+
+numba is an optional dependency (``pip install navtrack[fast]``). Without
+it, or with the environment variable NAVTRACK_KERNEL=numpy, ENABLED is
+False and the controller uses its numpy code, which gives the same numbers
+(tests/test_float_kernel.py). The functions below are then plain Python,
+still callable (the tests call them both ways). numba's on-disk cache
+(``cache=True``) compiles them once per installation: about 2 s the first
+time, about 0.2 s to load in every later process.
+"""
+
+import math
+import os
+
+import numpy as np
+
+try:
+    import numba
+except ImportError:  # the numpy code path serves
+    numba = None
+
+ENABLED = numba is not None and os.environ.get("NAVTRACK_KERNEL", "") != "numpy"
+"""Whether the controller uses the compiled kernel for T = float."""
+
+LAW_CODES = {"proposed": 0, "naive": 1, "quadratic": 2}
+"""The controller's law names as the integers the kernel takes."""
+
+
+def compiled(function):
+    """numba.njit(cache=True) when the kernel is enabled, else the function."""
+    if not ENABLED:
+        return function
+    return numba.njit(cache=True)(function)
+
+
+@compiled
+def _dot(a, b):
+    total = 0.0
+    for i in range(a.size):
+        total += a[i] * b[i]
+    return total
+
+
+@compiled
+def _matvec(A, x):
+    """A x (numba's np.dot on arrays would need SciPy's BLAS)."""
+    rows, columns = A.shape
+    y = np.zeros(rows)
+    for i in range(rows):
+        for j in range(columns):
+            y[i] += A[i, j] * x[j]
+    return y
+
+
+@compiled
+def navigation_interior(qbar, p, J, centers, signs, squared_radii, kappa, lam, k, near):
+    """W = k U of (26) and its gradients in the interior of F (qbar != 0).
+
+    The formulas of navigation_function._interior_value_and_gradients.
+
+    Args:
+        qbar: q - phi(r), shape (n,).
+        p, J: f(q), shape (d,), and df/dq, shape (d, n).
+        centers, signs, squared_radii: the sphere world's p_i, the signs of
+            (14)-(15) and rho_i^2, wall first.
+        kappa, lam, k: the navigation function's parameters.
+        near: below this smallest O_i the float rounding of O_i needs the
+            exact evaluation of navigation_function; the kernel declines.
+
+    Returns:
+        (ok, W, dW_dqbar, dW_dphi); ok is False outside the interior, at
+        qbar = 0 and near a circle, where the general code must serve.
+    """
+    count, d = centers.shape
+    n = qbar.size
+    dW_dqbar = np.zeros(n)
+    dW_dphi = np.zeros(n)
+    s = 0.0
+    for j in range(n):
+        s += qbar[j] * qbar[j]
+    values = np.empty(count)
+    log_psi = math.log(lam)
+    for i in range(count):
+        squared_distance = 0.0
+        for j in range(d):
+            offset = p[j] - centers[i, j]
+            squared_distance += offset * offset
+        values[i] = signs[i] * (squared_distance - squared_radii[i])
+        if not values[i] > near:
+            return False, 0.0, dW_dqbar, dW_dphi
+        log_psi += math.log(values[i])
+    if not s > 0.0:
+        return False, 0.0, dW_dqbar, dW_dphi
+    # log A = log(s^kappa + Psi) without overflow
+    log_s_kappa = kappa * math.log(s)
+    if log_s_kappa > log_psi:
+        log_a = log_s_kappa + math.log(1.0 + math.exp(log_psi - log_s_kappa))
+    else:
+        log_a = log_psi + math.log(1.0 + math.exp(log_s_kappa - log_psi))
+    inv_root = math.exp(-log_a / kappa)  # A^(-1/kappa)
+    u = s * inv_root
+    # grad_x Psi / A = sum_i (Psi_{-i} / A) 2 sign_i (p - p_i)
+    grad = np.zeros(d)
+    for i in range(count):
+        weight = 2.0 * signs[i] * math.exp(log_psi - log_a - math.log(values[i]))
+        for j in range(d):
+            grad[j] += weight * (p[j] - centers[i, j])
+    scale = -k * u / kappa
+    qbar_scale = 2.0 * k * inv_root * math.exp(log_psi - log_a)
+    for j in range(n):
+        projection = 0.0
+        for i in range(d):
+            projection += grad[i] * J[i, j]
+        dW_dphi[j] = scale * projection
+        dW_dqbar[j] = qbar_scale * qbar[j] + dW_dphi[j]
+    return True, k * u, dW_dqbar, dW_dphi
+
+
+@compiled
+def rate_and_acceleration(
+    t,
+    q,
+    v,
+    g,
+    phi,
+    dphi,
+    ddphi,
+    path_v,
+    path_dv,
+    p,
+    J,
+    centers,
+    signs,
+    squared_radii,
+    near,
+    law,
+    kappa,
+    lam,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+):
+    """Everything the controller needs at one context but the plant terms.
+
+    The potential (26) (or k ||qbar||^2 for the quadratic law), rdot of
+    (33) (or v(r)), gdot of (28), rddot (path_tracking_controller.
+    path_acceleration) and phi_ddot = phi'' rdot^2 + phi' rddot, with the
+    same Corollary 1 scaling (W = kU, k - g, beta on [0, gamma4]).
+
+    Args:
+        t, q, v, g: time, joint positions and velocities, the state g.
+        phi, dphi, ddphi, path_v, path_dv: the path at the state r.
+        p, J: f(q) and df/dq (unused by the quadratic law).
+        centers, signs, squared_radii, near: see navigation_interior.
+        law: LAW_CODES of the law.
+        kappa, lam, k, gamma1..gamma4, D2: ControllerParameters.
+
+    Returns:
+        (ok, W, rdot, gdot, rddot, qbar, dW_dqbar, dW_dphi, qbar_dot,
+        phi_dot, phi_ddot); ok is False where navigation_interior declines.
+    """
+    n = q.size
+    qbar = q - phi
+    if law == 2:
+        W = k * _dot(qbar, qbar)
+        dW_dqbar = 2.0 * k * qbar
+        dW_dphi = np.zeros(n)
+    else:
+        ok, W, dW_dqbar, dW_dphi = navigation_interior(
+            qbar, p, J, centers, signs, squared_radii, kappa, lam, k, near
+        )
+        if not ok:
+            zero = np.zeros(n)
+            return False, 0.0, 0.0, 0.0, 0.0, qbar, zero, zero, zero, zero, zero
+    # (33): rdot = v(r) b e h, b = beta(W), e = 1 - exp(-gamma1 t),
+    # h = (k - g) / ((k - g) + gamma2 W^gamma3)
+    b = db = e = de = h = w_pow = w_pow_slope = den = 0.0
+    remaining = k - g
+    if law == 0:
+        if W < gamma4:
+            b = (W - gamma4) ** 2 / gamma4**2
+            db = 2.0 * (W - gamma4) / gamma4**2
+        decay = math.exp(-gamma1 * t)
+        e = 1.0 - decay
+        de = gamma1 * decay
+        if W > 0.0:
+            w_pow = W**gamma3
+            w_pow_slope = gamma3 * W ** (gamma3 - 1.0)
+        den = remaining + gamma2 * w_pow
+        if den > 0.0:
+            h = remaining / den
+        rdot = path_v * b * e * h
+    else:
+        rdot = path_v
+    phi_dot = dphi * rdot
+    qbar_dot = v - phi_dot
+    dW_dphi_along = _dot(dW_dphi, dphi)
+    gdot = -_dot(qbar_dot, _matvec(D2, qbar_dot)) + dW_dphi_along * rdot  # (28)
+    if law == 0:
+        W_dot = _dot(dW_dqbar, qbar_dot) + dW_dphi_along * rdot
+        h_dot = 0.0
+        if den > 0.0:
+            h_dot = (
+                -gdot * gamma2 * w_pow - remaining * gamma2 * w_pow_slope * W_dot
+            ) / den**2
+        rddot = (
+            path_dv * rdot * b * e * h
+            + path_v * db * W_dot * e * h
+            + path_v * b * de * h
+            + path_v * b * e * h_dot
+        )
+    else:
+        rddot = path_dv * rdot
+    phi_ddot = ddphi * rdot**2 + dphi * rddot
+    return (
+        True,
+        W,
+        rdot,
+        gdot,
+        rddot,
+        qbar,
+        dW_dqbar,
+        dW_dphi,
+        qbar_dot,
+        phi_dot,
+        phi_ddot,
+    )
+
+
+@compiled
+def force(M, C_phi_dot, D, D1, phi_dot, phi_ddot, dW_dqbar, qbar_dot):
+    """The input (19) without gravity and friction compensation:
+
+    u = M phi_ddot + C phi_dot + D phi_dot - dW/dqbar - D1 qbar_dot
+    """
+    return (
+        _matvec(M, phi_ddot)
+        + C_phi_dot
+        + _matvec(D, phi_dot)
+        - dW_dqbar
+        - _matvec(D1, qbar_dot)
+    )

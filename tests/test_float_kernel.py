@@ -1,0 +1,179 @@
+"""The compiled float kernel agrees with the numpy code it replaces.
+
+systems/float_kernel.py restates formulas of navigation_function.py and
+path_tracking_controller.py; the numpy code stays the reference (it also
+serves AutoDiffXd). The tolerance 1e-12 is that of tests/test_float_paths.py:
+the same formulas in a different order of floating-point operations, on
+values of order one.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from systems import float_kernel
+from systems.navigation_function import _value_and_gradients, clearances
+from systems.path_tracking_controller import (
+    ControllerParameters,
+    _kernel_arguments,
+    _with_acceleration,
+    path_rate,
+)
+from systems.reference_path import PathPoint
+from tests.test_float_paths import LAM, WORLD, K
+from tests.test_path_tracking_controller import STATES, evaluate, make_dut
+
+pytestmark = pytest.mark.skipif(
+    not float_kernel.ENABLED, reason="numba is not installed (navtrack[fast])"
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def interior_samples(count: int, seed: int):
+    """(qbar, p, J) with p inside F and errors from 1e-8 rad to several rad."""
+    rng = np.random.default_rng(seed)
+    while count:
+        p = rng.uniform([0.0, -0.5], [1.0, 0.5])
+        if np.min(clearances(p, WORLD)) <= 1e-3:
+            continue
+        yield (
+            rng.normal(0.0, 10 ** rng.uniform(-8.0, 0.5), 2),
+            p,
+            rng.normal(0.0, 0.5, (2, 2)),
+        )
+        count -= 1
+
+
+@pytest.mark.parametrize("kappa", [1, 8, 20])
+def test_navigation_kernel_matches_the_general_path(kappa):
+    arguments = _kernel_arguments(WORLD, ControllerParameters(kappa=kappa))
+    centers, signs, squared_radii, near = arguments[:4]
+    for qbar, p, J in interior_samples(200, kappa):
+        ok, *got = float_kernel.navigation_interior(
+            qbar, p, J, centers, signs, squared_radii, float(kappa), LAM, K, near
+        )
+        want = _value_and_gradients(qbar, p, J, WORLD, kappa, LAM, K)
+        assert ok
+        for a, b in zip(got, want, strict=True):
+            scale = max(1.0, np.max(np.abs(b)))
+            assert np.max(np.abs(np.asarray(a) - b)) <= 1e-12 * scale
+
+
+def test_navigation_kernel_declines_the_edge_cases():
+    centers, signs, squared_radii, near = _kernel_arguments(
+        WORLD, ControllerParameters()
+    )[:4]
+    J = np.eye(2)
+    for qbar, p in [
+        (np.zeros(2), np.array([0.8, 0.1])),  # the target: s = 0
+        (np.array([0.3, 0.2]), np.array([1.0, 0.0])),  # on the wall
+        (np.array([0.3, 0.2]), np.array([0.9, -0.08])),  # inside O_3
+        # 1e-9 m from the wall: the general code's exact O_i must serve
+        (np.array([0.3, 0.2]), np.array([1.0 - 1e-9, 0.0])),
+    ]:
+        ok = float_kernel.navigation_interior(
+            qbar, p, J, centers, signs, squared_radii, 8.0, LAM, K, near
+        )[0]
+        assert not ok
+
+
+@pytest.mark.parametrize("law", ["proposed", "naive", "quadratic"])
+def test_rate_kernel_matches_path_rate_and_acceleration(law):
+    params = ControllerParameters(law=law)
+    rng = np.random.default_rng(3)
+    for qbar, p, J in interior_samples(100, 7):
+        point = PathPoint(
+            phi=rng.normal(size=2),
+            dphi=rng.normal(size=2),
+            ddphi=rng.normal(size=2),
+            v=float(rng.uniform(0.5, 2.0)),
+            dv=float(rng.normal()),
+        )
+        t, g = float(rng.uniform(0.0, 5.0)), float(rng.uniform(0.0, 9.0))
+        q, v = point.phi + qbar, rng.normal(size=2)
+        qbar = q - point.phi  # as the kernel computes it, rounded
+        ok, W, rdot, gdot, rddot, *vectors = float_kernel.rate_and_acceleration(
+            t,
+            q,
+            v,
+            g,
+            point.phi,
+            point.dphi,
+            point.ddphi,
+            point.v,
+            point.dv,
+            p,
+            J,
+            *_kernel_arguments(WORLD, params),
+        )
+        assert ok
+        if law == "quadratic":
+            potential = (K * qbar.dot(qbar), 2 * K * qbar, np.zeros(2))
+        else:
+            potential = _value_and_gradients(qbar, p, J, WORLD, 8, LAM, K)
+        rate = path_rate(
+            t=t,
+            v=v,
+            g=g,
+            point=point,
+            W=potential[0],
+            dW_dqbar=potential[1],
+            dW_dphi=potential[2],
+            qbar=qbar,
+            params=params,
+        )
+        want = _with_acceleration(t=t, g=g, point=point, terms=rate, params=params)
+        names = ("qbar", "dW_dqbar", "dW_dphi", "qbar_dot", "phi_dot", "phi_ddot")
+        pairs = [(W, want.W), (rdot, want.rdot), (gdot, want.gdot)]
+        pairs += [(rddot, want.rddot)]
+        pairs += list(zip(vectors, (getattr(want, n) for n in names), strict=True))
+        for a, b in pairs:
+            scale = max(1.0, np.max(np.abs(b)))
+            assert np.max(np.abs(np.asarray(a) - b)) <= 1e-12 * scale
+
+
+def controller_outputs() -> dict:
+    """Force, derivatives and rddot of the test controller at STATES."""
+    results = {}
+    for law in ("proposed", "naive", "quadratic"):
+        dut = make_dut(law=law, friction=(0.4, 0.1))
+        for i, state in enumerate(STATES):
+            context = evaluate(dut, *state)
+            terms = dut.EvalControlTerms(context)
+            results[f"{law}-{i}"] = [
+                *dut.GetOutputPort("generalized_force").Eval(context).tolist(),
+                *dut.EvalTimeDerivatives(context).CopyToVector().tolist(),
+                float(terms.rddot),
+            ]
+    return results
+
+
+def test_controller_without_the_kernel_gives_the_same_numbers():
+    # NAVTRACK_KERNEL=numpy is read at import: a fresh interpreter.
+    code = (
+        "import json; from tests.test_float_kernel import controller_outputs; "
+        "from systems import float_kernel; assert not float_kernel.ENABLED; "
+        "print(json.dumps(controller_outputs()))"
+    )
+    environment = dict(os.environ, NAVTRACK_KERNEL="numpy")
+    completed = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        env=environment,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    without = json.loads(completed.stdout)
+    with_kernel = controller_outputs()
+    assert without.keys() == with_kernel.keys()
+    for key, want in without.items():
+        got = np.array(with_kernel[key])
+        scale = np.maximum(1.0, np.abs(want))
+        assert np.all(np.abs(got - want) <= 1e-12 * scale), key
