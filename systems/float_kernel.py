@@ -240,6 +240,23 @@ def rate_and_acceleration(
 
 
 @compiled
+def least_clearance(p, centers, signs, radii):
+    """min_i of navigation_function.clearances(p): the wall's rho_1 - ||p -
+    p_1||, each obstacle's ||p - p_i|| - rho_i [m]; and the index i."""
+    count, d = centers.shape
+    least, index = math.inf, 0
+    for i in range(count):
+        squared_distance = 0.0
+        for j in range(d):
+            offset = p[j] - centers[i, j]
+            squared_distance += offset * offset
+        clearance = signs[i] * (math.sqrt(squared_distance) - radii[i])
+        if clearance < least:
+            least, index = clearance, i
+    return least, index
+
+
+@compiled
 def force(M, C_phi_dot, D, D1, phi_dot, phi_ddot, dW_dqbar, qbar_dot):
     """The input (19) without gravity and friction compensation:
 

@@ -23,8 +23,9 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from systems import float_kernel
 from systems.kinematics import PlantKinematics
-from systems.navigation_function import SphereWorld, clearances
+from systems.navigation_function import SphereWorld
 
 
 class FreeSpaceMonitor(LeafSystem):
@@ -63,6 +64,11 @@ class FreeSpaceMonitor(LeafSystem):
             plant, end_effector_frame, world.boundary_center.size
         )
         self._world = world
+        self._circles = (
+            np.ascontiguousarray(world.centers),
+            np.ascontiguousarray(world.signs),
+            np.ascontiguousarray(world.radii),
+        )
         self._witness = self.MakeWitnessFunction(
             "the end effector leaves F",
             WitnessFunctionDirection.kPositiveThenNonPositive,
@@ -80,12 +86,17 @@ class FreeSpaceMonitor(LeafSystem):
         q = self._state_port.Eval(context)[: self._nq]
         return self._kinematics.forward(q)
 
+    def least_clearance(self, p) -> tuple[float, int]:
+        """(min_i c_i(p), i) at the task point p, the wall being i = 0."""
+        least, index = float_kernel.least_clearance(p, *self._circles)
+        return float(least), int(index)
+
     def _least_clearance(self, context) -> float:
-        return float(np.min(clearances(self.end_effector(context), self._world)))
+        return self.least_clearance(self.end_effector(context))[0]
 
     def _on_exit(self, context, event):
         p = self.end_effector(context)
-        index = int(np.argmin(clearances(p, self._world)))
+        index = self.least_clearance(p)[1]
         t = context.get_time()
         self.exit = {
             "time": float(t),

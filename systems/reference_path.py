@@ -26,6 +26,7 @@ agree to 1e-12), because the controller evaluates it at every integrator stage.
 import abc
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pydrake.math as dmath
@@ -35,9 +36,10 @@ from pydrake.multibody.tree import Frame
 from systems import float_kernel
 
 
-@dataclass(frozen=True)
-class PathPoint:
-    """The reference at one path parameter r.
+class PathPoint(NamedTuple):
+    """The reference at one path parameter r (a NamedTuple: the controller
+    makes one at every integrator stage, and a frozen dataclass costs three
+    times as much to construct).
 
     Attributes:
         phi: phi(r), shape (n,).
@@ -267,6 +269,21 @@ class CirclePath(ReferencePath):
         self._reference_angle = float(np.arctan2(offset[1], offset[0]))
         self._reference_cos = float(np.cos(self._reference_angle))
         self._reference_sin = float(np.sin(self._reference_angle))
+        # _two_link_circle_point's arguments after r
+        self._point_constants = (
+            float(self.center[0] - kinematics.base[0]),
+            float(self.center[1] - kinematics.base[1]),
+            self.radius,
+            self._sense,
+            float(kinematics.l1),
+            float(kinematics.l2),
+            float(kinematics.elbow),
+            self._reference_angle,
+            self._reference_cos,
+            self._reference_sin,
+            speed_law == "task",
+            self.speed,
+        )
 
     @property
     def num_positions(self) -> int:
@@ -306,25 +323,12 @@ class CirclePath(ReferencePath):
 
     def _evaluate_float(self, r: float) -> PathPoint:
         """evaluate() for a float r: _two_link_circle_point, compiled."""
-        kin = self.kinematics
-        ok, phi, dphi, ddphi, v, dv = _two_link_circle_point(
-            r,
-            self.center[0] - kin.base[0],
-            self.center[1] - kin.base[1],
-            self.radius,
-            self._sense,
-            kin.l1,
-            kin.l2,
-            float(kin.elbow),
-            self._reference_angle,
-            self._reference_cos,
-            self._reference_sin,
-            self.speed_law == "task",
-            self.speed,
-        )
+        ok, phi, dphi, ddphi, v, dv = _two_link_circle_point(r, *self._point_constants)
         if not ok:
             task_point = self.task_space(r)[0]
-            kin.inverse(task_point, self._reference_angle)  # raises the ValueError
+            self.kinematics.inverse(
+                task_point, self._reference_angle
+            )  # raises the ValueError
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
 
 

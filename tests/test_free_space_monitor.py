@@ -130,3 +130,16 @@ def test_summary_does_not_depend_on_the_step_cap(name):
     np.testing.assert_allclose(
         free["max_abs_torque"], capped["max_abs_torque"], rtol=1e-3
     )
+
+
+def test_least_clearance_is_the_least_of_the_clearances():
+    # The witness value against navigation_function.clearances at points
+    # inside and outside F; both compute rho - ||p - c|| in a few float
+    # operations on values below 2 m, so they agree to 1e-14 m.
+    _, monitor = coasting_base(0.1)
+    rng = np.random.default_rng(0)
+    for p in rng.uniform(-1.5, 1.5, (200, 2)):
+        want = clearances(p, monitor._world)
+        least, index = monitor.least_clearance(p)
+        assert abs(least - want.min()) <= 1e-14
+        assert want[index] == want.min()
