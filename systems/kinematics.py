@@ -29,7 +29,6 @@ to the length scale max(1 m, ||x||): a residual below
 tolerance * max(1 m, ||x||) is converged.
 """
 
-import math
 import numbers
 
 import numpy as np
@@ -52,7 +51,6 @@ _ANGULAR_COORDINATES = {
 # J is treated as singular when its smallest singular value is below this
 # fraction of its largest: a Newton step would then amplify the residual by
 # more than 1e9 and carry no information beyond rounding.
-_REFINE_ITERATIONS = 6  # Newton steps from a close guess before inverse()
 _SINGULAR_RATIO = 1e-9
 
 # The most halvings of one Newton step: 2^-30 ~ 1e-9 of a step, beyond which a
@@ -194,31 +192,6 @@ class PlantKinematics:
         if jacobian.dtype == object:
             jacobian = ExtractValue(jacobian)
         return np.linalg.svd(jacobian, compute_uv=False)
-
-    def refine(self, x: np.ndarray, guess: np.ndarray, *, tolerance: float = 1e-12):
-        """Newton's method from a guess already near the solution, undamped.
-
-        For the hot path of a tabulated branch (systems.reference_path): from
-        a guess within the branch's basin, a few steps reach the tolerance of
-        inverse(); otherwise it falls back to inverse().
-
-        Returns:
-            (q, f(q), J(q)) at the solution, float.
-
-        Raises:
-            IKError: as inverse().
-        """
-        threshold = tolerance * max(1.0, math.sqrt(x.dot(x)))
-        q = guess
-        for _ in range(_REFINE_ITERATIONS):
-            p_WE, J = self.forward_and_jacobian(q)
-            residual = x - p_WE
-            if math.sqrt(residual.dot(residual)) <= threshold:
-                return q, p_WE, J
-            q = q + np.linalg.solve(J, residual)
-        q = self.inverse(x, guess, tolerance=tolerance)
-        p_WE, J = self.forward_and_jacobian(q)
-        return q, p_WE, J
 
     def inverse(
         self,

@@ -493,23 +493,34 @@ class JointSpacePath(_CurvePath):
 class TaskSpacePath(_CurvePath):
     """A task-space curve phi_x(r) mapped to joint space by Newton's method.
 
-    phi(r) solves f(phi) = phi_x(r) on one branch, continued along r from a
-    start `guess` at r = 0; then, exactly as for the closed form,
+    At table points r_j, phi(r_j) solves f(phi) = phi_x(r_j) on one branch,
+    continued along r from a start `guess` at r = 0, and, exactly as for
+    the closed form,
 
         phi'  = J^-1 phi_x'
-        phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi')
-
-    so phi' and phi'' are the derivatives of the phi the controller uses (to
-    the Newton tolerance), and the error system (20) holds along a run.
+        phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi').
 
     The branch is tabulated once (`samples` points per lap, Newton from the
-    previous point plus phi' h); each evaluation starts Newton from the
-    table's cubic Hermite interpolation, so phi(r) depends on r alone and
-    stays on the tabulated branch. A closed curve's branch must close up to
-    whole turns of revolute joints: phi(r + 2 pi) = phi(r) + w with w a
-    multiple of 2 pi on every angle and 0 on every prismatic coordinate (a
-    path around the base winds the first joint once per lap).
+    previous point plus phi' h, with phi' and phi'' from the formulas above
+    at every point). Between table points phi is the quintic Hermite
+    interpolation of (phi, phi', phi''), a C^2 joint-space path whose own
+    derivatives are phi' and phi'', so (20) holds exactly along it; it
+    costs no kinematics at run time. Its task-space deviation
+    |f(phi(r)) - phi_x(r)| is measured at every interval's midpoint, where
+    the interpolation error h^6 phi^(6) u^3 (1 - u)^3 / 6! peaks, and the
+    table is refined until it is at most TABLE_DEVIATION
+    (``max_task_deviation`` holds the measured value, typically 1e-13 m).
+
+    A closed curve's branch must close up to whole turns of revolute joints:
+    phi(r + 2 pi) = phi(r) + w with w a multiple of 2 pi on every angle and 0
+    on every prismatic coordinate (a path around the base winds the first
+    joint once per lap).
     """
+
+    TABLE_DEVIATION = 1e-7
+    """Largest task-space deviation of the interpolated branch [m], a tenth
+    of the 1e-6 m the paths' contract allows (midpoints sample the maximum
+    of each interval's error, not its exact peak)."""
 
     def __init__(
         self,
@@ -546,9 +557,21 @@ class TaskSpacePath(_CurvePath):
         self.kinematics = kinematics
         self.speed = float(speed)
         self.speed_law = speed_law
-        start, end = curve.domain
-        self._start, self._step = start, (end - start) / samples
-        self._tabulate(np.asarray(guess, dtype=float), samples)
+        from systems.kinematics import IKError
+
+        guess = np.asarray(guess, dtype=float)
+        while True:
+            self._tabulate(guess, samples)
+            self.max_task_deviation = self._largest_midpoint_deviation()
+            if self.max_task_deviation <= self.TABLE_DEVIATION:
+                break
+            if samples >= 64 * 720:
+                raise IKError(
+                    "the inverse-kinematics branch cannot be tabulated to "
+                    f"{self.TABLE_DEVIATION:g} m: with {samples} points per lap "
+                    f"it deviates {self.max_task_deviation:.3g} m from the path"
+                )
+            samples *= 2
 
     @property
     def winding(self) -> np.ndarray:
@@ -556,9 +579,9 @@ class TaskSpacePath(_CurvePath):
         return self._winding.copy()
 
     @property
-    def table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(r_j, phi(r_j), phi'(r_j)) of the tabulated branch."""
-        return self._r.copy(), self._phi.copy(), self._dphi.copy()
+    def table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(r_j, phi(r_j), phi'(r_j), phi''(r_j)) of the tabulated branch."""
+        return self._r.copy(), self._phi.copy(), self._dphi.copy(), self._ddphi.copy()
 
     def _solve_at(self, r: float, guess: np.ndarray) -> np.ndarray:
         from systems.kinematics import IKError
@@ -574,6 +597,12 @@ class TaskSpacePath(_CurvePath):
     def _derivative(self, q, r: float) -> np.ndarray:
         _, dx, _ = self.curve.evaluate(r)
         return np.linalg.solve(self.kinematics.jacobian(q), dx)
+
+    def _second_derivative(self, q, dq, r: float) -> np.ndarray:
+        """phi'' = J^-1 (phi_x'' - Jdot(phi, phi') phi') at a branch point."""
+        _, _, ddx = self.curve.evaluate(r)
+        kin = self.kinematics
+        return np.linalg.solve(kin.jacobian(q), ddx - kin.jacobian_dot_times(q, dq))
 
     def _continue(self, r_a: float, q_a, dq_a, r_b: float):
         """(phi, phi') at r_b, continued from (q_a, dq_a) at r_a on the branch.
@@ -608,6 +637,8 @@ class TaskSpacePath(_CurvePath):
     def _tabulate(self, guess: np.ndarray, samples: int) -> None:
         from systems.kinematics import IKError
 
+        start, end = self.curve.domain
+        self._start, self._step = start, (end - start) / samples
         h = self._step
         r = self._start + h * np.arange(samples + 1)
         phi = np.empty((samples + 1, guess.size))
@@ -616,69 +647,110 @@ class TaskSpacePath(_CurvePath):
         dphi[0] = self._derivative(phi[0], r[0])
         for j in range(samples):
             phi[j + 1], dphi[j + 1] = self._continue(r[j], phi[j], dphi[j], r[j + 1])
-        self._r, self._phi, self._dphi = r, phi, dphi
-        self._winding = np.zeros(guess.size)
-        if self.period is None:
-            return
-        offset = phi[-1] - phi[0]
-        angular = self.kinematics.angular
-        turns = np.where(angular, np.round(offset / (2.0 * np.pi)), 0.0)
-        winding = turns * 2.0 * np.pi
-        if np.max(np.abs(offset - winding)) > 1e-6:
-            raise IKError(
-                "the inverse-kinematics branch does not close: after one lap "
-                f"phi changes by {np.round(offset, 6).tolist()}, which is not a "
-                "whole number of turns of the revolute joints (and zero on the "
-                "prismatic ones)"
-            )
-        self._winding = winding
-        # The last row is the first one a lap later: store it exactly so.
-        self._phi[-1] = phi[0] + winding
-
-    def _branch_point(self, r: float):
-        """(phi(r), J(phi(r))) for a float r: Newton from the table's Hermite
-        interpolation (accurate to ~h^4, so one or two steps reach 1e-12 m)."""
-        lap = 0.0
-        s = r
+        winding = np.zeros(guess.size)
         if self.period is not None:
-            lap = math.floor((r - self._start) / self.period)
-            s = r - lap * self.period
-        j = int((s - self._start) // self._step)
-        j = min(max(j, 0), len(self._r) - 2)
-        h = self._step
-        u = (s - self._r[j]) / h
-        h00, h10 = (1 + 2 * u) * (1 - u) ** 2, u * (1 - u) ** 2
-        h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1)
-        guess = (
-            h00 * self._phi[j]
-            + h10 * h * self._dphi[j]
-            + h01 * self._phi[j + 1]
-            + h11 * h * self._dphi[j + 1]
+            offset = phi[-1] - phi[0]
+            angular = self.kinematics.angular
+            turns = np.where(angular, np.round(offset / (2.0 * np.pi)), 0.0)
+            winding = turns * 2.0 * np.pi
+            if np.max(np.abs(offset - winding)) > 1e-6:
+                raise IKError(
+                    "the inverse-kinematics branch does not close: after one lap "
+                    f"phi changes by {np.round(offset, 6).tolist()}, which is not "
+                    "a whole number of turns of the revolute joints (and zero on "
+                    "the prismatic ones)"
+                )
+            # The last row is the first one a lap later: store it exactly so.
+            phi[-1], dphi[-1] = phi[0] + winding, dphi[0]
+        ddphi = np.array(
+            [
+                self._second_derivative(q, dq, rj)
+                for q, dq, rj in zip(phi, dphi, r, strict=True)
+            ]
         )
-        q, _, J = self.kinematics.refine(self.curve.evaluate(s)[0], guess)
-        return q + lap * self._winding, J
+        if self.period is not None:
+            ddphi[-1] = ddphi[0]
+        self._r, self._phi, self._dphi, self._ddphi = r, phi, dphi, ddphi
+        self._winding = winding
+
+    def _largest_midpoint_deviation(self) -> float:
+        """max_j |f(phi(r_j + h/2)) - phi_x(r_j + h/2)| over the table [m]."""
+        kin = self.kinematics
+        deviations = [
+            np.linalg.norm(
+                kin.forward(self.evaluate(float(r)).phi) - self.curve.evaluate(r)[0]
+            )
+            for r in self._r[:-1] + 0.5 * self._step
+        ]
+        return float(max(deviations))
 
     def evaluate(self, r) -> PathPoint:
-        kin = self.kinematics
-        if isinstance(r, float):
-            phi, J = self._branch_point(r)
-            x, dx, ddx = self.curve.evaluate(r)
-        else:
-            # AutoDiffXd: one Newton step from the float solution carries the
-            # exact first derivatives, dphi/dr = J^-1 phi_x'.
-            value = float(r.value())
-            phi_value, J_value = self._branch_point(value)
-            x, dx, ddx = self.curve.evaluate(r)
-            residual = x - kin.forward(phi_value)
-            phi = phi_value + _solve(J_value, residual)
-            J = kin.jacobian(phi)
-        dphi = _solve(J, dx)
-        ddphi = _solve(J, ddx - kin.jacobian_dot_times(phi, dphi))
+        is_float = isinstance(r, float)
+        value = r if is_float else float(r.value())
+        # r = s + lap * period with s in the table's domain
+        lap = 0.0
+        if self.period is not None:
+            lap = math.floor((value - self._start) / self.period)
+        s = r - lap * self.period if lap else r
+        j = int(((value - lap * (self.period or 0.0)) - self._start) // self._step)
+        j = min(max(j, 0), len(self._r) - 2)
+        u = (s - self._r[j]) / self._step
+        interpolate = _quintic_hermite if is_float else _quintic_hermite_any
+        phi, dphi, ddphi = interpolate(
+            u, self._step, self._phi, self._dphi, self._ddphi, j
+        )
+        if lap:
+            phi = phi + lap * self._winding
         if self.speed_law == "task":
+            _, dx, ddx = self.curve.evaluate(r)
             v, dv = _speed_terms(self.speed, dx, ddx)
         else:
             v, dv = _speed_terms(self.speed, dphi, ddphi)
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
+
+
+def _quintic_hermite_any(u, h, phi, dphi, ddphi, j):
+    """The quintic Hermite interpolation of a table between rows j and j + 1.
+
+    At u = (r - r_j) / h in [0, 1], the polynomial that matches phi, phi'
+    and phi'' at both rows; returns it and its first two derivatives in r.
+    For float or AutoDiffXd u (float tables).
+    """
+    u2 = u * u
+    u3 = u2 * u
+    u4 = u3 * u
+    u5 = u4 * u
+    p0, p1 = phi[j], phi[j + 1]
+    d0, d1 = h * dphi[j], h * dphi[j + 1]
+    a0, a1 = h * h * ddphi[j], h * h * ddphi[j + 1]
+    value = (
+        (1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5) * p0
+        + (u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5) * d0
+        + (0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5) * a0
+        + (0.5 * u3 - u4 + 0.5 * u5) * a1
+        + (-4.0 * u3 + 7.0 * u4 - 3.0 * u5) * d1
+        + (10.0 * u3 - 15.0 * u4 + 6.0 * u5) * p1
+    )
+    slope = (
+        (-30.0 * u2 + 60.0 * u3 - 30.0 * u4) * p0
+        + (1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4) * d0
+        + (u - 4.5 * u2 + 6.0 * u3 - 2.5 * u4) * a0
+        + (1.5 * u2 - 4.0 * u3 + 2.5 * u4) * a1
+        + (-12.0 * u2 + 28.0 * u3 - 15.0 * u4) * d1
+        + (30.0 * u2 - 60.0 * u3 + 30.0 * u4) * p1
+    ) / h
+    curvature = (
+        (-60.0 * u + 180.0 * u2 - 120.0 * u3) * p0
+        + (-36.0 * u + 96.0 * u2 - 60.0 * u3) * d0
+        + (1.0 - 9.0 * u + 18.0 * u2 - 10.0 * u3) * a0
+        + (3.0 * u - 12.0 * u2 + 10.0 * u3) * a1
+        + (-24.0 * u + 84.0 * u2 - 60.0 * u3) * d1
+        + (60.0 * u - 180.0 * u2 + 120.0 * u3) * p1
+    ) / (h * h)
+    return value, slope, curvature
+
+
+_quintic_hermite = float_kernel.compiled(_quintic_hermite_any)
 
 
 def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60):

@@ -169,9 +169,10 @@ def test_spline_path_derivatives_match_finite_differences(arm_kinematics, speed_
             p.ddphi, (plus.dphi - minus.dphi) / (2 * h), atol=1e-7
         )
         assert p.dv == pytest.approx((plus.v - minus.v) / (2 * h), abs=1e-7)
-        # f(phi(r)) is the spline: Newton's residual is below 1e-12 m.
+        # f(phi(r)) is the spline up to the table's quintic interpolation
+        # error (measured below 1e-12 m at 720 points; the contract is 1e-6).
         x = dut.curve.evaluate(r)[0]
-        np.testing.assert_allclose(ARM.forward(p.phi), x, atol=1e-12)
+        np.testing.assert_allclose(ARM.forward(p.phi), x, atol=1e-10)
 
 
 def test_spline_path_autodiff_derivatives_equal_the_float_ones(arm_kinematics):
@@ -193,6 +194,60 @@ def test_spline_path_autodiff_derivatives_equal_the_float_ones(arm_kinematics):
                 [a.derivatives()[0] for a in ad], slope, atol=1e-9
             )
         assert got.v.derivatives()[0] == pytest.approx(want.dv, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "name", ["spatial_arm.yaml", "mobile_base.yaml", "paper_arm_spline.yaml"]
+)
+def test_the_tabulated_branch_stays_within_1e6_m_of_the_task_curve(name):
+    # The contract of a tabulated joint-space path: |f(phi(r)) - phi_x(r)| <=
+    # 1e-6 m everywhere. Checked at 2000 random r over three laps, with f
+    # from the plant (independent of the table), beside the midpoint
+    # maximum the path measured itself.
+    from diagrams import robot
+    from diagrams.scenario import load_scenario
+    from systems.reference_path import TaskSpacePath
+    from tests.conftest import REPO
+
+    scenario = load_scenario(REPO / "models" / name, check_navigation_function=False)
+    plant = robot.load_plant(scenario.arm.urdf)
+    kinematics = robot.plant_kinematics(scenario, plant)
+    two_link = robot.two_link_kinematics(scenario, plant)
+    dut = robot.reference_path(scenario, kinematics, two_link)
+    assert isinstance(dut, TaskSpacePath)
+    assert dut.max_task_deviation <= TaskSpacePath.TABLE_DEVIATION
+    for r in np.random.default_rng(0).uniform(-2 * np.pi, 4 * np.pi, 2000):
+        x = dut.curve.evaluate(float(r))[0]
+        assert np.linalg.norm(kinematics.forward(dut.phi(float(r))) - x) <= 1e-6
+
+
+def test_a_coarse_table_is_refined_until_the_deviation_holds(arm_kinematics):
+    # 8 points per lap interpolate the circle's branch to about 1e-4 m; the
+    # path doubles them until the midpoint deviation is below 1e-7 m.
+    from systems.reference_path import TaskSpacePath
+    from systems.task_curves import CircleCurve
+
+    curve = CircleCurve(center=[0.5, 0.0], radius=0.3)
+    dut = TaskSpacePath(
+        curve=curve,
+        kinematics=arm_kinematics,
+        guess=ARM.inverse(curve.evaluate(0.0)[0]),
+        speed=0.5,
+        samples=8,
+    )
+    assert len(dut.table[0]) - 1 > 8
+    assert dut.max_task_deviation <= TaskSpacePath.TABLE_DEVIATION
+
+
+def test_the_tabulated_branch_is_c2_at_the_table_points(arm_kinematics):
+    # Either side of a table point, 1e-9 apart in r, the second derivative may
+    # differ by no more than 1e-9 times the third (below 100 on this spline).
+    dut = spline_path(arm_kinematics)
+    r_table = dut.table[0]
+    for r in r_table[1:-1:37]:
+        left, right = dut.evaluate(float(r) - 1e-9), dut.evaluate(float(r) + 1e-9)
+        np.testing.assert_allclose(left.ddphi, right.ddphi, atol=1e-6)
+        np.testing.assert_allclose(left.dphi, right.dphi, atol=1e-6)
 
 
 def test_a_path_around_the_base_winds_the_first_joint(arm_kinematics):
