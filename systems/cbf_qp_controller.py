@@ -1,0 +1,663 @@
+"""The ``cbf_qp`` law: the free-space tracker filtered by an exponential-CBF QP.
+
+The modern alternative to Sakurama & Nakano's closed form: track the path
+with the free-space controller (19) and its quadratic potential (law
+``quadratic``: W = k ||qbar||^2, rdot = v(r)), and let a quadratic program
+change that nominal force u_nom as little as it must to keep the end
+effector in F,
+
+    u = argmin ||u - u_nom||^2
+        subject to  hdd_i + 2 alpha hd_i + alpha^2 h_i >= 0   for every O_i
+                    |u_j| <= torque_limit                      (when set)
+
+with the barrier h_i(q) = O_i(f(q)) of (14)-(15) in m^2 (the wall and each
+obstacle, systems/navigation_function.py). h_i has relative degree two in
+u, and the condition is the exponential control barrier function of Nguyen
+& Sreenath with both poles at -alpha: with x = f(q), xdot = J qdot,
+
+    hd_i  = grad_x O_i . xdot
+    hdd_i = xdot^T Hess_x O_i xdot + grad_x O_i . (Jdot qdot) + grad_x O_i . J qdd
+    qdd   = M^-1 (u + tau_g + tau_f - C(q, qdot) qdot - D qdot)
+
+(Drake: M vdot + CalcBiasTerm = tau_g + u - D v; tau_g from
+CalcGravityGeneralizedForces, D the joint damping, tau_f the Coulomb
+friction when the controller compensates it). Hess_x O_i = 2 s_i I with
+s_i = -1 for the wall, +1 for an obstacle, so each condition is affine in u:
+a_i . u >= b_i (:func:`barrier_rows`). If h_i > 0 and hd_i + alpha h_i >= 0
+at the start (at rest: hd_i = 0), the condition keeps h_i > 0 for all time,
+as long as the QP is feasible and the model is the plant.
+
+The mathematics is in pure functions and a small solver class that tests
+call without a diagram: :func:`barrier_rows` (a_i, b_i),
+:class:`SafetyFilterQp` (the QP), :class:`QpStatistics`.
+"""
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.symbolic import Expression
+from pydrake.systems.framework import SystemScalarConverter
+
+from systems.coulomb_friction import coulomb_friction_force
+from systems.navigation_function import SphereWorld, obstacle_functions
+from systems.path_tracking_controller import (
+    LAWS,
+    ControllerParameters,
+    ControlTerms,
+    PathTrackingController_,
+    has_gravity_forces,
+    joint_damping,
+)
+from systems.reference_path import ReferencePath
+
+CBF_QP = "cbf_qp"
+"""The law's name (``controller.law: cbf_qp``)."""
+
+CONTROLLER_LAWS = (*LAWS, CBF_QP)
+"""Every law a scenario can name: the path-tracking controller's and cbf_qp."""
+
+NOMINAL_LAW = "quadratic"
+"""The law whose force the QP filters: (19) with W = k ||qbar||^2, rdot = v(r)."""
+
+NO_AUTODIFF = (
+    "the cbf_qp law (CbfQpController) is float only: its force is the solution "
+    "of a Drake MathematicalProgram, which does not run in AutoDiffXd (nor in "
+    "symbolic form), so the law has no AutoDiffXd form to linearise or "
+    "differentiate"
+)
+"""The one error every scalar conversion of a CbfQpController raises."""
+
+OSQP_OPTIONS = {
+    "eps_abs": 1e-10,
+    "eps_rel": 1e-10,
+    "eps_prim_inf": 1e-10,
+    "eps_dual_inf": 1e-10,
+    "max_iter": 20000,
+    "polishing": 1,
+    "rho": 1.0,
+}
+"""OSQP settings of every solve, by the names drake's OsqpSolver takes (it
+bundles OSQP 1.0 and rejects unknown names: the 0.6 names ``polish`` and
+``warm_start`` are refused). With OSQP's default eps_abs = eps_rel = 1e-3
+and no polishing, the force of the paper scenario's first 2 s (continuous)
+differs from this setting's by up to 0.016 N m and the joint path by 1.1e-5
+rad. At 1e-10 with polishing (an equality-constrained solve on the active
+set that ADMM found) the solutions meet primal feasibility to 1e-13 N m on
+the normalised rows, and the KKT tests of tests/test_cbf_qp_controller.py
+at 1e-8. The infeasibility tolerances are as tight, so that OSQP does not
+call a QP at the edge of feasibility infeasible. rho = 1 (OSQP's default is 0.1): on
+30958 QPs recorded from runs of the paper scenario (alpha from 1 to 1000,
+torque limits none, 1, 3, 10 N m), the default reached max_iter on 4 and
+failed on one; rho = 1 solved all, in at most 2500 iterations (median 75).
+max_iter is the safety net: a QP that reaches it goes to the least-violation
+problem (SafetyFilterQp)."""
+
+_OSQP_SOLVED = 1  # OsqpSolverDetails.status_val of an accurate solution
+
+FEASIBILITY_TOLERANCE = 1e-8
+"""The largest violation of a normalised row (N m) that still counts as met."""
+
+
+@dataclass(frozen=True)
+class CbfParameters:
+    """The safety filter's parameters (``controller.cbf``).
+
+    Attributes:
+        alpha: the double pole of the exponential CBF [1/s], > 0.
+        torque_limit: the bound on every |u_j| (N m or N), or None.
+        slack_penalty: the price per unit of violation (N m, on rows
+            normalised to unit length) in the least-violation problem of an
+            infeasible QP. Larger than 2 ||u - u_nom|| can be, it makes
+            the violation smallest before the force is closest to u_nom.
+    """
+
+    alpha: float = 10.0
+    torque_limit: float | None = None
+    slack_penalty: float = 1e4
+
+    def __post_init__(self):
+        if not self.alpha > 0.0:
+            raise ValueError(f"alpha must be > 0, got {self.alpha}")
+        if self.torque_limit is not None and not self.torque_limit > 0.0:
+            raise ValueError(
+                f"torque_limit must be > 0 or None, got {self.torque_limit}"
+            )
+
+
+class BarrierRows(NamedTuple):
+    """The CBF conditions a_i . u >= b_i at one state, one row per O_i.
+
+    Attributes:
+        A: the rows a_i = grad_x O_i^T J M^-1, shape (l, n).
+        b: b_i = -(hdd_i at u = 0 + 2 alpha hd_i + alpha^2 h_i), shape (l,).
+        h: h_i = O_i(f(q)), shape (l,) (the wall first).
+        h_dot: hd_i, shape (l,).
+        h_ddot_free: hdd_i at u = 0, shape (l,): hdd_i = a_i . u + h_ddot_free_i.
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    h: np.ndarray
+    h_dot: np.ndarray
+    h_ddot_free: np.ndarray
+
+
+def barrier_rows(
+    *,
+    p_WE: np.ndarray,
+    J: np.ndarray,
+    Jdot_v: np.ndarray,
+    v: np.ndarray,
+    M: np.ndarray,
+    drift: np.ndarray,
+    world: SphereWorld,
+    alpha: float,
+) -> BarrierRows:
+    """The exponential-CBF conditions for every O_i, affine in u.
+
+    Args:
+        p_WE: x = f(q), shape (d,).
+        J: df/dq at q, shape (d, n).
+        Jdot_v: Jdot(q, qdot) qdot, shape (d,).
+        v: qdot, shape (n,).
+        M: the mass matrix M(q), shape (n, n).
+        drift: the generalized force besides u, tau_g + tau_f - C(q, qdot)
+            qdot - D qdot, so that qdd = M^-1 (u + drift); shape (n,).
+        world: the workspace F.
+        alpha: the CBF's double pole [1/s].
+
+    Returns:
+        The BarrierRows.
+    """
+    h, grad = obstacle_functions(p_WE, world)  # grad_x O_i, shape (l, d)
+    xdot = J.dot(v)
+    h_dot = grad.dot(xdot)
+    A = np.linalg.solve(M, grad.dot(J).T).T  # grad^T J M^-1 (M is symmetric)
+    # Hess_x O_i = 2 s_i I.
+    h_ddot_free = 2.0 * world.signs * xdot.dot(xdot) + grad.dot(Jdot_v) + A.dot(drift)
+    b = -(h_ddot_free + 2.0 * alpha * h_dot + alpha**2 * h)
+    return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
+
+
+class QpSolution(NamedTuple):
+    """One solve of the safety filter.
+
+    Attributes:
+        u: the filtered force, shape (n,).
+        feasible: whether the QP was feasible (False: u is the least-violation
+            solution).
+        slack: the violation b_i - a_i . u where positive, else 0, of the
+            rows as given, shape (l,).
+        duals: the multipliers of the rows a_i . u >= b_i as given (>= 0),
+            shape (l,); for an infeasible QP, those of the least-violation
+            problem's rows a_i . u + s_i >= b_i.
+        limit_duals: the multipliers of the torque limits (positive where
+            u_j = -limit, negative where u_j = +limit), shape (n,); zero
+            without a limit. Stationarity: 2 (u - u_nom) = A^T duals +
+            limit_duals.
+        solve_time_s: the wall time of the call (coefficient updates, OSQP,
+            and for an infeasible QP both solves) [s].
+        iterations: OSQP's iterations (both solves' for an infeasible QP);
+            0 when u_nom met every condition and OSQP did not run.
+    """
+
+    u: np.ndarray
+    feasible: bool
+    slack: np.ndarray
+    duals: np.ndarray
+    limit_duals: np.ndarray
+    solve_time_s: float
+    iterations: int
+
+
+class QpDidNotConverge(RuntimeError):
+    """OSQP ended without an accurate solution (not an infeasible QP)."""
+
+
+class SafetyFilterQp:
+    """u = argmin ||u - u_nom||^2 s.t. A u >= b (and |u_j| <= limit), by OSQP.
+
+    Two MathematicalPrograms are built once and their coefficients updated
+    at each solve: the QP itself and, for when OSQP finds it infeasible
+    (torque limits), the least-violation problem
+
+        min ||u - u_nom||^2 + slack_penalty sum_i s_i
+        s.t. A u + s >= b,  s >= 0,  |u_j| <= limit.
+
+    When u_nom meets every row and limit it is the solution (the
+    unconstrained minimiser is feasible), and OSQP is not called. Otherwise
+    the rows are normalised to unit length (the solution is the same; the
+    duals are given for the rows as passed), so that the tolerances and the
+    penalty are in N m, and OSQP starts from the previous solution (drake
+    passes the initial guess to OSQP's primal warm start; drake sets OSQP up
+    afresh at each solve, so the dual iterate starts at zero). Measured on
+    6154 QPs of paper-scenario runs: 142 iterations on average (median 75)
+    from the previous solution, 181 (median 100) from u_nom.
+    """
+
+    def __init__(
+        self,
+        num_inputs: int,
+        num_rows: int,
+        *,
+        torque_limit: float | None = None,
+        slack_penalty: float = 1e4,
+    ):
+        n, m = num_inputs, num_rows
+        self._n, self._m = n, m
+        self._solver = OsqpSolver()
+        self._options = SolverOptions()
+        for name, value in OSQP_OPTIONS.items():
+            self._options.SetOption(OsqpSolver.id(), name, value)
+        infinite = np.full(m, np.inf)
+
+        self._prog = MathematicalProgram()
+        u = self._prog.NewContinuousVariables(n, "u")
+        self._cost = self._prog.AddQuadraticCost(
+            2.0 * np.eye(n), np.zeros(n), 0.0, u, is_convex=True
+        )
+        self._rows = self._prog.AddLinearConstraint(
+            np.ones((m, n)), -infinite, infinite, u
+        )
+        self._torque_limit = torque_limit
+        self._limits = None
+        if torque_limit is not None:
+            self._limits = self._prog.AddBoundingBoxConstraint(
+                -torque_limit, torque_limit, u
+            )
+
+        self._slack_prog = MathematicalProgram()
+        us = self._slack_prog.NewContinuousVariables(n, "u")
+        s = self._slack_prog.NewContinuousVariables(m, "s")
+        self._slack_cost = self._slack_prog.AddQuadraticCost(
+            2.0 * np.eye(n), np.zeros(n), 0.0, us, is_convex=True
+        )
+        self._slack_prog.AddLinearCost(slack_penalty * np.ones(m), 0.0, s)
+        self._slack_rows = self._slack_prog.AddLinearConstraint(
+            np.ones((m, n + m)), -infinite, infinite, np.concatenate([us, s])
+        )
+        self._slack_prog.AddBoundingBoxConstraint(0.0, np.inf, s)
+        self._slack_limits = None
+        if torque_limit is not None:
+            self._slack_limits = self._slack_prog.AddBoundingBoxConstraint(
+                -torque_limit, torque_limit, us
+            )
+        self._guess = None
+
+    def reset(self) -> None:
+        """Forgets the warm start (the next solve starts cold)."""
+        self._guess = None
+
+    def solve(self, u_nom: np.ndarray, A: np.ndarray, b: np.ndarray) -> QpSolution:
+        """Filters u_nom through the rows A u >= b (and the torque limits).
+
+        Raises:
+            QpDidNotConverge: OSQP stopped without an accurate solution of a
+                feasible QP, or without one of the least-violation problem.
+        """
+        start = time.perf_counter()
+        n, m = self._n, self._m
+        if self._admits(u_nom, A, b):
+            # The unconstrained minimiser is feasible, hence the solution.
+            self._guess = u_nom
+            return QpSolution(
+                u=u_nom,
+                feasible=True,
+                slack=np.zeros(m),
+                duals=np.zeros(m),
+                limit_duals=np.zeros(n),
+                solve_time_s=time.perf_counter() - start,
+                iterations=0,
+            )
+        norms = np.sqrt((A * A).sum(axis=1))
+        scale = np.where(norms > 0.0, norms, 1.0)
+        A_hat, b_hat = A / scale[:, None], b / scale
+        # ||u - u_nom||^2 = u^T u - 2 u_nom^T u + ||u_nom||^2.
+        cost_b, cost_c = -2.0 * u_nom, float(u_nom.dot(u_nom))
+        Q = 2.0 * np.eye(n)
+        self._cost.evaluator().UpdateCoefficients(Q, cost_b, cost_c, is_convex=True)
+        self._rows.evaluator().UpdateCoefficients(A_hat, b_hat, np.full(m, np.inf))
+        guess = u_nom if self._guess is None else self._guess
+        result = self._solver.Solve(self._prog, guess, self._options)
+        details = result.get_solver_details()
+        iterations = details.iter
+        if result.is_success() and details.status_val == _OSQP_SOLVED:
+            u = result.GetSolution(self._prog.decision_variables())
+            duals = result.GetDualSolution(self._rows) / scale
+            limit_duals = self._limit_duals(result, self._limits)
+            feasible = True
+        else:
+            # Infeasible, or at the edge of feasibility where OSQP finds
+            # neither a solution nor a certificate within max_iter: the
+            # least-violation problem decides.
+            u, duals, limit_duals, more = self._least_violation(
+                Q, cost_b, cost_c, A_hat, b_hat, guess
+            )
+            duals = duals / scale
+            iterations += more
+            feasible = bool(np.max(b_hat - A_hat.dot(u)) <= FEASIBILITY_TOLERANCE)
+        self._guess = u
+        slack = np.maximum(b - A.dot(u), 0.0)
+        return QpSolution(
+            u=u,
+            feasible=feasible,
+            slack=slack,
+            duals=duals,
+            limit_duals=limit_duals,
+            solve_time_s=time.perf_counter() - start,
+            iterations=iterations,
+        )
+
+    def _admits(self, u_nom, A, b) -> bool:
+        """Whether u_nom meets every row and the torque limits."""
+        if (
+            self._torque_limit is not None
+            and np.max(np.abs(u_nom)) > self._torque_limit
+        ):
+            return False
+        return bool(np.all(A.dot(u_nom) >= b))
+
+    def _least_violation(self, Q, cost_b, cost_c, A_hat, b_hat, guess):
+        n, m = self._n, self._m
+        self._slack_cost.evaluator().UpdateCoefficients(
+            Q, cost_b, cost_c, is_convex=True
+        )
+        self._slack_rows.evaluator().UpdateCoefficients(
+            np.hstack([A_hat, np.eye(m)]), b_hat, np.full(m, np.inf)
+        )
+        start = np.concatenate([guess, np.maximum(b_hat - A_hat.dot(guess), 0.0)])
+        result = self._solver.Solve(self._slack_prog, start, self._options)
+        details = result.get_solver_details()
+        if not (result.is_success() and details.status_val == _OSQP_SOLVED):
+            raise QpDidNotConverge(
+                "OSQP did not solve the cbf_qp least-violation problem: "
+                f"{result.get_solution_result()} (status {details.status_val}) "
+                f"after {details.iter} iterations"
+            )
+        x = result.GetSolution(self._slack_prog.decision_variables())
+        duals = result.GetDualSolution(self._slack_rows)
+        limit_duals = self._limit_duals(result, self._slack_limits)
+        return x[:n], duals, limit_duals, details.iter
+
+    def _limit_duals(self, result, limits) -> np.ndarray:
+        if limits is None:
+            return np.zeros(self._n)
+        return result.GetDualSolution(limits)
+
+
+@dataclass
+class QpStatistics:
+    """What the safety filter did in one run (summary.json ``qp``).
+
+    Attributes:
+        solves: QP solves (one per evaluation of the force at a new state).
+        osqp_solves: those in which u_nom broke a condition, so OSQP ran.
+        max_iterations: the most OSQP iterations of one solve.
+        infeasible: solves whose QP was infeasible (least-violation force).
+        first_infeasible_time: the context time of the first of them [s]
+            (an integrator stage, possibly of a step then shortened), or None.
+        total_solve_s, max_solve_s: wall time of the solves [s].
+        total_osqp_s: wall time of the solves in which OSQP ran [s].
+    """
+
+    solves: int = 0
+    osqp_solves: int = 0
+    max_iterations: int = 0
+    infeasible: int = 0
+    first_infeasible_time: float | None = None
+    total_solve_s: float = 0.0
+    max_solve_s: float = 0.0
+    total_osqp_s: float = 0.0
+
+    def record(self, t: float, solution: QpSolution) -> None:
+        """Counts one solve at time t."""
+        self.solves += 1
+        self.total_solve_s += solution.solve_time_s
+        self.max_solve_s = max(self.max_solve_s, solution.solve_time_s)
+        if solution.iterations > 0:
+            self.osqp_solves += 1
+            self.total_osqp_s += solution.solve_time_s
+            self.max_iterations = max(self.max_iterations, solution.iterations)
+        if not solution.feasible:
+            self.infeasible += 1
+            if self.first_infeasible_time is None:
+                self.first_infeasible_time = float(t)
+
+    def summary(self) -> dict:
+        """{solves, infeasible, first_infeasible_time, mean_solve_us,
+        max_solve_us, osqp_solves, mean_osqp_solve_us, max_iterations}; the
+        times are wall times of one solve [us] (null before any solve)."""
+        mean = self.total_solve_s / self.solves if self.solves else None
+        osqp = self.total_osqp_s / self.osqp_solves if self.osqp_solves else None
+        return {
+            "solves": self.solves,
+            "infeasible": self.infeasible,
+            "first_infeasible_time": self.first_infeasible_time,
+            "mean_solve_us": None if mean is None else 1e6 * mean,
+            "max_solve_us": 1e6 * self.max_solve_s if self.solves else None,
+            "osqp_solves": self.osqp_solves,
+            "mean_osqp_solve_us": None if osqp is None else 1e6 * osqp,
+            "max_iterations": self.max_iterations,
+        }
+
+
+@dataclass
+class CbfControlTerms(ControlTerms):
+    """ControlTerms whose u is the filtered force.
+
+    Attributes:
+        u_nominal: the quadratic law's force (19), the QP's u_nom.
+        rows: the BarrierRows at this state.
+        solution: the QpSolution.
+        filtered: the ControllerInputs the filter ran on (to recognise
+            terms already filtered).
+    """
+
+    u_nominal: np.ndarray = None
+    rows: BarrierRows = None
+    solution: QpSolution = None
+    filtered: object = None
+
+
+def _refuse_conversion(system):
+    raise TypeError(NO_AUTODIFF)
+
+
+class CbfQpController(PathTrackingController_[float]):
+    """The free-space tracker (19) with an exponential-CBF safety filter.
+
+    .. pydrake_system::
+
+        name: CbfQpController
+        input_ports:
+        - estimated_state
+        output_ports:
+        - generalized_force
+        - navigation_value
+        - path_parameter
+        - path_speed
+        - reference_state
+        - g
+
+    The ports and the continuous state (g, r) are those of
+    PathTrackingController, and so is everything but the force: this is a
+    PathTrackingController_[float] built with the ``quadratic`` law (W = k
+    ||qbar||^2, rdot = v(r), Section 3.2 of Sakurama & Nakano), whose force
+    u_nom = (19) is replaced by the QP's
+
+        u = argmin ||u - u_nom||^2
+            s.t. hdd_i + 2 alpha hd_i + alpha^2 h_i >= 0,  h_i = O_i(f(q))
+                 |u_j| <= torque_limit (when set)
+
+    (the module docstring derives the rows). The subclass overrides only
+    _calc_terms, the calculation of the control-terms cache entry: it lets
+    the base compute the nominal terms, then adds the filter. The barrier
+    terms (M, C(q, qdot) qdot, tau_g, f(q), J, Jdot qdot) come from the
+    controller's own float copy of the plant.
+
+    Solver: Drake's MathematicalProgram with OSQP (:data:`OSQP_OPTIONS`:
+    eps_abs = eps_rel = 1e-10, polishing on, rho = 1, max_iter 20000),
+    warm-started from the previous solution. OSQP, not Clarabel, because it
+    takes an initial guess (Clarabel, an interior-point method, does not);
+    with polishing its solutions meet the KKT conditions to 1e-8 and better.
+    An infeasible QP (a torque limit) gets the least-violation force
+    (:class:`SafetyFilterQp`), counted in the statistics.
+
+    Statistics (:attr:`qp_statistics`) count the solves of this system,
+    whatever the context: SetInitialState, which starts every run, resets
+    them and the warm start.
+
+    Float only: ToAutoDiffXd(), ToSymbolic() and ToScalarType[T]() raise
+    TypeError(:data:`NO_AUTODIFF`), and so does the scalar conversion of a
+    diagram that contains it (Linearize included); ToAutoDiffXdMaybe() and
+    ToSymbolicMaybe() return None.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        end_effector_frame: str,
+        path: ReferencePath,
+        world: SphereWorld,
+        params: ControllerParameters,
+        cbf: CbfParameters,
+    ):
+        """
+        Args:
+            plant: the finalized plant of the arm (float).
+            end_effector_frame: name of the frame whose origin is E.
+            path: the reference path.
+            world: the workspace F.
+            params: the design parameters; the law is replaced by
+                ``quadratic`` (the nominal), the rest is used as given.
+            cbf: the safety filter's parameters.
+        """
+        # The base's TemplateSystem __init__ constructs the base class only;
+        # the converter refuses every scalar type with one message.
+        converter = SystemScalarConverter()
+        converter._AddConstructor[AutoDiffXd, float](_refuse_conversion)
+        converter._AddConstructor[Expression, float](_refuse_conversion)
+        nominal = dataclasses.replace(params, law=NOMINAL_LAW)
+        PathTrackingController_[float].__init__(
+            self, plant, end_effector_frame, path, world, nominal, converter=converter
+        )
+        self._cbf = cbf
+        self._model = plant.Clone()
+        self._model_context = self._model.CreateDefaultContext()
+        self._model_frame = self._model.GetFrameByName(end_effector_frame)
+        self._model_world = self._model.world_frame()
+        self._model_damping = joint_damping(plant)
+        self._model_gravity = has_gravity_forces(plant)
+        self._filter = SafetyFilterQp(
+            plant.num_velocities(),
+            1 + world.obstacle_radii.size,
+            torque_limit=cbf.torque_limit,
+            slack_penalty=cbf.slack_penalty,
+        )
+        self._statistics = QpStatistics()
+
+    @property
+    def cbf(self) -> CbfParameters:
+        return self._cbf
+
+    @property
+    def qp_statistics(self) -> QpStatistics:
+        """The statistics since the last SetInitialState (or reset_qp)."""
+        return self._statistics
+
+    def reset_qp(self) -> None:
+        """Clears the statistics and the warm start."""
+        self._statistics = QpStatistics()
+        self._filter.reset()
+
+    def SetInitialState(self, context, q, r) -> None:
+        """Sets (g(0), r(0)) as the base does, and starts a run: reset_qp()."""
+        self.reset_qp()
+        super().SetInitialState(context, q, r)
+
+    def ToAutoDiffXd(self):
+        raise TypeError(NO_AUTODIFF)
+
+    def ToSymbolic(self):
+        raise TypeError(NO_AUTODIFF)
+
+    def ToAutoDiffXdMaybe(self):
+        return None
+
+    def ToSymbolicMaybe(self):
+        return None
+
+    class _RefusingTemplate:
+        """ToScalarType[T]: every T refused (the base's would build a
+        PathTrackingController_[T], silently dropping the filter)."""
+
+        def __getitem__(self, scalar):
+            def convert(*args, **kwargs):
+                raise TypeError(NO_AUTODIFF)
+
+            return convert
+
+    ToScalarType = _RefusingTemplate()
+
+    def barrier_terms(self, q: np.ndarray, v: np.ndarray) -> BarrierRows:
+        """The CBF rows at joint position q and velocity v."""
+        model, context = self._model, self._model_context
+        model.SetPositions(context, q)
+        model.SetVelocities(context, v)
+        origin, world, frame = np.zeros(3), self._model_world, self._model_frame
+        d = self.world.boundary_center.size
+        p_WE = model.CalcPointsPositions(context, frame, origin, world)[:d, 0]
+        J = model.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, origin, world, world
+        )[:d]
+        Jdot_v = model.CalcBiasTranslationalAcceleration(
+            context, JacobianWrtVariable.kV, frame, origin, world, world
+        )[:d, 0]
+        drift = -model.CalcBiasTerm(context) - self._model_damping.dot(v)
+        if self._model_gravity:
+            drift = drift + model.CalcGravityGeneralizedForces(context)
+        p = self.params
+        if p.compensates_friction:
+            drift = drift + coulomb_friction_force(
+                v, p.friction_coefficients, p.friction_smoothing_velocity
+            )
+        return barrier_rows(
+            p_WE=p_WE,
+            J=J,
+            Jdot_v=Jdot_v,
+            v=v,
+            M=model.CalcMassMatrix(context),
+            drift=drift,
+            world=self.world,
+            alpha=self._cbf.alpha,
+        )
+
+    def _calc_terms(self, context, abstract_value):
+        super()._calc_terms(context, abstract_value)
+        nominal = abstract_value.get_value()
+        if isinstance(nominal, CbfControlTerms) and nominal.filtered is nominal.inputs:
+            return  # the base kept terms this filter has already filtered
+        inputs = nominal.inputs
+        rows = self.barrier_terms(inputs.q, inputs.v)
+        solution = self._filter.solve(nominal.u, rows.A, rows.b)
+        self._statistics.record(inputs.t, solution)
+        fields = {
+            f.name: getattr(nominal, f.name) for f in dataclasses.fields(ControlTerms)
+        }
+        fields["u"] = solution.u
+        abstract_value.set_value(
+            CbfControlTerms(
+                **fields,
+                u_nominal=nominal.u,
+                rows=rows,
+                solution=solution,
+                filtered=inputs,
+            )
+        )
