@@ -26,6 +26,7 @@ from diagrams.validation import (
     find_spurious_minima,
     numerical_exit_risks,
 )
+from systems.cbf_qp_controller import CBF_QP, NOMINAL_LAW, CbfParameters
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import ControllerParameters
 
@@ -109,6 +110,12 @@ class Initial:
 
 
 @dataclass
+class CbfConfig:
+    alpha: float = 10.0  # the exponential CBF's double pole [1/s]
+    torque_limit: float | None = None  # |u_j| <= this (N m or N); null: none
+
+
+@dataclass
 class ControllerConfig:
     law: str = "proposed"
     kappa: int = 8
@@ -120,6 +127,7 @@ class ControllerConfig:
     gamma2: float = 10.0
     gamma3: float = 0.8
     gamma4: float = 5.0
+    cbf: CbfConfig = field(default_factory=CbfConfig)  # law cbf_qp only
 
 
 def _rename_field(cls, attribute: str, key: str) -> None:
@@ -190,11 +198,14 @@ class Scenario:
     simulation: Simulation = field(default_factory=Simulation)
 
     def controller_parameters(self) -> ControllerParameters:
-        """The controller's design parameters, with friction compensation."""
+        """The controller's design parameters, with friction compensation.
+
+        For the cbf_qp law, those of its nominal law (quadratic).
+        """
         c, impl = self.controller, self.implementation
         friction = np.asarray(impl.coulomb_friction or [0.0] * len(c.D1), dtype=float)
         return ControllerParameters(
-            law=c.law,
+            law=NOMINAL_LAW if c.law == CBF_QP else c.law,
             kappa=int(c.kappa),
             lam=float(c.lambda_),
             k=float(c.k),
@@ -208,6 +219,15 @@ class Scenario:
                 friction if impl.friction_compensation else np.zeros_like(friction)
             ),
             friction_smoothing_velocity=impl.friction_smoothing_velocity,
+        )
+
+    def cbf_parameters(self) -> CbfParameters:
+        """The cbf_qp law's safety-filter parameters (``controller.cbf``)."""
+        cbf = self.controller.cbf
+        limit = cbf.torque_limit
+        return CbfParameters(
+            alpha=float(cbf.alpha),
+            torque_limit=None if limit is None else float(limit),
         )
 
     def __reduce__(self):
@@ -331,7 +351,8 @@ def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = T
     check_structure(scenario.to_dict(), Scenario)
     check_values(scenario)
     model = check_arm(scenario)
-    if check_navigation_function and scenario.controller.law != "quadratic":
+    quadratic_potential = scenario.controller.law in ("quadratic", CBF_QP)
+    if check_navigation_function and not quadratic_potential:
         warn_about_spurious_minima(scenario, model)
     for risk in numerical_exit_risks(scenario, model):
         warnings.warn(risk, NumericalExitWarning, stacklevel=3)

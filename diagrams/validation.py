@@ -26,6 +26,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 
 from diagrams import robot
 from diagrams.robot import task_curve
+from systems.cbf_qp_controller import CBF_QP, CONTROLLER_LAWS
 from systems.kinematics import IKError
 from systems.navigation_function import (
     SphereWorld,
@@ -34,7 +35,7 @@ from systems.navigation_function import (
     navigation_values,
     obstacle_functions,
 )
-from systems.path_tracking_controller import LAWS, joint_damping
+from systems.path_tracking_controller import joint_damping
 from systems.reference_path import CirclePath, TwoLinkKinematics, minimize_over_r
 
 MAX_SAMPLES = 1e8
@@ -264,9 +265,9 @@ def check_values(scenario) -> None:
 
     c = scenario.controller
     _check(
-        c.law in LAWS,
+        c.law in CONTROLLER_LAWS,
         "controller.law",
-        f"must be one of {', '.join(LAWS)}, got {c.law!r}",
+        f"must be one of {', '.join(CONTROLLER_LAWS)}, got {c.law!r}",
     )
     _check(
         c.kappa >= 1, "controller.kappa", f"must be a positive integer, got {c.kappa}"
@@ -284,6 +285,13 @@ def check_values(scenario) -> None:
         0 < c.gamma4 < c.k,
         "controller.gamma4",
         f"must be in (0, k) = (0, {c.k}), got {c.gamma4}",
+    )
+    cbf = c.cbf
+    _check(cbf.alpha > 0, "controller.cbf.alpha", f"must be > 0, got {cbf.alpha}")
+    _check(
+        cbf.torque_limit is None or cbf.torque_limit > 0,
+        "controller.cbf.torque_limit",
+        f"must be > 0 or null (no limit), got {cbf.torque_limit}",
     )
 
     impl = scenario.implementation
@@ -784,16 +792,13 @@ def numerical_exit_risks(scenario, model) -> list[str]:
     Returns:
         One sentence per risk found (empty: none).
     """
-    from systems.path_tracking_controller import PathTrackingController
+    from diagrams.path_tracking import make_controller
     from systems.sampled_loop import held_loop_spectral_radius
 
     c, impl = scenario.controller, scenario.implementation
     plant, path, q0 = model.plant, model.path, model.q0
-    params = scenario.controller_parameters()
     world = scenario.workspace.sphere_world()
-    controller = PathTrackingController(
-        plant, scenario.arm.end_effector_frame, path, world, params
-    )
+    controller = make_controller(scenario, plant, path, world)
     r0 = scenario.initial.r0
     if r0 == "nearest":
         period = path.period or 2.0 * np.pi
@@ -823,7 +828,7 @@ def numerical_exit_risks(scenario, model) -> list[str]:
         plant_context = plant.CreateDefaultContext()
         plant.SetPositions(plant_context, q_d)
         M = plant.CalcMassMatrix(plant_context)
-        if c.law == "quadratic":
+        if c.law in ("quadratic", CBF_QP):  # cbf_qp: its nominal law's
             hessian = 2.0
         else:
             values, _ = obstacle_functions(model.kinematics.forward(q_d), world)

@@ -248,6 +248,31 @@ CASES = [
         setter("controller", "law", value="clever"),
         "controller.law: must be one of",
     ),
+    (
+        "cbf alpha zero",
+        setter("controller", "cbf", value={"alpha": 0.0}),
+        "controller.cbf.alpha: must be > 0, got 0.0",
+    ),
+    (
+        "cbf alpha negative",
+        setter("controller", "cbf", value={"alpha": -1.0}),
+        "controller.cbf.alpha: must be > 0",
+    ),
+    (
+        "cbf torque limit",
+        setter("controller", "cbf", value={"torque_limit": 0.0}),
+        "controller.cbf.torque_limit: must be > 0 or null",
+    ),
+    (
+        "cbf torque limit type",
+        setter("controller", "cbf", value={"torque_limit": "lots"}),
+        "controller.cbf.torque_limit: must be a number",
+    ),
+    (
+        "cbf unknown key",
+        setter("controller", "cbf", value={"gain": 1.0}),
+        "controller.cbf.gain: unknown key",
+    ),
     ("speed < 0", setter("path", "speed", value=-0.5), "path.speed: must be >= 0"),
     ("direction", setter("path", "direction", value="up"), "path.direction: must be"),
     ("speed_law", setter("path", "speed_law", value="fast"), "path.speed_law: must be"),
