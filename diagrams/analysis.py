@@ -36,12 +36,19 @@ from diagrams.path_tracking import (
 )
 from diagrams.run_scenario import simulate
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from systems.cbf_qp_controller import CBF_QP, NO_AUTODIFF
 from systems.navigation_function import obstacle_functions
 from systems.path_tracking_controller import joint_damping
 
 
 class DiscreteStateError(ValueError):
     """Linearize was asked to handle a system with discrete or abstract state."""
+
+
+def require_differentiable_law(scenario: Scenario) -> None:
+    """Raises ScenarioError for the cbf_qp law, which has no AutoDiffXd form."""
+    if scenario.controller.law == CBF_QP:
+        raise ScenarioError(f"controller.law: cannot be analysed: {NO_AUTODIFF}")
 
 
 def make_analysis_diagram(
@@ -55,7 +62,11 @@ def make_analysis_diagram(
 
     Returns:
         (diagram, handles) as make_path_tracking_diagram.
+
+    Raises:
+        ScenarioError: the law is cbf_qp (require_differentiable_law).
     """
+    require_differentiable_law(scenario)
     scenario = scenario.copy()
     scenario.implementation.sample_period = 0.0
     if not velocity_filter:
@@ -402,6 +413,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
+        require_differentiable_law(scenario)
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

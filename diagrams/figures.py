@@ -722,7 +722,8 @@ def figure_internals(
         )
     axes[1, 0].set_ylabel("$r$ [rad]")
     for order, run in enumerate(runs):
-        rate = r"$\dot r = v(r)$" if run.law in ("naive", "quadratic") else r"$\dot r$"
+        free_rate = run.law in ("naive", "quadratic", "cbf_qp")  # rdot = v(r)
+        rate = r"$\dot r = v(r)$" if free_rate else r"$\dot r$"
         plot_series(
             axes[2],
             run.trajectory.t,

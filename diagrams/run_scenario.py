@@ -35,8 +35,8 @@ from diagrams.path_tracking import (
 )
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from diagrams.trajectory import Trajectory
+from systems.cbf_qp_controller import CBF_QP, CONTROLLER_LAWS, CbfQpController
 from systems.navigation_function import clearances
-from systems.path_tracking_controller import LAWS
 
 
 @dataclass
@@ -202,6 +202,8 @@ class ScenarioSimulation:
         q0, r0 = self.prepare(end_effector=end_effector, r0=r0)
         duration = self.scenario.simulation.duration if duration is None else duration
         wall_time = self.advance(duration)
+        # Taken before the dense-output fill-in below evaluates the force again.
+        qp = self.qp_statistics()
         frame = self.scenario.arm.end_effector_frame
         rows = _logged_rows(self.handles, self.simulator.get_context())
         trajectory = _trajectory(self.handles, rows, frame)
@@ -216,11 +218,14 @@ class ScenarioSimulation:
         if collision is not None:
             impl = self.scenario.implementation
             collision = dict(collision)
+            infeasible = qp is not None and qp["first_infeasible_time"] is not None
             collision["cause"] = exit_cause(
                 law=self.scenario.controller.law,
                 saturated=saturation is not None and saturation < collision["time"],
                 sample_period=impl.sample_period,
                 filter_time_constant=impl.filter_time_constant,
+                qp_infeasible=infeasible
+                and qp["first_infeasible_time"] <= collision["time"],
             )
         summary = summarize(
             trajectory,
@@ -228,6 +233,7 @@ class ScenarioSimulation:
             collision=collision,
             wall_time_s=wall_time,
             actuator_saturated=saturation is not None,
+            qp=qp,
         )
         kinematics = self.handles.kinematics
         return Result(
@@ -240,6 +246,14 @@ class ScenarioSimulation:
             reference=np.array([kinematics.forward(phi) for phi in trajectory.phi]),
             angular=kinematics.angular,
         )
+
+    def qp_statistics(self) -> dict | None:
+        """The cbf_qp law's QP statistics since the run started (summary.json
+        ``qp``), or None for the other laws."""
+        controller = self.handles.controller
+        if not isinstance(controller, CbfQpController):
+            return None
+        return controller.qp_statistics.summary()
 
     @cached_property
     def reference_points(self) -> np.ndarray:
@@ -259,7 +273,8 @@ def simulate(
 
     Args:
         scenario: the scenario.
-        controller: overrides ``controller.law`` (proposed, naive, quadratic).
+        controller: overrides ``controller.law`` (proposed, naive, quadratic,
+            cbf_qp).
         duration: overrides ``simulation.duration`` [s].
 
     Returns:
@@ -416,6 +431,9 @@ def _trajectory(
 
 EXIT_CAUSES = {
     "law": "the law has no avoidance guarantee (naive and quadratic)",
+    "qp_infeasible": "the cbf_qp law's QP was infeasible before the exit "
+    "(controller.cbf.torque_limit): the least-violation force does not keep "
+    "the barrier conditions",
     "actuator_saturation": "the plant clipped the commanded torque to the "
     "model's effort limits, so the loop was not the law (19) any more",
     "sampling": "the zero-order hold: the proposed law's guarantee is for the "
@@ -430,7 +448,12 @@ EXIT_CAUSES = {
 
 
 def exit_cause(
-    *, law: str, saturated: bool, sample_period: float, filter_time_constant: float
+    *,
+    law: str,
+    saturated: bool,
+    sample_period: float,
+    filter_time_constant: float,
+    qp_infeasible: bool = False,
 ) -> str:
     """The cause of an exit from F, one of EXIT_CAUSES.
 
@@ -441,8 +464,14 @@ def exit_cause(
     scenario: k = 1e12 exits because the URDF's 1000 N m effort limit clips
     u, at every sample period and accuracy tried; kappa = 200 exits with the
     1 ms hold only, not at 0.1 ms, nor without the hold at any accuracy.)
+    The cbf_qp law's continuous-time loop cannot leave F either while its QP
+    is feasible (the exponential CBF keeps every h_i > 0): its exit is
+    ``qp_infeasible`` when a QP before the exit was infeasible, else the
+    first of the same causes.
     """
-    if law != "proposed":
+    if law == CBF_QP and qp_infeasible:
+        return "qp_infeasible"
+    if law not in ("proposed", CBF_QP):
         return "law"
     if saturated:
         return "actuator_saturation"
@@ -472,11 +501,14 @@ def summarize(
     collision: dict | None,
     wall_time_s: float,
     actuator_saturated: bool = False,
+    qp: dict | None = None,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
     Extremes are over every logged integrator step. speed_last_5s's mean is
     the time average (trapezoidal rule) over the last 5 s of simulated time.
+    ``qp`` is the cbf_qp law's QP statistics (QpStatistics.summary()), None
+    for the other laws.
     """
     tr = trajectory
     t_end = float(tr.t[-1])
@@ -508,6 +540,7 @@ def summarize(
         "path_rate_ratio_final": float(tr.rdot[-1] / v_end) if v_end != 0 else None,
         "wall_time_s": float(wall_time_s),
         "actuator_saturated": bool(actuator_saturated),
+        "qp": qp,
     }
 
 
@@ -564,7 +597,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", required=True, help="scenario YAML file")
     parser.add_argument(
         "--controller",
-        choices=LAWS,
+        choices=CONTROLLER_LAWS,
         default=None,
         help="override the scenario's controller.law",
     )

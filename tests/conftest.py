@@ -26,6 +26,7 @@ SUMMARY_KEYS = {
     "path_rate_ratio_final",
     "wall_time_s",
     "actuator_saturated",
+    "qp",
 }
 
 

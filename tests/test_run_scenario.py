@@ -70,6 +70,7 @@ def test_command_line_smoke(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary) == SUMMARY_KEYS
     assert summary["controller"] == "proposed" and summary["collided"] is False
+    assert summary["qp"] is None  # the cbf_qp law's statistics only
     np.testing.assert_allclose(summary["duration"], 0.1)
     # max kU = kU(0) = 9.8945 (PAPER_NOTES), reached at t = 0.
     np.testing.assert_allclose(summary["max_navigation_value"], 9.8945, atol=1e-4)
@@ -167,8 +168,14 @@ def test_exit_cause_order():
     assert cause(sample_period=1e-3, filter_time_constant=5e-3) == "sampling"
     assert cause(filter_time_constant=5e-3) == "velocity_filter"
     assert cause() == "integration"
+    # cbf_qp: an infeasible QP first, else the causes of the proposed law.
+    assert cause(law="cbf_qp", qp_infeasible=True, saturated=True) == "qp_infeasible"
+    assert cause(law="cbf_qp", sample_period=1e-3) == "sampling"
+    assert cause(law="cbf_qp") == "integration"
+    assert cause(law="naive", qp_infeasible=True) == "law"
     assert set(EXIT_CAUSES) == {
         "law",
+        "qp_infeasible",
         "actuator_saturation",
         "sampling",
         "velocity_filter",
