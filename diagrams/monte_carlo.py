@@ -22,6 +22,7 @@ Example:
 """
 
 import argparse
+import functools
 import hashlib
 import json
 import multiprocessing
@@ -142,19 +143,26 @@ def time_to_converge(trajectory, summary: dict) -> float | None:
 _local = threading.local()
 
 
-def _simulation(scenario: Scenario, law: str, elbow: str) -> ScenarioSimulation:
+def cached_simulation(variant: Scenario) -> ScenarioSimulation:
+    """This process's (or Dask worker thread's) ScenarioSimulation of
+    `variant`, built on the first call and reused for every later one with
+    an equal scenario."""
     cache = getattr(_local, "cache", None)
     if cache is None:
         cache = _local.cache = {}
-    key = (_scenario_digest(scenario), law, elbow)
+    key = _scenario_digest(variant)
     if key not in cache:
-        variant = scenario.copy()
-        variant.controller.law = law
-        if elbow is not None:  # otherwise Newton from initial.joint_guess
-            variant.initial.elbow = elbow
-        variant.initial.r0 = "nearest"
         cache[key] = ScenarioSimulation(variant)
     return cache[key]
+
+
+def _simulation(scenario: Scenario, law: str, elbow: str) -> ScenarioSimulation:
+    variant = scenario.copy()
+    variant.controller.law = law
+    if elbow is not None:  # otherwise Newton from initial.joint_guess
+        variant.initial.elbow = elbow
+    variant.initial.r0 = "nearest"
+    return cached_simulation(variant)
 
 
 def _scenario_digest(scenario: Scenario) -> str:
@@ -228,8 +236,8 @@ def scenario_on_worker(portable: tuple[str, str | None]) -> Scenario:
     return scenario
 
 
-def _dask_task(portable: tuple[str, str | None], sample: dict) -> dict:
-    return run_sample(scenario_on_worker(portable), sample)
+def _dask_task(portable: tuple[str, str | None], task, item: dict) -> dict:
+    return task(scenario_on_worker(portable), item)
 
 
 _worker_scenario = None
@@ -246,15 +254,59 @@ def _init_worker(portable: tuple[str, str | None]) -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def _pool_task(sample: dict) -> dict:
-    return run_sample(_worker_scenario, sample)
+def _pool_task(task, item: dict) -> dict:
+    return task(_worker_scenario, item)
 
 
-def _run_local(scenario, pending, workers):
+def require_dask() -> None:
+    """Raises ScenarioError (naming --dask-scheduler) without dask.distributed."""
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise ScenarioError(
+            "--dask-scheduler: needs dask.distributed (pip install 'navtrack[cluster]')"
+        ) from None
+
+
+def run_tasks(
+    scenario: Scenario,
+    items: list,
+    *,
+    task,
+    workers: int | None = None,
+    dask_scheduler: str | None = None,
+):
+    """Yields task(scenario, item) for each item, in completion order, from a
+    pool of local processes or from a Dask cluster.
+
+    Args:
+        task: a module-level function (workers import it by name), called
+            in a worker as task(scenario, item); each worker receives the
+            scenario once (portable_scenario) and keeps it.
+        items: picklable task arguments (dicts of plain data).
+        workers: local processes, default one per core; 1 runs in this
+            process.
+        dask_scheduler: the address of a Dask scheduler to run on instead.
+
+    Closing the generator (or an exception, Ctrl-C included, while it
+    yields) stops the pool or cancels the cluster's futures.
+    """
+    if dask_scheduler is not None:
+        yield from _run_dask(scenario, items, dask_scheduler, task)
+    else:
+        yield from _run_local(scenario, items, workers or os.cpu_count() or 1, task)
+
+
+def _sample_task(scenario: Scenario, sample: dict) -> dict:
+    # run_sample looked up when called, so a test may replace it.
+    return run_sample(scenario, sample)
+
+
+def _run_local(scenario, pending, workers, task):
     """Yields finished entries, in completion order, from a process pool."""
     if workers == 1:
-        for sample in pending:
-            yield run_sample(scenario, sample)
+        for item in pending:
+            yield task(scenario, item)
         return
     context = multiprocessing.get_context("spawn")
     # The workers inherit the signal mask: with SIGINT blocked while they are
@@ -269,20 +321,23 @@ def _run_local(scenario, pending, workers):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     with pool:
         try:
-            yield from pool.imap_unordered(_pool_task, pending)
+            yield from pool.imap_unordered(functools.partial(_pool_task, task), pending)
         except BaseException:
             pool.terminate()
             raise
 
 
-def _run_dask(scenario, pending, address):
+def _run_dask(scenario, pending, address, task):
     """Yields finished entries from a Dask cluster at `address`."""
     from dask.distributed import Client, as_completed
 
     with Client(address) as client:
         # A list: scatter would send the pair's two items separately.
         [remote] = client.scatter([portable_scenario(scenario)], broadcast=True)
-        futures = [client.submit(_dask_task, remote, s, pure=False) for s in pending]
+        futures = [
+            client.submit(_dask_task, remote, task, item, pure=False)
+            for item in pending
+        ]
         try:
             for future in as_completed(futures):
                 yield future.result()
@@ -380,13 +435,7 @@ def run(
         The content of monte_carlo.json.
     """
     if dask_scheduler is not None:
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError:
-            raise ScenarioError(
-                "--dask-scheduler: needs dask.distributed (pip install "
-                "'navtrack[cluster]')"
-            ) from None
+        require_dask()
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     partial_path = output_dir / PARTIAL_NAME
@@ -395,10 +444,13 @@ def run(
     rejected = {}
     all_samples = sample_initial_positions(scenario, samples, seed, rejected=rejected)
     pending = [s for s in all_samples if s["index"] not in finished]
-    if dask_scheduler is not None:
-        stream = _run_dask(scenario, pending, dask_scheduler)
-    else:
-        stream = _run_local(scenario, pending, workers or os.cpu_count() or 1)
+    stream = run_tasks(
+        scenario,
+        pending,
+        task=_sample_task,
+        workers=workers,
+        dask_scheduler=dask_scheduler,
+    )
     _start_partial(partial_path, header, finished)
     start = time.perf_counter()
     try:
@@ -527,19 +579,9 @@ def format_totals(result: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--scenario", required=True, help="scenario YAML file")
-    parser.add_argument("--samples", type=int, required=True, help="number of samples")
-    parser.add_argument(
-        "--workers", type=int, default=None, help="local processes (default: cores)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sampler")
-    parser.add_argument(
-        "--dask-scheduler", default=None, help="run on the Dask scheduler at ADDRESS"
-    )
+def add_simulation_options(parser: argparse.ArgumentParser) -> None:
+    """--duration, --accuracy, --max-step and --continuous, the overrides of
+    a study's simulation settings (apply_simulation_options applies them)."""
     parser.add_argument(
         "--duration", type=float, default=None, help="override simulation.duration [s]"
     )
@@ -561,6 +603,46 @@ def main(argv=None) -> int:
         help="drop the scenario's velocity filter and zero-order hold (the "
         "analysis configuration)",
     )
+
+
+def apply_simulation_options(scenario: Scenario, args: argparse.Namespace) -> None:
+    """Applies the options of add_simulation_options to `scenario` in place.
+
+    Raises:
+        ScenarioError: a value out of range, naming its flag.
+    """
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
+        scenario.simulation.duration = args.duration
+    config = scenario.simulation.simulator_config
+    for flag, value, name in (
+        ("--accuracy", args.accuracy, "accuracy"),
+        ("--max-step", args.max_step, "max_step_size"),
+    ):
+        if value is not None:
+            if not 0 < value < float("inf"):
+                raise ScenarioError(f"{flag}: must be a finite number > 0, got {value}")
+            setattr(config, name, value)
+    if args.continuous:
+        scenario.implementation.filter_time_constant = 0.0
+        scenario.implementation.sample_period = 0.0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenario", required=True, help="scenario YAML file")
+    parser.add_argument("--samples", type=int, required=True, help="number of samples")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local processes (default: cores)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sampler")
+    parser.add_argument(
+        "--dask-scheduler", default=None, help="run on the Dask scheduler at ADDRESS"
+    )
+    add_simulation_options(parser)
     parser.add_argument(
         "--resume", action="store_true", help="continue an interrupted run in --output"
     )
@@ -607,24 +689,7 @@ def _main(args) -> int:
             raise ScenarioError(f"--samples: must be >= 1, got {args.samples}")
         if args.workers is not None and args.workers < 1:
             raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
-        if args.duration is not None:
-            if not args.duration > 0:
-                raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
-            scenario.simulation.duration = args.duration
-        config = scenario.simulation.simulator_config
-        for flag, value, name in (
-            ("--accuracy", args.accuracy, "accuracy"),
-            ("--max-step", args.max_step, "max_step_size"),
-        ):
-            if value is not None:
-                if not 0 < value < float("inf"):
-                    raise ScenarioError(
-                        f"{flag}: must be a finite number > 0, got {value}"
-                    )
-                setattr(config, name, value)
-        if args.continuous:
-            scenario.implementation.filter_time_constant = 0.0
-            scenario.implementation.sample_period = 0.0
+        apply_simulation_options(scenario, args)
         prepare_output_folder(args.output)
         if args.resume:
             _read_partial(

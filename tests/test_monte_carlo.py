@@ -338,6 +338,7 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
         _dask_task,
         _init_worker,
         _pool_task,
+        _sample_task,
         portable_scenario,
         run_sample,
     )
@@ -357,7 +358,7 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
 
     context = multiprocessing.get_context("spawn")
     with context.Pool(1, initializer=_init_worker, initargs=(portable,)) as pool:
-        pooled = pool.map(_pool_task, [sample])
+        pooled = pool.starmap(_pool_task, [(_sample_task, sample)])
     assert without_wall_time({"samples": pooled}) == expected
     with (
         distributed.LocalCluster(
@@ -369,7 +370,7 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        remote = client.submit(_dask_task, portable, sample).result()
+        remote = client.submit(_dask_task, portable, _sample_task, sample).result()
     assert without_wall_time({"samples": [remote]}) == expected
 
 
