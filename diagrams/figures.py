@@ -41,6 +41,30 @@ STANDARD_FIGURES = ("workspace", "tracking_error", "speed", "internals", "torque
 
 SPEED_LAWS = ("task", "joint")
 
+LAW_STYLES = {
+    "proposed": {"color": "C0", "linestyle": "-", "label": "proposed (33)"},
+    "naive": {"color": "C3", "linestyle": "--", "label": r"naive, $\dot r = v(r)$"},
+    "quadratic": {
+        "color": "C2",
+        "linestyle": "-.",
+        "label": r"quadratic, $W = k\|\bar q\|^2$",
+    },
+    "cbf_qp": {"color": "C4", "linestyle": ":", "label": "CBF-QP"},
+}
+"""Each law's legend entry, colour and line style, the same in every figure
+(PlottedRun keywords)."""
+
+
+def alpha_colors(count: int) -> list:
+    """`count` colours of one sequential map for a sweep of the CBF-QP's
+    alpha, smallest alpha lightest; apart from the other laws' C0, C2, C3."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["plasma"]
+    if count == 1:
+        return [cmap(0.45)]
+    return [cmap(0.75 - 0.6 * i / (count - 1)) for i in range(count)]
+
 _LEGEND_FONT_SIZE = 8
 
 
@@ -843,8 +867,13 @@ def write_standard_figures(figures: dict[str, Figure], output_dir) -> list[Path]
     return paths
 
 
-def save_figure(fig: Figure, filename: Path) -> None:
-    """Saves `fig` as a PNG at FIGURE_DPI, atomically."""
+def figure_png(fig: Figure) -> bytes:
+    """`fig` as a PNG at FIGURE_DPI."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=FIGURE_DPI)
-    write_bytes_atomically(buffer.getvalue(), filename)
+    return buffer.getvalue()
+
+
+def save_figure(fig: Figure, filename: Path) -> None:
+    """Saves `fig` as a PNG at FIGURE_DPI, atomically."""
+    write_bytes_atomically(figure_png(fig), filename)

@@ -101,10 +101,7 @@ FIGURE_SIZES = {  # [in]; the PNGs are figures.FIGURE_DPI times these, in pixels
 }
 """The figures, by file stem, and their sizes."""
 
-RUN_STYLES = {
-    "proposed": {"color": "C0", "linestyle": "-", "label": "proposed (33)"},
-    "naive": {"color": "C3", "linestyle": "--", "label": r"naive, $\dot r = v(r)$"},
-}
+RUN_STYLES = {law: blocks.LAW_STYLES[law] for law in LAWS}
 """The main runs' legend entries and line styles, by law."""
 OUTCOME_COLORS = {"none": "0.55", "wall O_1": "C1", "O_2": "C4", "O_3": "C3"}
 
