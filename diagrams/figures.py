@@ -65,6 +65,7 @@ def alpha_colors(count: int) -> list:
         return [cmap(0.45)]
     return [cmap(0.75 - 0.6 * i / (count - 1)) for i in range(count)]
 
+
 _LEGEND_FONT_SIZE = 8
 
 

@@ -579,6 +579,26 @@ def format_totals(result: dict) -> str:
     return "\n".join(lines)
 
 
+def add_pool_options(parser: argparse.ArgumentParser) -> None:
+    """--workers and --dask-scheduler, where run_tasks runs (check_pool_options
+    checks them)."""
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local processes (default: cores)"
+    )
+    parser.add_argument(
+        "--dask-scheduler", default=None, help="run on the Dask scheduler at ADDRESS"
+    )
+
+
+def check_pool_options(args: argparse.Namespace) -> None:
+    """Raises ScenarioError, naming the flag, for the options of
+    add_pool_options that cannot work."""
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+    if args.dask_scheduler is not None:
+        require_dask()
+
+
 def add_simulation_options(parser: argparse.ArgumentParser) -> None:
     """--duration, --accuracy, --max-step and --continuous, the overrides of
     a study's simulation settings (apply_simulation_options applies them)."""
@@ -635,13 +655,8 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--scenario", required=True, help="scenario YAML file")
     parser.add_argument("--samples", type=int, required=True, help="number of samples")
-    parser.add_argument(
-        "--workers", type=int, default=None, help="local processes (default: cores)"
-    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the sampler")
-    parser.add_argument(
-        "--dask-scheduler", default=None, help="run on the Dask scheduler at ADDRESS"
-    )
+    add_pool_options(parser)
     add_simulation_options(parser)
     parser.add_argument(
         "--resume", action="store_true", help="continue an interrupted run in --output"
@@ -687,8 +702,7 @@ def _main(args) -> int:
         scenario = load_scenario(args.scenario)
         if args.samples < 1:
             raise ScenarioError(f"--samples: must be >= 1, got {args.samples}")
-        if args.workers is not None and args.workers < 1:
-            raise ScenarioError(f"--workers: must be >= 1, got {args.workers}")
+        check_pool_options(args)
         apply_simulation_options(scenario, args)
         prepare_output_folder(args.output)
         if args.resume:

@@ -30,6 +30,20 @@ SUMMARY_KEYS = {
 }
 
 
+def run_module(module: str, *arguments, timeout: float = 300):
+    """``python -m module arguments`` in the repository, its output captured."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", module, *arguments],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
 def make_arm_plant():
     """The paper's arm from models/two_link_arm.urdf, finalized, continuous."""
     from pydrake.multibody.plant import MultibodyPlant

@@ -1,8 +1,6 @@
 """The scenario runner: summary.json contract and its command line."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,6 +12,7 @@ from tests.conftest import (
     REPO,
     SUMMARY_KEYS,
     assert_self_contained_html,
+    run_module,
 )
 
 
@@ -48,13 +47,7 @@ def test_speed_mean_is_a_time_average():
 
 
 def run_command_line(*arguments):
-    return subprocess.run(
-        [sys.executable, "-m", "diagrams.run_scenario", *arguments],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    return run_module("diagrams.run_scenario", *arguments)
 
 
 def test_command_line_smoke(tmp_path):
@@ -125,6 +118,7 @@ def test_example_scenarios_run_with_figures_and_playback(tmp_path, name):
         ("diagrams.run_scenario", []),
         ("diagrams.paper_experiment", ["--quick", "--no-meshcat"]),
         ("diagrams.monte_carlo", ["--samples", "1"]),
+        ("diagrams.compare", []),
     ],
 )
 def test_an_output_folder_that_cannot_be_created_is_one_sentence(
@@ -132,21 +126,13 @@ def test_an_output_folder_that_cannot_be_created_is_one_sentence(
 ):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    completed = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            module,
-            "--scenario",
-            str(PAPER_SCENARIO),
-            "--output",
-            str(blocker / "out"),
-            *extra,
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    completed = run_module(
+        module,
+        "--scenario",
+        str(PAPER_SCENARIO),
+        "--output",
+        str(blocker / "out"),
+        *extra,
     )
     assert completed.returncode == 2
     assert completed.stderr.startswith("error: --output: cannot create the folder")
