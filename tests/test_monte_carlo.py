@@ -189,8 +189,11 @@ def monte_carlo_arguments(scenario_file, output, *, samples, workers, seed=0):
     ]
 
 
-def interrupt_stalled_run(arguments, *, stall="sample", wait_for):
-    """Runs tests.stalled_monte_carlo, presses Ctrl-C once `wait_for` is printed.
+def interrupt_stalled_run(
+    arguments, *, stall="sample", wait_for, module="tests.stalled_monte_carlo"
+):
+    """Runs `module` (a command line with a stall), presses Ctrl-C once
+    `wait_for` is printed.
 
     The stall (see tests/stalled_monte_carlo.py) guarantees that the run is
     still in progress when the signal arrives. Like a terminal's Ctrl-C, the
@@ -200,7 +203,7 @@ def interrupt_stalled_run(arguments, *, stall="sample", wait_for):
         (return code, stdout, stderr).
     """
     process = subprocess.Popen(
-        [sys.executable, "-m", "tests.stalled_monte_carlo", *arguments],
+        [sys.executable, "-m", module, *arguments],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
