@@ -396,3 +396,39 @@ def test_ctrl_c_with_worker_processes_leaves_nothing(tmp_path):
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     assert "interrupted: nothing is saved" in stderr, stderr
     assert list(out.iterdir()) == []
+
+
+def without_timings(data):
+    """comparison.json's scenarios without what depends on the machine: wall
+    times, the controller's cost and the QP's solve times."""
+    scenarios = json.loads(json.dumps(data["scenarios"]))
+    for entry in scenarios.values():
+        for row in [entry["runs"], *entry["monte_carlo"]["starts"]]:
+            for metrics in row.values():
+                if isinstance(metrics, dict):
+                    metrics.pop("wall_time_s")
+                    metrics.pop("us_per_evaluation", None)
+                    for key in list(metrics.get("qp") or {}):
+                        if key.endswith("_us"):
+                            del metrics["qp"][key]
+        del entry["best_alpha"]["us_per_evaluation"]
+    return scenarios
+
+
+def test_a_dask_cluster_gives_the_same_results(paper_scenario):
+    distributed = pytest.importorskip("dask.distributed")
+    paper_scenario.simulation.duration = 0.05
+    options = dict(
+        scenarios={"paper": paper_scenario}, alphas=[10.0], samples=1, seed=2
+    )
+    serial = compare.run(workers=1, **options)
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        remote = compare.run(dask_scheduler=cluster.scheduler_address, **options)
+    assert without_timings(remote.data) == without_timings(serial.data)
+    assert list(remote.given["paper"]) == [v.name for v in serial.variants]
