@@ -394,6 +394,7 @@ def aggregate(runs: Sequence[dict]) -> dict:
         "failed": len(runs) - len(done),
         "collisions": sum(m["collided"] for m in done),
         "converged": sum(m["time_to_converge"] is not None for m in done),
+        "actuator_saturated": sum(m.get("actuator_saturated", False) for m in done),
     }
     qp = [m["qp"] for m in done if m.get("qp") is not None]
     result["qp_infeasible_runs"] = sum(q["infeasible"] > 0 for q in qp) if qp else None
@@ -854,6 +855,8 @@ def _run_cells(metrics: dict, duration: float) -> list[str]:
             )
         elif metric == "time_to_converge" and value is None:
             cell = "left F" if metrics["collided"] else f"not within {duration:g} s"
+        elif metric == "max_abs_torque" and metrics["actuator_saturated"]:
+            cell = f"{_number(value)} (above the model's effort limit: clipped)"
         else:
             cell = _number(value)
         cells.append(cell)
@@ -920,6 +923,9 @@ def _totals_table(totals: dict, units: dict) -> list[str]:
     limited = any(t["exceeds_torque_limit"] is not None for t in totals.values())
     if limited:
         header.append("runs above the torque limit")
+    clipped = any(t["actuator_saturated"] for t in totals.values())
+    if clipped:
+        header.append("runs above the model's effort limit (clipped)")
     rows = []
     for name, t in totals.items():
         ran = t["runs"] - t["failed"]
@@ -937,6 +943,8 @@ def _totals_table(totals: dict, units: dict) -> list[str]:
             row.append(_number(t["qp_infeasible_runs"]))
         if limited:
             row.append(_number(t["exceeds_torque_limit"]))
+        if clipped:
+            row.append(_number(t["actuator_saturated"]))
         if t["failed"]:
             row[0] += f" ({t['failed']} failed)"
         rows.append(row)

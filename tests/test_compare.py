@@ -161,6 +161,7 @@ def metrics(**values):
     """A run's metrics with every key aggregate() reads."""
     base = {
         "collided": False,
+        "actuator_saturated": False,
         "time_to_converge": 1.0,
         "qp": None,
         **dict.fromkeys(DISTRIBUTED, 1.0),
@@ -173,7 +174,12 @@ def test_aggregate_counts_and_distributions():
         metrics(min_clearance=0.03, time_to_converge=2.0, max_abs_torque=4.0),
         metrics(min_clearance=0.01, time_to_converge=None, mean_speed_error=None),
         metrics(collided=True, min_clearance=-1e-10, time_to_converge=None),
-        metrics(min_clearance=0.05, time_to_converge=4.0, max_abs_torque=9.0),
+        metrics(
+            min_clearance=0.05,
+            time_to_converge=4.0,
+            max_abs_torque=9.0,
+            actuator_saturated=True,
+        ),
         {"failed": "boom", "collided": False, "time_to_converge": None},
     ]
     dut = aggregate(runs)
@@ -184,6 +190,7 @@ def test_aggregate_counts_and_distributions():
         2,
     )
     assert dut["qp_infeasible_runs"] is None and dut["exceeds_torque_limit"] is None
+    assert dut["actuator_saturated"] == 1
     # Clearances sorted: -1e-10, 0.01, 0.03, 0.05.
     assert dut["min_clearance"]["worst"] == -1e-10
     assert dut["min_clearance"]["median"] == pytest.approx(0.02)
