@@ -770,7 +770,13 @@ def _scenario_result(scenario, compared, outcomes, rejected, samples, r0_study):
                 for key, value in first["start"].items()
                 if key not in ("kind", "r0_fraction")
             }
-            row["r0"] = first["metrics"].get("r0", first["start"].get("r0"))
+            # Every law that ran has the same r(0); a failed one has none.
+            r0s = [
+                o["metrics"]["r0"]
+                for o in found[index].values()
+                if "r0" in o["metrics"]
+            ]
+            row["r0"] = r0s[0] if r0s else first["start"].get("r0")
             row.update({v.name: found[index][v.name]["metrics"] for v in compared})
             rows.append(row)
         totals = {v.name: aggregate([row[v.name] for row in rows]) for v in compared}
@@ -1206,11 +1212,27 @@ def scenario_figures(comparison: Comparison, name: str) -> dict:
     scenario = comparison.scenarios[name]
     runs = _plotted_runs(comparison, name)
     first = comparison.given[name][comparison.variants[0].name]
-    world = scenario.workspace.sphere_world()
-    zoom = blocks.zoom_window(runs)
     angular = first.get("angular")
     units = _units(scenario, angular)
-    result = {
+    result = {}
+    if runs:  # none when every run as given failed
+        result = _given_figures(scenario, name, runs, first, angular)
+    for kind, what in (("r0_study", "r(0) study"), ("monte_carlo", "Monte Carlo")):
+        if kind in entry:
+            study = entry[kind]
+            result[kind] = figure_distributions(
+                study,
+                comparison,
+                units,
+                title=f"{name}: {what}, {len(study['starts'])} starts",
+            )
+    return result
+
+
+def _given_figures(scenario, name, runs, first, angular) -> dict:
+    world = scenario.workspace.sphere_world()
+    zoom = blocks.zoom_window(runs)
+    return {
         "workspace": figure_traces(
             world, runs, first.get("reference_points"), title=f"{name}: traces in F"
         ),
@@ -1229,16 +1251,6 @@ def scenario_figures(comparison: Comparison, name: str) -> dict:
             runs, zoom_end=zoom, title=f"{name}: torques", angular=angular
         ),
     }
-    for kind, what in (("r0_study", "r(0) study"), ("monte_carlo", "Monte Carlo")):
-        if kind in entry:
-            study = entry[kind]
-            result[kind] = figure_distributions(
-                study,
-                comparison,
-                units,
-                title=f"{name}: {what}, {len(study['starts'])} starts",
-            )
-    return result
 
 
 def write_outputs(comparison: Comparison, output_dir) -> list[Path]:

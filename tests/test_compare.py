@@ -439,3 +439,29 @@ def test_a_dask_cluster_gives_the_same_results(paper_scenario):
         remote = compare.run(dask_scheduler=cluster.scheduler_address, **options)
     assert without_timings(remote.data) == without_timings(serial.data)
     assert list(remote.given["paper"]) == [v.name for v in serial.variants]
+
+
+def test_runs_that_all_fail_are_reported(paper_scenario, monkeypatch, tmp_path):
+    # Every run raises SimulationError: the report says so and writes no
+    # figure of the runs as given (there is none to draw).
+    def failing(scenario, item):
+        start = item["start"]
+        return {
+            "kind": start["kind"],
+            "index": start["index"],
+            "variant": compare.Variant(**item["variant"]).name,
+            "start": start,
+            "metrics": compare.failed_metrics("the simulation stopped at t = 0 s"),
+        }
+
+    monkeypatch.setattr(compare, "run_start", failing)
+    dut = compare.run(
+        scenarios={"paper": paper_scenario}, alphas=[3.0], samples=2, workers=1
+    )
+    written = compare.write_outputs(dut, tmp_path)
+    entry = json.loads((tmp_path / "comparison.json").read_text())["scenarios"]["paper"]
+    assert entry["figures"] == {"monte_carlo": "paper_monte_carlo.png"}
+    totals = entry["monte_carlo"]["totals"]["proposed"]
+    assert (totals["runs"], totals["failed"], totals["collisions"]) == (2, 2, 0)
+    assert "failed: the simulation stopped" in (tmp_path / "comparison.md").read_text()
+    assert len(written) == 3
