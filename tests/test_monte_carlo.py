@@ -189,8 +189,11 @@ def monte_carlo_arguments(scenario_file, output, *, samples, workers, seed=0):
     ]
 
 
-def interrupt_stalled_run(arguments, *, stall="sample", wait_for):
-    """Runs tests.stalled_monte_carlo, presses Ctrl-C once `wait_for` is printed.
+def interrupt_stalled_run(
+    arguments, *, stall="sample", wait_for, module="tests.stalled_monte_carlo"
+):
+    """Runs `module` (a command line with a stall), presses Ctrl-C once
+    `wait_for` is printed.
 
     The stall (see tests/stalled_monte_carlo.py) guarantees that the run is
     still in progress when the signal arrives. Like a terminal's Ctrl-C, the
@@ -200,7 +203,7 @@ def interrupt_stalled_run(arguments, *, stall="sample", wait_for):
         (return code, stdout, stderr).
     """
     process = subprocess.Popen(
-        [sys.executable, "-m", "tests.stalled_monte_carlo", *arguments],
+        [sys.executable, "-m", module, *arguments],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -338,6 +341,7 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
         _dask_task,
         _init_worker,
         _pool_task,
+        _sample_task,
         portable_scenario,
         run_sample,
     )
@@ -357,7 +361,7 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
 
     context = multiprocessing.get_context("spawn")
     with context.Pool(1, initializer=_init_worker, initargs=(portable,)) as pool:
-        pooled = pool.map(_pool_task, [sample])
+        pooled = pool.starmap(_pool_task, [(_sample_task, sample)])
     assert without_wall_time({"samples": pooled}) == expected
     with (
         distributed.LocalCluster(
@@ -369,7 +373,7 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        remote = client.submit(_dask_task, portable, sample).result()
+        remote = client.submit(_dask_task, portable, _sample_task, sample).result()
     assert without_wall_time({"samples": [remote]}) == expected
 
 
