@@ -41,7 +41,12 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    OsqpSolver,
+    SolverOptions,
+)
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import SystemScalarConverter
 
@@ -100,6 +105,17 @@ max_iter is the safety net: a QP that reaches it goes to the least-violation
 problem (SafetyFilterQp)."""
 
 _OSQP_SOLVED = 1  # OsqpSolverDetails.status_val of an accurate solution
+
+CLARABEL_OPTIONS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
+"""Clarabel's tolerances for the least-violation problem when OSQP does not
+solve it within max_iter. The problem is always feasible (the slacks absorb
+any violation), but with the penalty 1e4 against a cost of order 1 it is
+badly scaled for ADMM: in Monte Carlo runs with alpha = 1 OSQP reached
+max_iter on it; an interior-point method does not depend on that scaling
+(it ships with drake but takes no initial guess, so it is the fallback,
+not the first choice). At 1e-10 its solution of the test problem was off
+by 1.6e-7 N m (the penalty makes the cost 1e5); at 1e-12 it meets the
+1e-8 of the KKT tests."""
 
 FEASIBILITY_TOLERANCE = 1e-8
 """The largest violation of a normalised row (N m) that still counts as met."""
@@ -206,6 +222,8 @@ class QpSolution(NamedTuple):
             and for an infeasible QP both solves) [s].
         iterations: OSQP's iterations (both solves' for an infeasible QP);
             0 when u_nom met every condition and OSQP did not run.
+        fallback: whether Clarabel solved the least-violation problem
+            (OSQP reached max_iter on it).
     """
 
     u: np.ndarray
@@ -215,6 +233,7 @@ class QpSolution(NamedTuple):
     limit_duals: np.ndarray
     solve_time_s: float
     iterations: int
+    fallback: bool = False
 
 
 class QpDidNotConverge(RuntimeError):
@@ -256,6 +275,10 @@ class SafetyFilterQp:
         self._options = SolverOptions()
         for name, value in OSQP_OPTIONS.items():
             self._options.SetOption(OsqpSolver.id(), name, value)
+        self._fallback = ClarabelSolver()
+        self._fallback_options = SolverOptions()
+        for name, value in CLARABEL_OPTIONS.items():
+            self._fallback_options.SetOption(ClarabelSolver.id(), name, value)
         infinite = np.full(m, np.inf)
 
         self._prog = MathematicalProgram()
@@ -337,7 +360,7 @@ class SafetyFilterQp:
             # Infeasible, or at the edge of feasibility where OSQP finds
             # neither a solution nor a certificate within max_iter: the
             # least-violation problem decides.
-            u, duals, limit_duals, more = self._least_violation(
+            u, duals, limit_duals, more, fallback = self._least_violation(
                 Q, cost_b, cost_c, A_hat, b_hat, guess
             )
             duals = duals / scale
@@ -353,6 +376,7 @@ class SafetyFilterQp:
             limit_duals=limit_duals,
             solve_time_s=time.perf_counter() - start,
             iterations=iterations,
+            fallback=not feasible and fallback,
         )
 
     def _admits(self, u_nom, A, b) -> bool:
@@ -375,16 +399,23 @@ class SafetyFilterQp:
         start = np.concatenate([guess, np.maximum(b_hat - A_hat.dot(guess), 0.0)])
         result = self._solver.Solve(self._slack_prog, start, self._options)
         details = result.get_solver_details()
-        if not (result.is_success() and details.status_val == _OSQP_SOLVED):
-            raise QpDidNotConverge(
-                "OSQP did not solve the cbf_qp least-violation problem: "
-                f"{result.get_solution_result()} (status {details.status_val}) "
-                f"after {details.iter} iterations"
+        fallback = not (result.is_success() and details.status_val == _OSQP_SOLVED)
+        if fallback:
+            osqp_result = result
+            result = self._fallback.Solve(
+                self._slack_prog, None, self._fallback_options
             )
+            if not result.is_success():
+                raise QpDidNotConverge(
+                    "neither OSQP nor Clarabel solved the cbf_qp least-violation "
+                    f"problem: OSQP {osqp_result.get_solution_result()} (status "
+                    f"{details.status_val}) after {details.iter} iterations, "
+                    f"Clarabel {result.get_solution_result()}"
+                )
         x = result.GetSolution(self._slack_prog.decision_variables())
         duals = result.GetDualSolution(self._slack_rows)
         limit_duals = self._limit_duals(result, self._slack_limits)
-        return x[:n], duals, limit_duals, details.iter
+        return x[:n], duals, limit_duals, details.iter, fallback
 
     def _limit_duals(self, result, limits) -> np.ndarray:
         if limits is None:
@@ -403,6 +434,8 @@ class QpStatistics:
         infeasible: solves whose QP was infeasible (least-violation force).
         first_infeasible_time: the context time of the first of them [s]
             (an integrator stage, possibly of a step then shortened), or None.
+        fallback_solves: infeasible solves whose least-violation problem
+            Clarabel solved (OSQP reached max_iter on it).
         total_solve_s, max_solve_s: wall time of the solves [s].
         total_osqp_s: wall time of the solves in which OSQP ran [s].
     """
@@ -412,6 +445,7 @@ class QpStatistics:
     max_iterations: int = 0
     infeasible: int = 0
     first_infeasible_time: float | None = None
+    fallback_solves: int = 0
     total_solve_s: float = 0.0
     max_solve_s: float = 0.0
     total_osqp_s: float = 0.0
@@ -425,6 +459,7 @@ class QpStatistics:
             self.osqp_solves += 1
             self.total_osqp_s += solution.solve_time_s
             self.max_iterations = max(self.max_iterations, solution.iterations)
+        self.fallback_solves += bool(solution.fallback)
         if not solution.feasible:
             self.infeasible += 1
             if self.first_infeasible_time is None:
@@ -432,7 +467,8 @@ class QpStatistics:
 
     def summary(self) -> dict:
         """{solves, infeasible, first_infeasible_time, mean_solve_us,
-        max_solve_us, osqp_solves, mean_osqp_solve_us, max_iterations}; the
+        max_solve_us, osqp_solves, mean_osqp_solve_us, max_iterations,
+        fallback_solves}; the
         times are wall times of one solve [us] (null before any solve)."""
         mean = self.total_solve_s / self.solves if self.solves else None
         osqp = self.total_osqp_s / self.osqp_solves if self.osqp_solves else None
@@ -445,6 +481,7 @@ class QpStatistics:
             "osqp_solves": self.osqp_solves,
             "mean_osqp_solve_us": None if osqp is None else 1e6 * osqp,
             "max_iterations": self.max_iterations,
+            "fallback_solves": self.fallback_solves,
         }
 
 

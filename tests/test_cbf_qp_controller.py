@@ -355,6 +355,21 @@ def test_least_violation_of_an_infeasible_qp():
     np.testing.assert_allclose(solution.u, [5.0, -1.0], rtol=0, atol=QP_TOLERANCE)
 
 
+def test_clarabel_solves_the_least_violation_problem_osqp_does_not():
+    # The infeasible QP above, with OSQP allowed one iteration: it cannot
+    # solve the least-violation problem, Clarabel does, to the same closed
+    # form (u = (10, -1), violation 10) to 1e-8 (its tolerances are 1e-12).
+    from pydrake.solvers import OsqpSolver
+
+    dut = SafetyFilterQp(2, 2, torque_limit=10.0)
+    dut._options.SetOption(OsqpSolver.id(), "max_iter", 1)
+    A = np.array([[1.0, 0.0], [0.3, 1.0]])
+    solution = dut.solve(np.array([3.0, -1.0]), A, np.array([20.0, 0.0]))
+    assert not solution.feasible and solution.fallback
+    np.testing.assert_allclose(solution.u, [10.0, -1.0], rtol=0, atol=QP_TOLERANCE)
+    np.testing.assert_allclose(solution.slack, [10.0, 0.0], rtol=0, atol=QP_TOLERANCE)
+
+
 def h_along(trajectory):
     """h_i(q(t)) from the logged joint positions, by the paper's closed form."""
     x = np.array([paper_model.forward_kinematics(q) for q in trajectory.q])
