@@ -3,16 +3,16 @@ with a stall, so that a test's Ctrl-C certainly arrives while work is in
 progress, whatever the machine's speed.
 
 The proposed law's run of the scenario as given runs as usual; every other
-run simulates 1e9 s, so it cannot finish before the signal. Spawned pool
-workers import this module again as ``__mp_main__``, so the stall applies in
-them too.
+run sleeps for good instead of simulating (a long simulation would not do:
+a law that leaves F, or a run that fails, ends early), so it cannot finish
+before the signal. Spawned pool workers import this module again as
+``__mp_main__``, so the stall applies in them too.
 """
 
 import sys
+import time
 
 import diagrams.compare as compare
-
-NEVER = 1e9  # [s] of simulated time: years of wall time
 
 _run_start = compare.run_start
 
@@ -20,8 +20,8 @@ _run_start = compare.run_start
 def run_start(scenario, item):
     first = item["start"]["kind"] == "given" and item["variant"]["law"] == "proposed"
     if not first:
-        scenario = scenario.copy()
-        scenario.simulation.duration = NEVER
+        while True:
+            time.sleep(3600.0)
     return _run_start(scenario, item)
 
 

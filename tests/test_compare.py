@@ -402,7 +402,7 @@ def test_ctrl_c_with_worker_processes_leaves_nothing(tmp_path):
     assert returncode == 130, stdout + stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     assert "interrupted: nothing is saved" in stderr, stderr
-    assert list(out.iterdir()) == []
+    assert list(out.iterdir()) == [], stdout + stderr
 
 
 def without_timings(data):
