@@ -328,8 +328,13 @@ def _dense_rows(
     """Log rows inside the given steps, from the integrator's dense output.
 
     The dense output interpolates the diagram's continuous state within each
-    step (the integrator's own Hermite interpolant); the torque behind a
-    zero-order hold is the held value of the step's start.
+    step (the integrator's own Hermite interpolant). Behind a zero-order
+    hold the torque inside step j is the held value logged at the step's
+    end: the Simulator logs at the end of a step, before the hold's update
+    due then, so the sample at t_(j+1) is the value applied on (t_j,
+    t_(j+1)] (diagrams/compare.py's energy relies on the same fact, and
+    tests/test_compare.py checks it on a held ramp); steps never cross a
+    hold update, which is an event.
     """
     t = rows["t"]
     times, starts = [], []
@@ -351,10 +356,8 @@ def _dense_rows(
         context.SetTime(at)
         context.SetContinuousState(states[:, i])
         if hold is not None:
-            hold.SetVectorState(
-                hold.GetMyMutableContextFromRoot(context), rows["torque"][start]
-            )
-            torque = rows["torque"][start]
+            torque = rows["torque"][start + 1]
+            hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), torque)
         else:
             torque = controller.GetOutputPort("generalized_force").Eval(
                 controller_context

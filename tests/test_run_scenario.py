@@ -223,3 +223,41 @@ def test_gains_that_clip_or_destabilise_the_hold_warn_at_load(tmp_path):
     assert any(
         m.startswith("implementation.sample_period: with 0.001 s") for m in messages
     )
+
+
+def test_dense_fill_in_behind_a_hold_uses_the_value_held_in_the_step(
+    paper_scenario, monkeypatch
+):
+    # The first integrator step of a hold period (t_j = kT, t_(j+1)]: the
+    # Simulator logs at the end of a step, before the hold's update due
+    # then, so the value applied in it is the one logged at t_(j+1), not the
+    # previous period's value logged at t_j (tests/test_compare.py checks
+    # this logging order on a held ramp).
+    from diagrams import run_scenario
+    from diagrams.run_scenario import ScenarioSimulation, _dense_rows, _logged_rows
+
+    monkeypatch.setattr(run_scenario, "REFINE_SPACING", 1e-5)  # points in any step
+    simulation = ScenarioSimulation(paper_scenario)
+    simulation.prepare()
+    simulation.advance(0.05)
+    rows = _logged_rows(simulation.handles, simulation.simulator.get_context())
+    t = rows["t"]
+    T = paper_scenario.implementation.sample_period
+    firsts = [
+        j
+        for j in range(1, len(t) - 1)
+        if abs(t[j] / T - round(t[j] / T)) < 1e-9 and t[j] > 0.0
+    ]
+    firsts = [j for j in firsts if np.any(rows["torque"][j + 1] != rows["torque"][j])]
+    assert len(firsts) >= 10
+    extra = _dense_rows(
+        simulation.handles,
+        simulation.diagram,
+        rows,
+        simulation._dense_output,
+        firsts[:10],
+    )
+    assert extra["t"].size > 0
+    for at, torque in zip(extra["t"], extra["torque"], strict=True):
+        j = max(k for k in firsts[:10] if t[k] < at)
+        np.testing.assert_array_equal(torque, rows["torque"][j + 1])
