@@ -11,7 +11,6 @@ hold when ``implementation.sample_period > 0``, the friction when any
 MeshcatVisualizer only when a Meshcat is given.
 """
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,12 +31,10 @@ from diagrams import robot
 from diagrams.scenario import Scenario
 from diagrams.workspace_geometry import register_workspace_geometry
 from models import load_arm
-from systems.cbf_qp_controller import CBF_QP, CbfQpController
 from systems.coulomb_friction import CoulombFriction
 from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
 from systems.navigation_function import SphereWorld
-from systems.path_tracking_controller import PathTrackingController
 from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
 CONTROLLER_LOGS = (
@@ -120,31 +117,6 @@ def add_torque_hold(builder, torque, sample_period: float, nv: int):
     return zero_order_hold.get_output_port(), zero_order_hold
 
 
-def make_controller(
-    scenario: Scenario,
-    plant: MultibodyPlant,
-    path: ReferencePath,
-    world: SphereWorld,
-    *,
-    continue_outside_F: bool = False,
-) -> PathTrackingController | CbfQpController:
-    """The controller of ``controller.law``: a PathTrackingController, or for
-    cbf_qp a CbfQpController (float only).
-
-    Args:
-        continue_outside_F: see ControllerParameters.continue_outside_F.
-    """
-    params = dataclasses.replace(
-        scenario.controller_parameters(), continue_outside_F=continue_outside_F
-    )
-    frame = scenario.arm.end_effector_frame
-    if scenario.controller.law == CBF_QP:
-        return CbfQpController(
-            plant, frame, path, world, params, scenario.cbf_parameters()
-        )
-    return PathTrackingController(plant, frame, path, world, params)
-
-
 def make_path_tracking_diagram(
     scenario: Scenario,
     *,
@@ -178,7 +150,9 @@ def make_path_tracking_diagram(
     path = robot.reference_path(scenario, kinematics, two_link)
     controller = builder.AddNamedSystem(
         "controller",
-        make_controller(scenario, plant, path, world, continue_outside_F=stop_on_exit),
+        robot.make_controller(
+            scenario, plant, path, world, continue_outside_F=stop_on_exit
+        ),
     )
 
     nq, nv = plant.num_positions(), plant.num_velocities()

@@ -2,8 +2,9 @@
 path and initial joint positions.
 
 The validation (diagrams/validation.py, which checks each step and names the
-key) and the closed-loop diagram (diagrams/path_tracking.py) build them with
-the same functions, so what is checked is what runs.
+key) and the closed-loop diagram (diagrams/path_tracking.py) build them, and
+the controller of the scenario's law, with the same functions, so what is
+checked is what runs.
 
 Which inverse kinematics:
     two-joint planar arm with ``initial.elbow`` and a circle: the closed form
@@ -13,13 +14,17 @@ Which inverse kinematics:
         closed form at the path's start) and continued along r.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
 from models import load_arm
+from systems.cbf_qp_controller import CBF_QP, CbfQpController
 from systems.kinematics import PlantKinematics
+from systems.navigation_function import SphereWorld
+from systems.path_tracking_controller import PathTrackingController
 from systems.reference_path import (
     CirclePath,
     JointSpacePath,
@@ -185,3 +190,28 @@ def reference_task_points(
         r = np.linspace(*path.curve.domain, count)
     points = np.array([kinematics.forward(path.phi(float(ri))) for ri in r])
     return r, points
+
+
+def make_controller(
+    scenario,
+    plant: MultibodyPlant,
+    path: ReferencePath,
+    world: SphereWorld,
+    *,
+    continue_outside_F: bool = False,
+) -> PathTrackingController | CbfQpController:
+    """The controller of ``controller.law``: a PathTrackingController, or for
+    cbf_qp a CbfQpController (float only).
+
+    Args:
+        continue_outside_F: see ControllerParameters.continue_outside_F.
+    """
+    params = dataclasses.replace(
+        scenario.controller_parameters(), continue_outside_F=continue_outside_F
+    )
+    frame = scenario.arm.end_effector_frame
+    if scenario.controller.law == CBF_QP:
+        return CbfQpController(
+            plant, frame, path, world, params, scenario.cbf_parameters()
+        )
+    return PathTrackingController(plant, frame, path, world, params)

@@ -792,13 +792,12 @@ def numerical_exit_risks(scenario, model) -> list[str]:
     Returns:
         One sentence per risk found (empty: none).
     """
-    from diagrams.path_tracking import make_controller
     from systems.sampled_loop import held_loop_spectral_radius
 
     c, impl = scenario.controller, scenario.implementation
     plant, path, q0 = model.plant, model.path, model.q0
     world = scenario.workspace.sphere_world()
-    controller = make_controller(scenario, plant, path, world)
+    controller = robot.make_controller(scenario, plant, path, world)
     r0 = scenario.initial.r0
     if r0 == "nearest":
         period = path.period or 2.0 * np.pi

@@ -732,3 +732,23 @@ def test_publish_every_time_step_is_accepted_on_every_drake(tmp_path):
         assert str(warning.message).startswith(
             "simulation.simulator_config.publish_every_time_step: has no effect"
         )
+
+
+def test_validation_does_not_import_the_diagram():
+    # The architecture's rule (no import circle scenario -> validation ->
+    # path_tracking -> scenario): no import of diagrams.path_tracking in
+    # validation.py, at module level or inside a function.
+    import ast
+
+    from tests.conftest import REPO
+
+    tree = ast.parse((REPO / "diagrams" / "validation.py").read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            imported.add(node.module or "")
+            imported.update(f"{node.module}.{alias.name}" for alias in node.names)
+    assert "diagrams.robot" in imported  # the walk sees the imports
+    assert not any(name.startswith("diagrams.path_tracking") for name in imported)
