@@ -248,8 +248,7 @@ def _init_worker(portable: tuple[str, str | None]) -> None:
     _worker_scenario = scenario_on_worker(portable)
     # Ctrl-C reaches the whole process group: the parent stops the pool and
     # reports; the workers stay quiet instead of each printing a traceback.
-    # A worker is born with SIGINT blocked (see _run_local), so one that
-    # arrives while it imports drake stays pending and is discarded here.
+    # A worker is born with SIGINT ignored (see _run_local).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
@@ -309,15 +308,19 @@ def _run_local(scenario, pending, workers, task):
             yield task(scenario, item)
         return
     context = multiprocessing.get_context("spawn")
-    # The workers inherit the signal mask: with SIGINT blocked while they are
-    # started, none can die of a Ctrl-C before _init_worker ignores it. In
-    # the parent the signal stays pending and is raised once unblocked.
+    # A spawned worker does not inherit the signal mask, but an ignored
+    # SIGINT stays ignored across exec, and Python leaves it so: started
+    # with SIGINT ignored, no worker can die of a Ctrl-C while it imports
+    # drake. A Ctrl-C that reaches the parent while the pool is being built
+    # (a fraction of a second) can be lost.
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         pool = context.Pool(
             workers, initializer=_init_worker, initargs=(portable_scenario(scenario),)
         )
     finally:
+        signal.signal(signal.SIGINT, handler)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     with pool:
         try:
