@@ -58,6 +58,7 @@ from diagrams.atomic_files import (
 from diagrams.benchmark import ClosedLoopRun, controller_evaluation_us
 from diagrams.monte_carlo import (
     CONVERGED_ERROR,
+    WorkerDied,
     add_pool_options,
     add_simulation_options,
     apply_simulation_options,
@@ -1366,14 +1367,16 @@ def main(argv=None) -> int:
         return 130
 
 
+NOTHING_SAVED = (
+    "nothing is saved (the files are written only when every run has finished)"
+)
+
+
 def _interrupted_message(args) -> str:
     result = Path(args.output) / "comparison.json"
     if result.exists() and result.stat().st_mtime >= args.started:
         return f"interrupted: the results in {result} were already complete"
-    return (
-        "interrupted: nothing is saved (the files are written only when "
-        "every run has finished)"
-    )
+    return f"interrupted: {NOTHING_SAVED}"
 
 
 def _print_progress(done: int, total: int, outcome: dict) -> None:
@@ -1417,18 +1420,22 @@ def _main(args) -> int:
             "and quadratic (--alphas is not used)",
             file=sys.stderr,
         )
-    comparison = run(
-        scenarios=scenarios,
-        alphas=alphas,
-        torque_limit=limit,
-        samples=args.samples,
-        seed=args.seed,
-        r0_study=args.r0_study,
-        workers=args.workers,
-        dask_scheduler=args.dask_scheduler,
-        command=args.command,
-        progress=_print_progress,
-    )
+    try:
+        comparison = run(
+            scenarios=scenarios,
+            alphas=alphas,
+            torque_limit=limit,
+            samples=args.samples,
+            seed=args.seed,
+            r0_study=args.r0_study,
+            workers=args.workers,
+            dask_scheduler=args.dask_scheduler,
+            command=args.command,
+            progress=_print_progress,
+        )
+    except WorkerDied as error:
+        print(f"error: {error}; {NOTHING_SAVED}", file=sys.stderr)
+        return 1
     written = write_outputs(comparison, output_dir)
     print(f"wrote {len(written)} files to {output_dir}: comparison.json, comparison.md")
     # The results are complete: a Ctrl-C from here on, while the interpreter

@@ -22,6 +22,7 @@ Example:
 """
 
 import argparse
+import concurrent.futures
 import functools
 import hashlib
 import json
@@ -301,33 +302,82 @@ def _sample_task(scenario: Scenario, sample: dict) -> dict:
     return run_sample(scenario, sample)
 
 
+class WorkerDied(RuntimeError):
+    """A pool worker process ended while it ran a task (a crash in native
+    code or the system running out of memory); the pool cannot go on."""
+
+
 def _run_local(scenario, pending, workers, task):
-    """Yields finished entries, in completion order, from a process pool."""
+    """Yields finished entries, in completion order, from a process pool.
+
+    Raises:
+        WorkerDied: a worker process died; the entries yielded so far are
+            all that finished.
+    """
     if workers == 1:
         for item in pending:
             yield task(scenario, item)
         return
-    context = multiprocessing.get_context("spawn")
+    others = set(multiprocessing.active_children())
     # A spawned worker does not inherit the signal mask, but an ignored
     # SIGINT stays ignored across exec, and Python leaves it so: started
     # with SIGINT ignored, no worker can die of a Ctrl-C while it imports
-    # drake. A Ctrl-C that reaches the parent while the pool is being built
-    # (a fraction of a second) can be lost.
+    # drake. SIGINT is blocked first, and a Linux kernel keeps a blocked
+    # signal pending even while it is ignored: a Ctrl-C while the pool is
+    # being built is delivered once SIGINT is unblocked.
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    if signal.SIGINT in signal.sigpending():
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # raises
     handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        pool = context.Pool(
-            workers, initializer=_init_worker, initargs=(portable_scenario(scenario),)
+        pool = concurrent.futures.ProcessPoolExecutor(
+            workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker,
+            initargs=(portable_scenario(scenario),),
         )
+        run = functools.partial(_pool_task, task)
+        futures = [pool.submit(run, item) for item in pending]
+        processes = set(multiprocessing.active_children()) - others
     finally:
         signal.signal(signal.SIGINT, handler)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    with pool:
-        try:
-            yield from pool.imap_unordered(functools.partial(_pool_task, task), pending)
-        except BaseException:
-            pool.terminate()
-            raise
+    try:
+        for future in concurrent.futures.as_completed(futures):
+            try:
+                yield future.result()
+            except concurrent.futures.process.BrokenProcessPool:
+                raise WorkerDied(_death_message(processes)) from None
+    finally:
+        # Done, failed, or interrupted (Ctrl-C, the generator closed): no
+        # worker outlives the run, even one in the middle of a long task.
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes | (set(multiprocessing.active_children()) - others):
+            process.terminate()
+        pool.shutdown(wait=True)
+
+
+def _death_message(processes) -> str:
+    """What ended the pool: the exit status of the workers that died."""
+    for process in processes:
+        process.join(timeout=1.0)
+    codes = sorted({p.exitcode for p in processes if p.exitcode not in (None, 0)})
+    if len(codes) > 1:
+        # The executor terminates the other workers once one has died.
+        codes = [code for code in codes if code != -signal.SIGTERM]
+    if not codes:
+        how = "ended unexpectedly"
+    else:
+        how = ", ".join(
+            f"was killed by {signal.Signals(-code).name}"
+            if code < 0
+            else f"exited with status {code}"
+            for code in codes
+        )
+    return (
+        f"a worker process {how} in the middle of a run (a crash in native "
+        "code, or the machine ran out of memory); the pool cannot go on"
+    )
 
 
 def _run_dask(scenario, pending, address, task):
@@ -676,6 +726,11 @@ def main(argv=None) -> int:
 
 def _interrupted_message(args) -> str:
     """What a Ctrl-C left on disk, for any moment of a run."""
+    return f"interrupted: {_saved_message(args)}"
+
+
+def _saved_message(args) -> str:
+    """What a run that ended early left on disk, for any moment of it."""
     output = Path(args.output)
     partial = output / PARTIAL_NAME
     if partial.exists():
@@ -691,13 +746,13 @@ def _interrupted_message(args) -> str:
             except json.JSONDecodeError:
                 pass  # a line cut short by the interruption
         return (
-            f"interrupted: {done} of {args.samples} samples are saved in {partial}; "
+            f"{done} of {args.samples} samples are saved in {partial}; "
             "run the same command with --resume to continue"
         )
     result = output / "monte_carlo.json"
     if result.exists() and result.stat().st_mtime >= args.started:
-        return f"interrupted: the results in {result} were already complete"
-    return "interrupted before any sample finished: nothing is saved"
+        return f"the results in {result} were already complete"
+    return "no sample had finished: nothing is saved"
 
 
 def _main(args) -> int:
@@ -727,6 +782,9 @@ def _main(args) -> int:
             resume=args.resume,
             progress=_print_progress,
         )
+    except WorkerDied as error:
+        print(f"error: {error}; {_saved_message(args)}", file=sys.stderr)
+        return 1
     except (ScenarioError, OSError, RuntimeError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2 if isinstance(error, ScenarioError) else 1

@@ -19,6 +19,7 @@ import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
+from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams import robot
 from diagrams.atomic_files import (
@@ -66,7 +67,9 @@ class SimulationError(RuntimeError):
 
 class RunMonitor:
     """A Simulator monitor: fails the run at once when a state becomes NaN or
-    infinite (the plant model would assert on it).
+    infinite (the plant model would assert on it), and keeps the diagram's
+    continuous state at the end of every step (`times`, `states`), from
+    which step_interpolant rebuilds the integrator's interpolant in a step.
 
     Leaving F is not checked here: the diagram's FreeSpaceMonitor finds it
     with a witness function (systems/free_space_monitor.py).
@@ -82,6 +85,13 @@ class RunMonitor:
         if handles.zero_order_hold is not None:
             self._states["zero_order_hold"] = handles.zero_order_hold
             self._hold_context = handles.zero_order_hold.GetMyContextFromRoot
+        self.times: list[float] = []
+        self.states: list[np.ndarray] = []
+
+    def clear(self) -> None:
+        """Forgets the steps kept so far (a new run starts)."""
+        self.times.clear()
+        self.states.clear()
 
     def non_finite_signal(self, root_context) -> str | None:
         """Names the first state entry that is NaN or infinite, or None."""
@@ -111,7 +121,10 @@ class RunMonitor:
 
     def __call__(self, root_context):
         # One check of the whole state; the names only when it fails.
-        total = root_context.get_continuous_state_vector().CopyToVector().sum()
+        state = root_context.get_continuous_state_vector().CopyToVector()
+        self.times.append(root_context.get_time())
+        self.states.append(state)
+        total = state.sum()
         if self._hold_context is not None:
             total += self._hold_context(root_context).get_discrete_state_vector()[0]
         if math.isfinite(total):
@@ -176,11 +189,9 @@ class ScenarioSimulation:
         context = self.simulator.get_mutable_context()
         start = time.perf_counter()
         try:
+            self.monitor.clear()
             self.simulator.Initialize()
-            integrator = self.simulator.get_mutable_integrator()
-            integrator.StartDenseIntegration()
             self.simulator.AdvanceTo(duration)
-            self._dense_output = integrator.StopDenseIntegration()
         except Exception as error:
             bad = self.monitor.non_finite_signal(context)
             reason = str(error).strip().splitlines()[0] if str(error) else repr(error)
@@ -209,9 +220,7 @@ class ScenarioSimulation:
         trajectory = _trajectory(self.handles, rows, frame)
         steps = _intervals_near_extremes(trajectory)
         if steps:
-            extra = _dense_rows(
-                self.handles, self.diagram, rows, self._dense_output, steps
-            )
+            extra = _dense_rows(self.handles, self.diagram, rows, self.monitor, steps)
             trajectory = _merge(trajectory, _trajectory(self.handles, extra, frame))
         saturation = first_saturation(self.handles.plant, trajectory)
         collision = self.handles.free_space_monitor.exit
@@ -322,13 +331,62 @@ def _intervals_near_extremes(trajectory: Trajectory) -> list[int]:
     return sorted(j for j in steps if long_steps[j])
 
 
-def _dense_rows(
-    handles: PathTrackingHandles, diagram, rows: dict, dense, steps: list[int]
-) -> dict:
-    """Log rows inside the given steps, from the integrator's dense output.
+def step_interpolant(
+    diagram,
+    handles: PathTrackingHandles,
+    monitor: RunMonitor,
+    a: float,
+    b: float,
+    held_torque=None,
+):
+    """The diagram's continuous state inside the integrator step (a, b).
 
-    The dense output interpolates the diagram's continuous state within each
-    step (the integrator's own Hermite interpolant). Behind a zero-order
+    The cubic Hermite interpolant of the state and its time derivative at
+    both ends: what Drake's dense output builds for a step
+    (IntegratorBase::DenseStep), rebuilt afterwards from the states the
+    monitor kept. Drake's own dense output is not used: while the Simulator
+    localises a witness, a retried step that needs more than one substep
+    makes it abort the process (ConcatenateInTime in drake 1.51).
+
+    Args:
+        a, b: consecutive step ends, as logged.
+        held_torque: behind a zero-order hold, the value held in the step.
+
+    Returns:
+        A PiecewisePolynomial of the continuous state on [a, b].
+    """
+    times = np.asarray(monitor.times)
+    ends = []
+    for at in (a, b):
+        i = int(np.searchsorted(times, at, side="right")) - 1
+        if i < 0 or times[i] != at:
+            raise ValueError(f"t = {at!r} s is not the end of a step of this run")
+        ends.append(monitor.states[i])
+    context = diagram.CreateDefaultContext()
+    if held_torque is not None:
+        hold = handles.zero_order_hold
+        hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), held_torque)
+    derivatives = []
+    for at, state in zip((a, b), ends, strict=True):
+        context.SetTime(at)
+        context.SetContinuousState(state)
+        derivatives.append(diagram.EvalTimeDerivatives(context).CopyToVector())
+    return PiecewisePolynomial.CubicHermite(
+        [a, b], np.column_stack(ends), np.column_stack(derivatives)
+    )
+
+
+def _dense_rows(
+    handles: PathTrackingHandles,
+    diagram,
+    rows: dict,
+    monitor: RunMonitor,
+    steps: list[int],
+) -> dict:
+    """Log rows inside the given steps, from the step's interpolant.
+
+    step_interpolant interpolates the diagram's continuous state within
+    each step (the integrator's Hermite interpolant). Behind a zero-order
     hold the torque inside step j is the held value logged at the step's
     end: the Simulator logs at the end of a step, before the hold's update
     due then, so the sample at t_(j+1) is the value applied on (t_j,
@@ -337,36 +395,39 @@ def _dense_rows(
     hold update, which is an event.
     """
     t = rows["t"]
-    times, starts = [], []
-    for j in steps:
-        a, b = t[j], t[j + 1]
-        pieces = math.ceil((b - a) / REFINE_SPACING - 1e-9)
-        times.extend(a + (b - a) * np.arange(1, pieces) / pieces)
-        starts.extend([j] * (pieces - 1))
     extra = {name: [] for name in rows}
-    if not times:
-        return {name: np.empty((0,) + np.shape(v)[1:]) for name, v in rows.items()}
     context = diagram.CreateDefaultContext()
     controller, plant = handles.controller, handles.plant
     plant_context = plant.GetMyContextFromRoot(context)
     controller_context = controller.GetMyContextFromRoot(context)
     hold = handles.zero_order_hold
-    states = dense.vector_values(times)
-    for i, (at, start) in enumerate(zip(times, starts, strict=True)):
-        context.SetTime(at)
-        context.SetContinuousState(states[:, i])
+    for j in steps:
+        a, b = t[j], t[j + 1]
+        pieces = math.ceil((b - a) / REFINE_SPACING - 1e-9)
+        if pieces < 2:
+            continue
+        held = rows["torque"][j + 1] if hold is not None else None
+        interpolant = step_interpolant(diagram, handles, monitor, a, b, held)
         if hold is not None:
-            torque = rows["torque"][start + 1]
-            hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), torque)
-        else:
-            torque = controller.GetOutputPort("generalized_force").Eval(
-                controller_context
-            )
-        extra["t"].append(at)
-        extra["state"].append(plant.GetPositionsAndVelocities(plant_context))
-        extra["torque"].append(torque)
-        for name in CONTROLLER_LOGS:
-            extra[name].append(controller.GetOutputPort(name).Eval(controller_context))
+            hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), held)
+        for at in a + (b - a) * np.arange(1, pieces) / pieces:
+            context.SetTime(at)
+            context.SetContinuousState(interpolant.value(at)[:, 0])
+            if hold is not None:
+                torque = held
+            else:
+                torque = controller.GetOutputPort("generalized_force").Eval(
+                    controller_context
+                )
+            extra["t"].append(at)
+            extra["state"].append(plant.GetPositionsAndVelocities(plant_context))
+            extra["torque"].append(torque)
+            for name in CONTROLLER_LOGS:
+                extra[name].append(
+                    controller.GetOutputPort(name).Eval(controller_context)
+                )
+    if not extra["t"]:
+        return {name: np.empty((0,) + np.shape(v)[1:]) for name, v in rows.items()}
     return {name: np.array(values) for name, values in extra.items()}
 
 

@@ -8,6 +8,9 @@ otherwise the real one: the signal interrupts a worker inside Drake's
 ``AdvanceTo``.
 ``NAVTRACK_STALL=figure``: every sample finishes, then writing monte_carlo.png
 waits forever.
+``NAVTRACK_STALL=crash``: sample 0 runs as usual; the process that runs
+sample 1 aborts (as a failed assertion in native code would), and every
+later sample stalls.
 
 Spawned pool workers import this module again as ``__mp_main__``, so the
 stall applies in them too.
@@ -27,7 +30,9 @@ _save_figure = monte_carlo.save_figure
 
 
 def run_sample(scenario, sample):
-    if STALL == "sample" and sample["index"] > 0:
+    if STALL == "crash" and sample["index"] == 1:
+        os.abort()
+    if STALL in ("sample", "crash") and sample["index"] > 0:
         scenario = scenario.copy()
         scenario.simulation.duration = NEVER
     return _run_sample(scenario, sample)

@@ -3,6 +3,9 @@ best-alpha choice on hand-made tables, the command line and its refusals."""
 
 import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -24,7 +27,7 @@ from diagrams.compare import (
     torque_energy,
 )
 from diagrams.scenario import ScenarioError
-from tests.conftest import PAPER_SCENARIO, run_module
+from tests.conftest import PAPER_SCENARIO, REPO, run_module
 from tests.test_monte_carlo import interrupt_stalled_run
 
 # ---------------------------------------------------------------------------
@@ -403,6 +406,42 @@ def test_ctrl_c_with_worker_processes_leaves_nothing(tmp_path):
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     assert "interrupted: nothing is saved" in stderr, stderr
     assert list(out.iterdir()) == [], stdout + stderr
+
+
+def test_a_worker_that_dies_ends_the_comparison_with_one_sentence(tmp_path):
+    # The worker that runs the naive law aborts, the other runs stall: the
+    # comparison must end, not wait for the lost run forever.
+    out = tmp_path / "out"
+    completed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tests.stalled_compare",
+            "--scenario",
+            str(PAPER_SCENARIO),
+            "--duration",
+            "0.05",
+            "--alphas",
+            "10",
+            "--workers",
+            "2",
+            "--output",
+            str(out),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "NAVTRACK_STALL": "crash"},
+    )
+    assert completed.returncode == 1, completed.stdout + completed.stderr
+    assert "Traceback" not in completed.stderr, completed.stderr
+    [line] = [x for x in completed.stderr.splitlines() if x.startswith("error:")]
+    assert "a worker process was killed by SIGABRT" in line, line
+    assert line.endswith(
+        "nothing is saved (the files are written only when every run has finished)"
+    ), line
+    assert list(out.iterdir()) == []
 
 
 def without_timings(data):

@@ -266,6 +266,30 @@ def test_command_line_ctrl_c_saves_and_resumes(tmp_path):
     assert [entry["index"] for entry in result["samples"]] == [0, 1, 2, 3]
 
 
+def test_a_worker_that_dies_ends_the_run_with_one_sentence(tmp_path):
+    # The worker that runs sample 1 aborts; the others would never finish.
+    # The run must end (not wait for the lost sample forever) with exit
+    # status 1, the cause, and what is saved.
+    arguments = monte_carlo_arguments(
+        short_scenario_file(tmp_path), tmp_path / "out", samples=4, workers=2
+    )
+    completed = subprocess.run(
+        [sys.executable, "-m", "tests.stalled_monte_carlo", *arguments],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "NAVTRACK_STALL": "crash"},
+    )
+    assert completed.returncode == 1, completed.stdout + completed.stderr
+    assert "Traceback" not in completed.stderr, completed.stderr
+    [line] = [x for x in completed.stderr.splitlines() if x.startswith("error:")]
+    assert "a worker process was killed by SIGABRT" in line, line
+    # Sample 0 may or may not have finished before the abort ended the pool.
+    assert " samples are saved in " in line or "nothing is saved" in line, line
+    assert not (tmp_path / "out" / "monte_carlo.json").exists()
+
+
 def test_ctrl_c_while_the_results_are_written_keeps_every_sample(tmp_path):
     arguments = monte_carlo_arguments(
         short_scenario_file(tmp_path), tmp_path / "out", samples=2, workers=1

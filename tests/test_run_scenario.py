@@ -254,10 +254,85 @@ def test_dense_fill_in_behind_a_hold_uses_the_value_held_in_the_step(
         simulation.handles,
         simulation.diagram,
         rows,
-        simulation._dense_output,
+        simulation.monitor,
         firsts[:10],
     )
     assert extra["t"].size > 0
     for at, torque in zip(extra["t"], extra["torque"], strict=True):
         j = max(k for k in firsts[:10] if t[k] < at)
         np.testing.assert_array_equal(torque, rows["torque"][j + 1])
+
+
+def test_step_interpolant_is_the_integrators_dense_output(continuous_scenario):
+    # Where Drake's dense output works (no witness retried a step), the
+    # interpolant rebuilt from the monitor's states is the same cubic
+    # Hermite: the same states and derivatives at the step ends. 1e-12 is
+    # rounding on states of order 10 (the largest are g and r).
+    from diagrams.run_scenario import ScenarioSimulation, step_interpolant
+
+    simulation = ScenarioSimulation(continuous_scenario)
+    simulation.prepare()
+    simulation.monitor.clear()
+    simulation.simulator.Initialize()
+    integrator = simulation.simulator.get_mutable_integrator()
+    integrator.StartDenseIntegration()
+    simulation.simulator.AdvanceTo(0.3)
+    dense = integrator.StopDenseIntegration()
+    times = np.asarray(simulation.monitor.times)
+    assert times[0] == 0.0 and times[-1] == 0.3 and np.all(np.diff(times) > 0)
+    checked = 0
+    # From the second step: Drake's first segment starts from a derivative
+    # that is f at neither of its ends (measured: an acceleration 6e-3 off
+    # f(0, x0), from the integrator's rejected first try), so there the two
+    # differ by 3e-8; the rebuilt one uses f(0, x0).
+    for j in range(1, times.size - 1, 7):
+        a, b = times[j], times[j + 1]
+        dut = step_interpolant(
+            simulation.diagram, simulation.handles, simulation.monitor, a, b
+        )
+        for at in np.linspace(a, b, 5):
+            np.testing.assert_allclose(
+                dut.value(at)[:, 0], dense.value(at)[:, 0], rtol=0, atol=1e-12
+            )
+            checked += 1
+    assert checked > 100
+    with pytest.raises(ValueError, match="not the end of a step"):
+        step_interpolant(
+            simulation.diagram,
+            simulation.handles,
+            simulation.monitor,
+            times[0],
+            0.5 * (times[1] + times[2]),
+        )
+
+
+def test_an_exit_localised_across_retried_substeps_is_reported(paper_scenario):
+    # A cbf_qp run (alpha = 1, continuous, accuracy 1e-5, steps up to 10 ms)
+    # from one of the comparison's Monte Carlo starts: while the witness
+    # isolates its exit from F, a retried step needs several substeps.
+    # With Drake's dense output on, drake 1.51 aborted the process there
+    # (PiecewisePolynomial::ConcatenateInTime); the run must end with the
+    # exit found by the witness instead.
+    from diagrams.run_scenario import ScenarioSimulation
+
+    scenario = paper_scenario
+    scenario.implementation.filter_time_constant = 0.0
+    scenario.implementation.sample_period = 0.0
+    scenario.simulation.simulator_config.accuracy = 1e-5
+    scenario.simulation.simulator_config.max_step_size = 0.01
+    scenario.simulation.duration = 2.5
+    scenario.controller.law = "cbf_qp"
+    scenario.controller.cbf.alpha = 1.0
+    scenario.initial.elbow = "negative"
+    simulation = ScenarioSimulation(scenario)
+    period = simulation.handles.path.period or 2.0 * np.pi
+    result = simulation.run(
+        end_effector=[0.7870983074886834, -0.26063055700704785],
+        r0=0.9587716588308863 * period,
+    )
+    collision = result.summary["collision"]
+    assert collision is not None and collision["obstacle"] == "boundary"
+    # The witness localises the exit in time; the clearance there is the
+    # integrator's accuracy's worth below zero, not a missed crossing.
+    assert 1.9 < collision["time"] < 2.0
+    assert -1e-5 < min(result.summary["min_clearance"]["boundary"], 0.0) <= 0.0
