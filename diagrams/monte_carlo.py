@@ -27,6 +27,7 @@ import functools
 import hashlib
 import json
 import multiprocessing
+import multiprocessing.resource_tracker
 import os
 import signal
 import sys
@@ -249,7 +250,7 @@ def _init_worker(portable: tuple[str, str | None]) -> None:
     _worker_scenario = scenario_on_worker(portable)
     # Ctrl-C reaches the whole process group: the parent stops the pool and
     # reports; the workers stay quiet instead of each printing a traceback.
-    # A worker is born with SIGINT ignored (see _run_local).
+    # A worker is born with SIGINT blocked (see _run_local).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
@@ -319,30 +320,29 @@ def _run_local(scenario, pending, workers, task):
             yield task(scenario, item)
         return
     others = set(multiprocessing.active_children())
-    # A spawned worker does not inherit the signal mask, but an ignored
-    # SIGINT stays ignored across exec, and Python leaves it so: started
-    # with SIGINT ignored, no worker can die of a Ctrl-C while it imports
-    # drake. SIGINT is blocked first, and a Linux kernel keeps a blocked
-    # signal pending even while it is ignored: a Ctrl-C while the pool is
-    # being built is delivered once SIGINT is unblocked.
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    if signal.SIGINT in signal.sigpending():
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # raises
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # SIGINT is blocked while the pool is built: a spawned worker inherits
+    # the mask across fork and exec, so it cannot die of a Ctrl-C while it
+    # imports drake (its initializer then ignores SIGINT and unblocks it),
+    # and a Ctrl-C that reaches this process meanwhile stays pending and is
+    # raised at the unblock, inside the try that stops the pool. The
+    # resource tracker unblocks SIGINT when it starts, so it is started
+    # first.
+    multiprocessing.resource_tracker.ensure_running()
+    pool, processes = None, set()
     try:
-        pool = concurrent.futures.ProcessPoolExecutor(
-            workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_worker,
-            initargs=(portable_scenario(scenario),),
-        )
-        run = functools.partial(_pool_task, task)
-        futures = [pool.submit(run, item) for item in pending]
-        processes = set(multiprocessing.active_children()) - others
-    finally:
-        signal.signal(signal.SIGINT, handler)
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            pool = concurrent.futures.ProcessPoolExecutor(
+                workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_init_worker,
+                initargs=(portable_scenario(scenario),),
+            )
+            run = functools.partial(_pool_task, task)
+            futures = [pool.submit(run, item) for item in pending]
+            processes = set(multiprocessing.active_children()) - others
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         for future in concurrent.futures.as_completed(futures):
             try:
                 yield future.result()
@@ -351,10 +351,12 @@ def _run_local(scenario, pending, workers, task):
     finally:
         # Done, failed, or interrupted (Ctrl-C, the generator closed): no
         # worker outlives the run, even one in the middle of a long task.
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes | (set(multiprocessing.active_children()) - others):
-            process.terminate()
-        pool.shutdown(wait=True)
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+            alive = processes | (set(multiprocessing.active_children()) - others)
+            for process in alive:
+                process.terminate()
+            pool.shutdown(wait=True)
 
 
 def _death_message(processes) -> str:

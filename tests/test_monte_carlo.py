@@ -290,6 +290,34 @@ def test_a_worker_that_dies_ends_the_run_with_one_sentence(tmp_path):
     assert not (tmp_path / "out" / "monte_carlo.json").exists()
 
 
+def test_ctrl_c_while_the_pool_is_built_stops_it(scenario, monkeypatch):
+    # A Ctrl-C between the start of the pool's build and its first result
+    # (here sent while the workers' initial arguments are made) must reach
+    # this process as KeyboardInterrupt and leave no worker running, for
+    # the first pool of a process (which starts multiprocessing's resource
+    # tracker, a step that unblocks SIGINT) and for a later one.
+    import multiprocessing
+
+    from diagrams import monte_carlo
+
+    portable = monte_carlo.portable_scenario
+
+    def interrupted(scenario):
+        os.kill(os.getpid(), signal.SIGINT)
+        return portable(scenario)
+
+    monkeypatch.setattr(monte_carlo, "portable_scenario", interrupted)
+    items = sample_initial_positions(scenario, 2, seed=SEED)
+    others = set(multiprocessing.active_children())
+    for _ in range(2):
+        stream = monte_carlo.run_tasks(
+            scenario, items, task=monte_carlo._sample_task, workers=2
+        )
+        with pytest.raises(KeyboardInterrupt):
+            next(stream)
+        assert set(multiprocessing.active_children()) - others == set()
+
+
 def test_ctrl_c_while_the_results_are_written_keeps_every_sample(tmp_path):
     arguments = monte_carlo_arguments(
         short_scenario_file(tmp_path), tmp_path / "out", samples=2, workers=1
