@@ -691,6 +691,11 @@ class TaskSpacePath(_CurvePath):
         lap = 0.0
         if self.period is not None:
             lap = math.floor((value - self._start) / self.period)
+        elif not self._r[0] <= value <= self._r[-1]:
+            raise ValueError(
+                f"r = {value} is outside the path's domain "
+                f"[{self._r[0]}, {self._r[-1]}]"
+            )
         s = r - lap * self.period if lap else r
         j = int(((value - lap * (self.period or 0.0)) - self._start) // self._step)
         j = min(max(j, 0), len(self._r) - 2)

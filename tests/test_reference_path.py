@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from systems.reference_path import CirclePath, TwoLinkKinematics
+from systems.reference_path import CirclePath, TaskSpacePath, TwoLinkKinematics
 from tests import paper_model
 
 ARM = TwoLinkKinematics(l1=0.5, l2=0.5, base=np.zeros(2), elbow=1)
@@ -384,3 +384,29 @@ def test_any_drake_trajectory_is_a_path(arm_kinematics):
     assert joint.period is None
     for r in [0.0, 1.2, 3.0]:
         np.testing.assert_allclose(joint.phi(r), bezier.value(r).ravel(), atol=1e-15)
+
+
+@pytest.mark.parametrize("speed_law", ["task", "joint"])
+def test_an_open_task_path_refuses_r_outside_its_domain(arm_kinematics, speed_law):
+    # An open (non-periodic) curve has no phi beyond its ends: the table must
+    # not extrapolate its last quintic there, with either speed law.
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from systems.task_curves import TrajectoryCurve
+
+    points = np.array([[0.82, 0.05], [0.68, 0.27], [0.38, 0.3]]).T
+    curve = PiecewisePolynomial.CubicShapePreserving([0.0, 1.0, 2.0], points)
+    dut = TaskSpacePath(
+        curve=TrajectoryCurve(curve, periodic=False),
+        kinematics=arm_kinematics,
+        guess=ARM.inverse(points[:, 0]),
+        speed=0.3,
+        speed_law=speed_law,
+    )
+    assert dut.period is None
+    np.testing.assert_allclose(
+        arm_kinematics.forward(dut.evaluate(2.0).phi), points[:, 2], atol=1e-6
+    )
+    for r in (-0.01, 2.0 + 1e-6, 2.5):
+        with pytest.raises(ValueError, match="outside the path's domain"):
+            dut.evaluate(r)
