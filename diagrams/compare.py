@@ -58,7 +58,6 @@ from diagrams.atomic_files import (
 from diagrams.benchmark import ClosedLoopRun, controller_evaluation_us
 from diagrams.monte_carlo import (
     CONVERGED_ERROR,
-    WorkerDied,
     add_pool_options,
     add_simulation_options,
     apply_simulation_options,
@@ -322,7 +321,8 @@ def run_metrics(
 
 
 def failed_metrics(message: str) -> dict:
-    """The entry of a run that stopped with a SimulationError."""
+    """The entry of a run that an error stopped (a SimulationError, or any
+    other exception, named by its type)."""
     return {"failed": message, "collided": False, "time_to_converge": None}
 
 
@@ -561,6 +561,9 @@ def run_start(scenario: Scenario, item: dict) -> dict:
         # Recorded, not raised: one failing run must not end the comparison.
         outcome["metrics"] = failed_metrics(str(error))
         return outcome
+    except Exception as error:  # noqa: BLE001 - any other error, named
+        outcome["metrics"] = failed_metrics(f"{type(error).__name__}: {error}")
+        return outcome
     path = simulation.scenario.path
     metrics = run_metrics(
         result.trajectory,
@@ -630,6 +633,28 @@ class Comparison:
     scenarios: dict[str, Scenario] = field(repr=False)
 
 
+def common_torque_limit(
+    scenarios: Mapping[str, Scenario], torque_limit: float | None
+) -> float | None:
+    """The limit to compare under: --torque-limit, or else the scenarios'
+    own controller.cbf.torque_limit when they all set the same one.
+
+    Raises:
+        ScenarioError: no --torque-limit, and the scenarios' own limits differ
+            (or some have none), naming --torque-limit.
+    """
+    if torque_limit is not None:
+        return torque_limit
+    own = {name: s.controller.cbf.torque_limit for name, s in scenarios.items()}
+    if len(set(own.values())) > 1:
+        given = ", ".join(f"{name}: {limit}" for name, limit in own.items())
+        raise ScenarioError(
+            "--torque-limit: the scenarios' controller.cbf.torque_limit differ "
+            f"({given}); give --torque-limit to compare them under one limit"
+        )
+    return next(iter(own.values()))
+
+
 def run(
     *,
     scenarios: Mapping[str, Scenario],
@@ -651,7 +676,8 @@ def run(
         alphas: the cbf_qp law's alphas [1/s], each a variant (when this
             version has the law).
         torque_limit: the cbf_qp law's torque limit, and the limit the other
-            laws' peaks are reported against; None: none.
+            laws' peaks are reported against; None: the scenarios' own
+            controller.cbf.torque_limit (common_torque_limit).
         samples: Monte Carlo starts per scenario (0: none).
         seed: the Monte Carlo seed.
         r0_study: also the 24 values of r(0) of the paper's study.
@@ -665,6 +691,7 @@ def run(
     """
     if dask_scheduler is not None:
         require_dask()
+    torque_limit = common_torque_limit(scenarios, torque_limit)
     cbf_qp = cbf_qp_available()
     compared = variants(alphas, cbf_qp=cbf_qp)
     started = time.perf_counter()
@@ -810,7 +837,7 @@ RUN_COLUMNS = (
 
 METRIC_NAMES = {
     "collided": "left F",
-    "failed": "runs that failed (a SimulationError)",
+    "failed": "runs that failed (an error stopped them)",
     "collisions": "runs that left F",
     "converged": "runs converged",
     "qp_infeasible": "infeasible QPs",
@@ -1373,9 +1400,20 @@ NOTHING_SAVED = (
 
 
 def _interrupted_message(args) -> str:
-    result = Path(args.output) / "comparison.json"
+    output = Path(args.output)
+    result = output / "comparison.json"
     if result.exists() and result.stat().st_mtime >= args.started:
         return f"interrupted: the results in {result} were already complete"
+    written = [
+        path
+        for path in (output.iterdir() if output.is_dir() else [])
+        if path.stat().st_mtime >= args.started
+    ]
+    if written:
+        return (
+            f"interrupted while the results were written: {output} holds "
+            f"{len(written)} of them but no comparison.json, an incomplete set"
+        )
     return f"interrupted: {NOTHING_SAVED}"
 
 
@@ -1399,6 +1437,8 @@ def _main(args) -> int:
         alphas = parse_alphas(args.alphas)
         if args.samples < 0:
             raise ScenarioError(f"--samples: must be >= 0, got {args.samples}")
+        if args.seed < 0:
+            raise ScenarioError(f"--seed: must be >= 0, got {args.seed}")
         limit = args.torque_limit
         if limit is not None and not 0 < limit < math.inf:
             raise ScenarioError(f"--torque-limit: must be a number > 0, got {limit}")
@@ -1410,6 +1450,7 @@ def _main(args) -> int:
             scenario = load_scenario(file)
             apply_simulation_options(scenario, args)
             scenarios[name] = scenario
+        limit = common_torque_limit(scenarios, limit)
         output_dir = prepare_output_folder(args.output)
     except (ScenarioError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -1433,7 +1474,7 @@ def _main(args) -> int:
             command=args.command,
             progress=_print_progress,
         )
-    except WorkerDied as error:
+    except (OSError, RuntimeError) as error:  # WorkerDied, a Dask scheduler
         print(f"error: {error}; {NOTHING_SAVED}", file=sys.stderr)
         return 1
     written = write_outputs(comparison, output_dir)

@@ -326,9 +326,14 @@ class CirclePath(ReferencePath):
         ok, phi, dphi, ddphi, v, dv = _two_link_circle_point(r, *self._point_constants)
         if not ok:
             task_point = self.task_space(r)[0]
-            self.kinematics.inverse(
-                task_point, self._reference_angle
-            )  # raises the ValueError
+            # The ValueError of the numpy inverse, which names the point; a
+            # point the kernel refuses and the numpy inverse (rounded
+            # differently) accepts is out of reach all the same.
+            self.kinematics.inverse(task_point, self._reference_angle)
+            raise ValueError(
+                f"the path point {task_point.tolist()} at r = {r} is at the "
+                "edge of the arm's reach"
+            )
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
 
 

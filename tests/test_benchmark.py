@@ -52,7 +52,9 @@ def test_command_line_quick(tmp_path):
         "| spatial arm: one evaluation / time derivatives alone |" in completed.stdout
     )
     assert results["details"]["kinematics_floor_derivatives_us"] > 0.0
-    assert isinstance(results["details"]["float_kernel"], bool)
+    from systems import float_kernel
+
+    assert results["details"]["float_kernel"] is float_kernel.ENABLED
 
 
 @pytest.mark.parametrize("name", ["paper_experiment.yaml", "spatial_arm.yaml"])

@@ -415,11 +415,13 @@ def test_an_infeasible_run_is_counted_and_the_statistics_reset_per_run():
     assert h_along(tr)[before].min() > 0.0
     assert first.summary["collision"]["cause"] == "qp_infeasible"
     assert np.abs(tr.torque).max() <= 3.0 + 1e-9
-    # The same diagram run again (as Monte Carlo does): the counts restart.
+    # The same diagram run again (as Monte Carlo does): the counts restart,
+    # and the run repeats exactly (the integrator and the warm start are
+    # reset with the context).
     second = simulation.run()
     assert second.summary["qp"]["infeasible"] == qp["infeasible"]
     assert second.summary["qp"]["first_infeasible_time"] == qp["first_infeasible_time"]
-    assert abs(second.summary["qp"]["solves"] - qp["solves"]) <= 1
+    assert second.summary["qp"]["solves"] == qp["solves"]
 
 
 def write_scenario(tmp_path, **controller):

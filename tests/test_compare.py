@@ -26,7 +26,7 @@ from diagrams.compare import (
     starts,
     torque_energy,
 )
-from diagrams.scenario import ScenarioError
+from diagrams.scenario import ScenarioError, load_scenario
 from tests.conftest import PAPER_SCENARIO, REPO, run_module
 from tests.test_monte_carlo import interrupt_stalled_run
 
@@ -354,6 +354,7 @@ def test_alphas_parse():
         ({"--scenario": "no/such/file.yaml"}, "no/such/file.yaml"),
         ({"--alphas": "1,x"}, "--alphas"),
         ({"--samples": "-1"}, "--samples"),
+        ({"--samples": "2", "--seed": "-1"}, "--seed"),
         ({"--torque-limit": "0"}, "--torque-limit"),
         ({"--workers": "0"}, "--workers"),
         ({"--output": "FILE/inside"}, "--output"),
@@ -374,6 +375,29 @@ def test_bad_input_is_refused_with_one_line(change, flag, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("error: ") and flag in err, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_scenarios_own_torque_limit_is_kept_or_a_conflict_refused(tmp_path):
+    # Without --torque-limit, a scenario's controller.cbf.torque_limit is the
+    # limit its cbf_qp runs enforce; scenarios with different ones need
+    # --torque-limit, and the message names it.
+    text = PAPER_SCENARIO.read_text()
+    marker = "controller: {law: proposed,"
+    assert marker in text
+    limited = tmp_path / "limited.yaml"
+    limited.write_text(
+        text.replace(marker, "controller: {cbf: {torque_limit: 7.5}, law: proposed,")
+    )
+    scenarios = {"limited": load_scenario(limited)}
+    assert compare.common_torque_limit(scenarios, None) == 7.5
+    assert compare.common_torque_limit(scenarios, 3.0) == 3.0
+    variant = compare.Variant("cbf_qp", 10.0)
+    limit = compare.common_torque_limit(scenarios, None)
+    dut = compare.variant_scenario(scenarios["limited"], variant, torque_limit=limit)
+    assert dut.controller.cbf.torque_limit == 7.5
+    scenarios["paper"] = load_scenario(PAPER_SCENARIO)
+    with pytest.raises(ScenarioError, match="--torque-limit"):
+        compare.common_torque_limit(scenarios, None)
 
 
 def test_bad_input_exits_2_from_the_command_line(tmp_path):
@@ -504,3 +528,25 @@ def test_runs_that_all_fail_are_reported(paper_scenario, monkeypatch, tmp_path):
     assert (totals["runs"], totals["failed"], totals["collisions"]) == (2, 2, 0)
     assert "failed: the simulation stopped" in (tmp_path / "comparison.md").read_text()
     assert len(written) == 3
+
+
+def test_any_error_of_one_run_is_recorded_not_raised(monkeypatch):
+    # One run that raises (here a ValueError from inside the simulation) is
+    # a failed run with the error named; the comparison goes on.
+    class Failing:
+        def run(self, **_):
+            raise ValueError("the path point is out of reach")
+
+    monkeypatch.setattr(compare, "cached_simulation", lambda scenario: Failing())
+    item = {
+        "variant": {"law": "proposed", "alpha": None},
+        "torque_limit": None,
+        "start": {"kind": "given", "index": 0},
+        "keep_trajectory": False,
+    }
+    outcome = compare.run_start(load_scenario(PAPER_SCENARIO), item)
+    assert outcome["metrics"] == {
+        "failed": "ValueError: the path point is out of reach",
+        "collided": False,
+        "time_to_converge": None,
+    }

@@ -240,14 +240,31 @@ def test_a_coarse_table_is_refined_until_the_deviation_holds(arm_kinematics):
 
 
 def test_the_tabulated_branch_is_c2_at_the_table_points(arm_kinematics):
-    # Either side of a table point, 1e-9 apart in r, the second derivative may
-    # differ by no more than 1e-9 times the third (below 100 on this spline).
+    # Either side of a table point, 1e-9 apart in r, phi' and phi'' may
+    # differ by no more than 2e-9 times the next derivative (below 100 on
+    # this spline): 2e-7. Both sides also match the closed-form inverse
+    # kinematics' derivatives by central differences (step 1e-4: truncation
+    # 1e-8 times the fourth derivative, below 1e3, plus 1e-8 of rounding):
+    # 2e-5.
     dut = spline_path(arm_kinematics)
+    curve = dut.curve
+    h = 1e-4
+
+    def closed_form(r):
+        return ARM.inverse(curve.evaluate(r)[0])
+
     r_table = dut.table[0]
     for r in r_table[1:-1:37]:
-        left, right = dut.evaluate(float(r) - 1e-9), dut.evaluate(float(r) + 1e-9)
-        np.testing.assert_allclose(left.ddphi, right.ddphi, atol=1e-6)
-        np.testing.assert_allclose(left.dphi, right.dphi, atol=1e-6)
+        r = float(r)
+        left, right = dut.evaluate(r - 1e-9), dut.evaluate(r + 1e-9)
+        np.testing.assert_allclose(left.ddphi, right.ddphi, atol=2e-7)
+        np.testing.assert_allclose(left.dphi, right.dphi, atol=2e-7)
+        np.testing.assert_allclose(left.phi, closed_form(r), atol=1e-6)
+        dphi = (closed_form(r + h) - closed_form(r - h)) / (2 * h)
+        ddphi = (closed_form(r + h) - 2 * closed_form(r) + closed_form(r - h)) / h**2
+        for side in (left, right):
+            np.testing.assert_allclose(side.dphi, dphi, atol=2e-5)
+            np.testing.assert_allclose(side.ddphi, ddphi, atol=2e-5)
 
 
 def test_a_path_around_the_base_winds_the_first_joint(arm_kinematics):

@@ -258,9 +258,23 @@ def test_dense_fill_in_behind_a_hold_uses_the_value_held_in_the_step(
         firsts[:10],
     )
     assert extra["t"].size > 0
+    # Independently of the logging order: the value held on [kT, (k+1)T) is
+    # what the hold sampled at kT, its input evaluated on the state the run
+    # had at kT (kept by the monitor). Same computation on the same state:
+    # equal up to rounding, 1e-12 N m.
+    hold = simulation.handles.zero_order_hold
+    context = simulation.diagram.CreateDefaultContext()
+    hold_context = hold.GetMyContextFromRoot(context)
+    times = np.asarray(simulation.monitor.times)
     for at, torque in zip(extra["t"], extra["torque"], strict=True):
-        j = max(k for k in firsts[:10] if t[k] < at)
-        np.testing.assert_array_equal(torque, rows["torque"][j + 1])
+        sampled_at = T * np.floor(at / T + 1e-9)
+        i = int(np.argmin(np.abs(times - sampled_at)))
+        assert abs(times[i] - sampled_at) < 1e-12
+        context.SetTime(times[i])
+        context.SetContinuousState(simulation.monitor.states[i])
+        np.testing.assert_allclose(
+            torque, hold.get_input_port().Eval(hold_context), rtol=0, atol=1e-12
+        )
 
 
 def test_step_interpolant_is_the_integrators_dense_output(continuous_scenario):
@@ -332,7 +346,12 @@ def test_an_exit_localised_across_retried_substeps_is_reported(paper_scenario):
     )
     collision = result.summary["collision"]
     assert collision is not None and collision["obstacle"] == "boundary"
-    # The witness localises the exit in time; the clearance there is the
-    # integrator's accuracy's worth below zero, not a missed crossing.
+    # The witness localises the exit in time, to the Simulator's isolation
+    # window (Simulator::GetCurrentWitnessTimeIsolation: 0.01 x accuracy x
+    # 1 s = 1e-7 s): the run ends beyond the boundary by at most that window
+    # times the end effector's speed (37.6 m/s here): a crossing found, not
+    # one missed.
     assert 1.9 < collision["time"] < 2.0
-    assert -1e-5 < min(result.summary["min_clearance"]["boundary"], 0.0) <= 0.0
+    window = 0.01 * scenario.simulation.simulator_config.accuracy * 1.0
+    overshoot = window * result.trajectory.speed[-2:].max()
+    assert -overshoot < result.summary["min_clearance"]["boundary"] < 0.0
