@@ -1130,109 +1130,6 @@ def _plotted_runs(comparison: Comparison, name: str) -> list:
     ]
 
 
-def figure_traces(world, runs, reference_points, *, title: str):
-    """The end-effector trace of each run in F, one panel per run (a 3-D
-    workspace in its X-Y projection)."""
-    from matplotlib.figure import Figure
-
-    columns = min(4, len(runs))
-    rows = math.ceil(len(runs) / columns)
-    fig = Figure(figsize=(4.0 * columns, 4.2 * rows + 0.6), layout="constrained")
-    axes = fig.subplots(rows, columns, squeeze=False)
-    for ax, run in zip(axes.flat, runs, strict=False):
-        blocks.draw_workspace(ax, world, reference_points)
-        blocks.draw_run(ax, run)
-        blocks.draw_point(ax, run.trajectory.p_WE[0], color="k", markersize=4)
-        blocks.set_workspace_limits(ax, world)
-        collision = run.collision
-        outcome = (
-            f"left F at {collision['time']:.3g} s"
-            if collision is not None
-            else f"min clearance {1e3 * run.trajectory.clearance.min():.1f} mm"
-        )
-        ax.set_title(f"{run.name}\n{outcome}", fontsize=9)
-    for ax in axes.flat[len(runs) :]:
-        ax.set_visible(False)
-    if blocks.world_dimension(world) == 3:
-        title += " (X-Y projection)"
-    fig.suptitle(title)
-    return fig
-
-
-def figure_clearance(runs, *, title: str):
-    """The least clearance to the wall and the obstacles against t."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(11.0, 4.5), layout="constrained")
-    zoom = blocks.zoom_window(runs)
-    axes = blocks.time_axes(fig, 1, zoom)
-    blocks.plot_runs(axes[0], runs, lambda tr: tr.clearance.min(axis=1))
-    for ax in axes[0]:
-        ax.axhline(0.0, color="k", linewidth=0.8)
-    axes[0, 0].set_ylabel("least clearance [m]")
-    axes[0, 0].set_title(title)
-    blocks.row_legend(axes[0])
-    return fig
-
-
-def figure_distributions(study: dict, comparison: Comparison, units: dict, *, title):
-    """Box plots over the starts of a study, per law: the least clearance,
-    the time to converge (converged runs only) and the peak |u|."""
-    from matplotlib.figure import Figure
-
-    styles = variant_styles(comparison.variants)
-    names = [v.name for v in comparison.variants]
-    panels = (
-        ("min_clearance", "least clearance [m]"),
-        ("time_to_converge", "time to converge [s] (converged runs)"),
-        ("max_abs_torque", f"max abs(u) [{units['torque']}]"),
-    )
-    fig = Figure(figsize=(max(9.0, 1.1 * len(names) * 3), 5.0), layout="constrained")
-    axes = fig.subplots(1, len(panels), squeeze=False)[0]
-    for ax, (metric, label) in zip(axes, panels, strict=True):
-        data, positions, colors, ticks = [], [], [], []
-        for i, name in enumerate(names):
-            values = [
-                s[name][metric]
-                for s in study["starts"]
-                if "failed" not in s[name] and s[name][metric] is not None
-            ]
-            tick = name
-            if metric == "time_to_converge":
-                tick += f"\n{len(values)} of {len(study['starts'])}"
-            ticks.append(tick)
-            if values:
-                data.append(values)
-                positions.append(i)
-                colors.append(styles[name]["color"])
-        if data:
-            boxes = ax.boxplot(data, positions=positions, patch_artist=True, widths=0.6)
-            for patch, color in zip(boxes["boxes"], colors, strict=True):
-                patch.set_facecolor(color)
-                patch.set_alpha(0.5)
-            # Every start as a dot, spread sideways (a fixed spread: the
-            # same figure from the same data).
-            for position, values, color in zip(positions, data, colors, strict=True):
-                spread = 0.2 if len(values) > 1 else 0.0
-                ax.scatter(
-                    position + np.linspace(-spread, spread, len(values)),
-                    values,
-                    s=6,
-                    color=color,
-                    edgecolors="k",
-                    linewidths=0.2,
-                    zorder=3,
-                )
-        ax.set_xticks(range(len(names)), ticks, rotation=45, ha="right", fontsize=8)
-        ax.set_xlim(-0.6, len(names) - 0.4)
-        ax.set_ylabel(label)
-        ax.grid(True, axis="y", alpha=0.3)
-        if metric == "min_clearance":
-            ax.axhline(0.0, color="k", linewidth=0.8)
-    fig.suptitle(title)
-    return fig
-
-
 def scenario_figures(comparison: Comparison, name: str) -> dict:
     """The figures of one scenario, by name (SCENARIO_FIGURES, then the
     studies' box plots)."""
@@ -1248,10 +1145,11 @@ def scenario_figures(comparison: Comparison, name: str) -> dict:
     for kind, what in (("r0_study", "r(0) study"), ("monte_carlo", "Monte Carlo")):
         if kind in entry:
             study = entry[kind]
-            result[kind] = figure_distributions(
-                study,
-                comparison,
-                units,
+            styles = variant_styles(comparison.variants)
+            result[kind] = blocks.figure_distributions(
+                study["starts"],
+                {v.name: styles[v.name]["color"] for v in comparison.variants},
+                torque_unit=units["torque"],
                 title=f"{name}: {what}, {len(study['starts'])} starts",
             )
     return result
@@ -1261,10 +1159,10 @@ def _given_figures(scenario, name, runs, first, angular) -> dict:
     world = scenario.workspace.sphere_world()
     zoom = blocks.zoom_window(runs)
     return {
-        "workspace": figure_traces(
+        "workspace": blocks.figure_traces(
             world, runs, first.get("reference_points"), title=f"{name}: traces in F"
         ),
-        "clearance": figure_clearance(runs, title=f"{name}: least clearance"),
+        "clearance": blocks.figure_clearance(runs, title=f"{name}: least clearance"),
         "tracking_error": blocks.figure_tracking_error(
             runs, zoom_end=zoom, title=f"{name}: tracking error", angular=angular
         ),

@@ -15,7 +15,8 @@ cover the data.
 from __future__ import annotations
 
 import io
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -666,6 +667,122 @@ def figure_torques(
         axes[j, 0].set_ylabel(rf"$\tau_{j + 1}$ [{units[j][1]}]")
     row_legend(axes[0])
     axes[0, 0].set_title(title)
+    return fig
+
+
+def figure_traces(world, runs, reference_points, *, title: str):
+    """The end-effector trace of each run in F, one panel per run (a 3-D
+    workspace in its X-Y projection)."""
+    columns = min(4, len(runs))
+    rows = math.ceil(len(runs) / columns)
+    fig = Figure(figsize=(4.0 * columns, 4.2 * rows + 0.6), layout="constrained")
+    axes = fig.subplots(rows, columns, squeeze=False)
+    for ax, run in zip(axes.flat, runs, strict=False):
+        draw_workspace(ax, world, reference_points)
+        draw_run(ax, run)
+        draw_point(ax, run.trajectory.p_WE[0], color="k", markersize=4)
+        set_workspace_limits(ax, world)
+        collision = run.collision
+        outcome = (
+            f"left F at {collision['time']:.3g} s"
+            if collision is not None
+            else f"min clearance {1e3 * run.trajectory.clearance.min():.1f} mm"
+        )
+        ax.set_title(f"{run.name}\n{outcome}", fontsize=9)
+    for ax in axes.flat[len(runs) :]:
+        ax.set_visible(False)
+    if world_dimension(world) == 3:
+        title += " (X-Y projection)"
+    fig.suptitle(title)
+    return fig
+
+
+def figure_clearance(runs, *, title: str):
+    """The least clearance to the wall and the obstacles against t."""
+    fig = Figure(figsize=(11.0, 4.5), layout="constrained")
+    zoom = zoom_window(runs)
+    axes = time_axes(fig, 1, zoom)
+    plot_runs(axes[0], runs, lambda tr: tr.clearance.min(axis=1))
+    for ax in axes[0]:
+        ax.axhline(0.0, color="k", linewidth=0.8)
+    axes[0, 0].set_ylabel("least clearance [m]")
+    axes[0, 0].set_title(title)
+    row_legend(axes[0])
+    return fig
+
+
+def figure_distributions(
+    starts: Sequence[Mapping[str, Mapping]],
+    colors: Mapping[str, str],
+    *,
+    torque_unit: str,
+    title: str,
+):
+    """Box plots over the starts of a study, per law: the least clearance,
+    the time to converge (converged runs only) and the peak |u| (on a log
+    axis when its values span more than three decades).
+
+    Args:
+        starts: per start, per law name, the run's metrics
+            ("min_clearance", "time_to_converge", "max_abs_torque", and
+            "failed" for a run that failed, which is left out).
+        colors: the laws to show, in order, with their colours.
+    """
+    names = list(colors)
+    panels = (
+        ("min_clearance", "least clearance [m]"),
+        ("time_to_converge", "time to converge [s] (converged runs)"),
+        ("max_abs_torque", f"max abs(u) [{torque_unit}]"),
+    )
+    fig = Figure(figsize=(max(9.0, 1.1 * len(names) * 3), 5.0), layout="constrained")
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (metric, label) in zip(axes, panels, strict=True):
+        data, positions, box_colors, ticks = [], [], [], []
+        for i, name in enumerate(names):
+            values = [
+                s[name][metric]
+                for s in starts
+                if "failed" not in s[name] and s[name][metric] is not None
+            ]
+            tick = name
+            if metric == "time_to_converge":
+                tick += f"\n{len(values)} of {len(starts)}"
+            ticks.append(tick)
+            if values:
+                data.append(values)
+                positions.append(i)
+                box_colors.append(colors[name])
+        if data:
+            boxes = ax.boxplot(data, positions=positions, patch_artist=True, widths=0.6)
+            for patch, color in zip(boxes["boxes"], box_colors, strict=True):
+                patch.set_facecolor(color)
+                patch.set_alpha(0.5)
+            # Every start as a dot, spread sideways (a fixed spread: the
+            # same figure from the same data).
+            for position, values, color in zip(
+                positions, data, box_colors, strict=True
+            ):
+                spread = 0.2 if len(values) > 1 else 0.0
+                ax.scatter(
+                    position + np.linspace(-spread, spread, len(values)),
+                    values,
+                    s=6,
+                    color=color,
+                    edgecolors="k",
+                    linewidths=0.2,
+                    zorder=3,
+                )
+        ax.set_xticks(range(len(names)), ticks, rotation=45, ha="right", fontsize=8)
+        ax.set_xlim(-0.6, len(names) - 0.4)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+        if metric == "min_clearance":
+            ax.axhline(0.0, color="k", linewidth=0.8)
+        values = np.concatenate(data) if data else np.empty(0)
+        if metric == "max_abs_torque" and values.size and values.min() > 0:
+            if values.max() > 1e3 * values.min():
+                ax.set_yscale("log")
+    fig.suptitle(title)
     return fig
 
 
