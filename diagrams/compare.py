@@ -107,7 +107,8 @@ DEFINITIONS = {
     "[N m, N for a prismatic joint], gravity compensation included",
     "max_torque_rate": "max over joints of |du_j/dt| [N m/s]. Continuous "
     "control: finite differences of consecutive logged samples with distinct "
-    "times (integrator steps, and dense-output points near the extremes). "
+    "times (integrator steps, and points of the steps' interpolants near the "
+    "extremes). "
     "With a zero-order hold of period T the applied torque is a staircase "
     "whose derivative is 0 between samples and a jump at each: the largest "
     "jump from one held value to the next divided by T, the slope of the "
@@ -128,6 +129,8 @@ DEFINITIONS = {
     "on an unloaded core. The CBF-QP's includes its QP solve, started from the "
     "previous evaluation's solution, which here is a state further away than "
     "in a run. Measured for the runs of each scenario as given only",
+    "integrator_steps": "the integrator's steps in the run (Drake's "
+    "get_num_steps_taken), up to its end or its exit from F",
     "qp": "the cbf_qp law's QP statistics (summary.json qp): solves, "
     "infeasible, first_infeasible_time, mean_solve_us, max_solve_us",
     "exceeds_torque_limit": "with --torque-limit: max_abs_torque above the "
@@ -574,6 +577,9 @@ def run_start(scenario: Scenario, item: dict) -> dict:
         torque_limit=item["torque_limit"],
     )
     metrics["r0"] = float(result.r0)
+    metrics["integrator_steps"] = (
+        simulation.simulator.get_integrator().get_num_steps_taken()
+    )
     outcome["metrics"] = metrics
     if item["keep_trajectory"]:
         outcome["trajectory"] = result.trajectory

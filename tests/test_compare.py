@@ -550,3 +550,24 @@ def test_any_error_of_one_run_is_recorded_not_raised(monkeypatch):
         "collided": False,
         "time_to_converge": None,
     }
+
+
+def test_integrator_steps_are_counted_per_run(paper_scenario):
+    # The count of one run, not the cached simulation's running total: the
+    # same run twice gives the same count, and a fresh simulation of the
+    # same scenario takes as many steps.
+    from diagrams.run_scenario import ScenarioSimulation
+
+    paper_scenario.simulation.duration = 0.05
+    item = {
+        "variant": {"law": "proposed", "alpha": None},
+        "torque_limit": None,
+        "start": {"kind": "given", "index": 0},
+        "keep_trajectory": False,
+    }
+    first = compare.run_start(paper_scenario, item)["metrics"]["integrator_steps"]
+    second = compare.run_start(paper_scenario, item)["metrics"]["integrator_steps"]
+    fresh = ScenarioSimulation(paper_scenario)
+    fresh.run()
+    assert first == second == fresh.simulator.get_integrator().get_num_steps_taken()
+    assert first >= 50  # 50 hold periods of 1 ms, each at least one step
