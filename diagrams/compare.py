@@ -129,11 +129,14 @@ DEFINITIONS = {
     "on an unloaded core. The CBF-QP's includes its QP solve, started from the "
     "previous evaluation's solution, which here is a state further away than "
     "in a run. Measured for the runs of each scenario as given only",
-    "integrator_steps": "the integrator's steps in the run (Drake's "
-    "get_num_steps_taken), up to its end or its exit from F",
+    "steps": "the Simulator's steps in the run (Simulator."
+    "get_num_steps_taken: one per logged sample), up to its end or its exit "
+    "from F; the integrator's own count also has the steps the witness "
+    "function's isolation repeats",
     "qp": "the cbf_qp law's QP statistics (summary.json qp): solves, "
     "infeasible, first_infeasible_time, mean_solve_us, max_solve_us",
-    "exceeds_torque_limit": "with --torque-limit: max_abs_torque above the "
+    "exceeds_torque_limit": "with a torque limit (--torque-limit, or the "
+    "scenarios' own controller.cbf.torque_limit): max_abs_torque above the "
     f"limit by more than {TORQUE_LIMIT_TOLERANCE:g}; only the CBF-QP enforces "
     "the limit, the other laws are reported against it",
     "distributions": "over the Monte Carlo starts (or the r(0) study's): "
@@ -524,6 +527,35 @@ def _alpha_table(entries: Mapping[str, dict], runs: Sequence[Variant], row) -> d
 # Running: one task is one law from one start, in a worker.
 
 
+def _run_one(scenario: Scenario, variant: Variant, item: dict):
+    """Builds (or reuses) the variant's simulation, runs it from the start
+    and measures it: (simulation, result, metrics)."""
+    start = item["start"]
+    simulation = cached_simulation(
+        variant_scenario(
+            scenario,
+            variant,
+            torque_limit=item["torque_limit"],
+            elbow=start.get("elbow"),
+        )
+    )
+    r0 = start.get("r0")
+    if start.get("r0_fraction") is not None:
+        period = simulation.handles.path.period or 2.0 * math.pi
+        r0 = start["r0_fraction"] * period
+    result = simulation.run(end_effector=start.get("initial_end_effector"), r0=r0)
+    path = simulation.scenario.path
+    metrics = run_metrics(
+        result.trajectory,
+        result.summary,
+        v_d=path.speed,
+        speed_law=path.speed_law,
+        sample_period=simulation.scenario.implementation.sample_period,
+        torque_limit=item["torque_limit"],
+    )
+    return simulation, result, metrics
+
+
 def run_start(scenario: Scenario, item: dict) -> dict:
     """Runs one variant from one start in this process (a run_tasks task).
 
@@ -540,18 +572,6 @@ def run_start(scenario: Scenario, item: dict) -> dict:
     """
     variant = Variant(**item["variant"])
     start = item["start"]
-    simulation = cached_simulation(
-        variant_scenario(
-            scenario,
-            variant,
-            torque_limit=item["torque_limit"],
-            elbow=start.get("elbow"),
-        )
-    )
-    r0 = start.get("r0")
-    if start.get("r0_fraction") is not None:
-        period = simulation.handles.path.period or 2.0 * math.pi
-        r0 = start["r0_fraction"] * period
     outcome = {
         "kind": start["kind"],
         "index": start["index"],
@@ -559,7 +579,7 @@ def run_start(scenario: Scenario, item: dict) -> dict:
         "start": start,
     }
     try:
-        result = simulation.run(end_effector=start.get("initial_end_effector"), r0=r0)
+        simulation, result, metrics = _run_one(scenario, variant, item)
     except SimulationError as error:
         # Recorded, not raised: one failing run must not end the comparison.
         outcome["metrics"] = failed_metrics(str(error))
@@ -567,19 +587,8 @@ def run_start(scenario: Scenario, item: dict) -> dict:
     except Exception as error:  # noqa: BLE001 - any other error, named
         outcome["metrics"] = failed_metrics(f"{type(error).__name__}: {error}")
         return outcome
-    path = simulation.scenario.path
-    metrics = run_metrics(
-        result.trajectory,
-        result.summary,
-        v_d=path.speed,
-        speed_law=path.speed_law,
-        sample_period=simulation.scenario.implementation.sample_period,
-        torque_limit=item["torque_limit"],
-    )
     metrics["r0"] = float(result.r0)
-    metrics["integrator_steps"] = (
-        simulation.simulator.get_integrator().get_num_steps_taken()
-    )
+    metrics["steps"] = simulation.simulator.get_num_steps_taken()
     outcome["metrics"] = metrics
     if item["keep_trajectory"]:
         outcome["trajectory"] = result.trajectory
@@ -1276,7 +1285,8 @@ def main(argv=None) -> int:
         type=float,
         default=None,
         help="the cbf_qp law's |u_j| limit (N m or N); the other laws' peaks "
-        "are reported against it (default: none)",
+        "are reported against it (default: the scenarios' own "
+        "controller.cbf.torque_limit, none if they set none)",
     )
     parser.add_argument(
         "--r0-study",

@@ -320,16 +320,21 @@ def _run_local(scenario, pending, workers, task):
             yield task(scenario, item)
         return
     others = set(multiprocessing.active_children())
-    # SIGINT is blocked while the pool is built: a spawned worker inherits
-    # the mask across fork and exec, so it cannot die of a Ctrl-C while it
-    # imports drake (its initializer then ignores SIGINT and unblocks it),
-    # and a Ctrl-C that reaches this process meanwhile stays pending and is
-    # raised at the unblock, inside the try that stops the pool. The
-    # resource tracker unblocks SIGINT when it starts, so it is started
+    # While the pool is built, SIGINT is blocked in this thread, and a spawned
+    # worker inherits the mask across fork and exec: it cannot die of a
+    # Ctrl-C while it imports drake (its initializer then ignores SIGINT and
+    # unblocks it). Other threads of this process (drake's, the BLAS's) do
+    # not block it, so a Ctrl-C can still arrive: a handler only notes it,
+    # and it is raised once the build is done, inside the try that stops the
+    # pool; an interruption in the middle of starting a worker could leave
+    # one that nothing stops. The resource tracker unblocks SIGINT when it
+    # starts, which would leave the later workers unprotected: it is started
     # first.
     multiprocessing.resource_tracker.ensure_running()
+    interrupted = []
     pool, processes = None, set()
     try:
+        handler = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
         signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             pool = concurrent.futures.ProcessPoolExecutor(
@@ -343,6 +348,9 @@ def _run_local(scenario, pending, workers, task):
             processes = set(multiprocessing.active_children()) - others
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+            signal.signal(signal.SIGINT, handler)
+        if interrupted:
+            raise KeyboardInterrupt
         for future in concurrent.futures.as_completed(futures):
             try:
                 yield future.result()
@@ -356,6 +364,11 @@ def _run_local(scenario, pending, workers, task):
             alive = processes | (set(multiprocessing.active_children()) - others)
             for process in alive:
                 process.terminate()
+            for process in alive:
+                process.join(timeout=10.0)
+                if process.exitcode is None:
+                    process.kill()
+                    process.join()
             pool.shutdown(wait=True)
 
 
@@ -368,14 +381,17 @@ def _death_message(processes) -> str:
         # The executor terminates the other workers once one has died.
         codes = [code for code in codes if code != -signal.SIGTERM]
     if not codes:
-        how = "ended unexpectedly"
-    else:
-        how = ", ".join(
-            f"was killed by {signal.Signals(-code).name}"
-            if code < 0
-            else f"exited with status {code}"
-            for code in codes
+        return (
+            "a worker process ended in the middle of a run without an error "
+            "status (its set-up failed: see the lines above, or something "
+            "stopped it); the pool cannot go on"
         )
+    how = ", ".join(
+        f"was killed by {signal.Signals(-code).name}"
+        if code < 0
+        else f"exited with status {code}"
+        for code in codes
+    )
     return (
         f"a worker process {how} in the middle of a run (a crash in native "
         "code, or the machine ran out of memory); the pool cannot go on"
@@ -762,6 +778,8 @@ def _main(args) -> int:
         scenario = load_scenario(args.scenario)
         if args.samples < 1:
             raise ScenarioError(f"--samples: must be >= 1, got {args.samples}")
+        if args.seed < 0:
+            raise ScenarioError(f"--seed: must be >= 0, got {args.seed}")
         check_pool_options(args)
         apply_simulation_options(scenario, args)
         prepare_output_folder(args.output)

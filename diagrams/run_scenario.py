@@ -175,6 +175,7 @@ class ScenarioSimulation:
         for logger in self.handles.loggers.values():
             logger.FindMutableLog(context).Clear()
         self.handles.free_space_monitor.reset()
+        self.monitor.clear()  # with the loggers: they hold the same steps
         q0, r0 = initial_configuration(initial, self.handles)
         set_initial_conditions(self.diagram, self.handles, context, q0, r0)
         return q0, r0
@@ -189,7 +190,6 @@ class ScenarioSimulation:
         context = self.simulator.get_mutable_context()
         start = time.perf_counter()
         try:
-            self.monitor.clear()
             self.simulator.Initialize()
             self.simulator.AdvanceTo(duration)
         except Exception as error:
@@ -344,9 +344,12 @@ def step_interpolant(
     The cubic Hermite interpolant of the state and its time derivative at
     both ends: what Drake's dense output builds for a step
     (IntegratorBase::DenseStep), rebuilt afterwards from the states the
-    monitor kept. Drake's own dense output is not used: while the Simulator
-    localises a witness, a retried step that needs more than one substep
-    makes it abort the process (ConcatenateInTime in drake 1.51).
+    monitor kept. Where the Simulator's step took several integrator
+    substeps (while a witness was isolated), it is one cubic over the
+    whole step, where Drake's would have one per substep. Drake's own
+    dense output is not used: while the Simulator localises a witness, a
+    retried step that needs more than one substep makes it abort the
+    process (ConcatenateInTime in drake 1.51).
 
     Args:
         a, b: consecutive step ends, as logged.

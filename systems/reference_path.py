@@ -646,6 +646,7 @@ class TaskSpacePath(_CurvePath):
         self._start, self._step = start, (end - start) / samples
         h = self._step
         r = self._start + h * np.arange(samples + 1)
+        r[-1] = end  # exactly: start + h * samples can round past either side
         phi = np.empty((samples + 1, guess.size))
         dphi = np.empty_like(phi)
         phi[0] = self._solve_at(r[0], guess)

@@ -552,7 +552,7 @@ def test_any_error_of_one_run_is_recorded_not_raised(monkeypatch):
     }
 
 
-def test_integrator_steps_are_counted_per_run(paper_scenario):
+def test_steps_are_counted_per_run(paper_scenario):
     # The count of one run, not the cached simulation's running total: the
     # same run twice gives the same count, and a fresh simulation of the
     # same scenario takes as many steps.
@@ -565,9 +565,9 @@ def test_integrator_steps_are_counted_per_run(paper_scenario):
         "start": {"kind": "given", "index": 0},
         "keep_trajectory": False,
     }
-    first = compare.run_start(paper_scenario, item)["metrics"]["integrator_steps"]
-    second = compare.run_start(paper_scenario, item)["metrics"]["integrator_steps"]
+    first = compare.run_start(paper_scenario, item)["metrics"]["steps"]
+    second = compare.run_start(paper_scenario, item)["metrics"]["steps"]
     fresh = ScenarioSimulation(paper_scenario)
     fresh.run()
-    assert first == second == fresh.simulator.get_integrator().get_num_steps_taken()
+    assert first == second == fresh.simulator.get_num_steps_taken()
     assert first >= 50  # 50 hold periods of 1 ms, each at least one step

@@ -291,30 +291,40 @@ def test_a_worker_that_dies_ends_the_run_with_one_sentence(tmp_path):
 
 
 def test_ctrl_c_while_the_pool_is_built_stops_it(scenario, monkeypatch):
-    # A Ctrl-C between the start of the pool's build and its first result
-    # (here sent while the workers' initial arguments are made) must reach
-    # this process as KeyboardInterrupt and leave no worker running, for
-    # the first pool of a process (which starts multiprocessing's resource
-    # tracker, a step that unblocks SIGINT) and for a later one.
+    # A Ctrl-C that arrives while the pool is being built, once its workers
+    # exist (here sent to the process right after the first task is
+    # submitted, as a terminal's would be), must come out of the run as
+    # KeyboardInterrupt and leave no worker running, for the first pool of a
+    # process (which starts multiprocessing's resource tracker, a step that
+    # unblocks SIGINT) and for a later one.
+    import concurrent.futures
     import multiprocessing
 
     from diagrams import monte_carlo
 
-    portable = monte_carlo.portable_scenario
+    submit = concurrent.futures.ProcessPoolExecutor.submit
+    started = []
 
-    def interrupted(scenario):
-        os.kill(os.getpid(), signal.SIGINT)
-        return portable(scenario)
+    def submit_then_interrupt(pool, *args, **kwargs):
+        future = submit(pool, *args, **kwargs)
+        if not started:
+            started.append(len(multiprocessing.active_children()))
+            os.kill(os.getpid(), signal.SIGINT)
+        return future
 
-    monkeypatch.setattr(monte_carlo, "portable_scenario", interrupted)
-    items = sample_initial_positions(scenario, 2, seed=SEED)
+    monkeypatch.setattr(
+        concurrent.futures.ProcessPoolExecutor, "submit", submit_then_interrupt
+    )
+    items = sample_initial_positions(scenario, 3, seed=SEED)
     others = set(multiprocessing.active_children())
     for _ in range(2):
+        started.clear()
         stream = monte_carlo.run_tasks(
             scenario, items, task=monte_carlo._sample_task, workers=2
         )
         with pytest.raises(KeyboardInterrupt):
             next(stream)
+        assert started and started[0] > len(others), "no worker had started"
         assert set(multiprocessing.active_children()) - others == set()
 
 
@@ -436,3 +446,18 @@ def test_converged_after_is_the_last_exit_from_above():
     assert converged_after(t, [5, 0.5, 2, 0.5, 0.1], threshold=1.0) == 3.0
     assert converged_after(t, [0.5, 0.5, 0.5, 0.5, 0.1], threshold=1.0) == 0.0
     assert converged_after(t, [0.5, 0.5, 0.5, 0.5, 1.0], threshold=1.0) is None
+
+
+@pytest.mark.parametrize(
+    ("flag", "value"), [("--samples", "0"), ("--seed", "-1"), ("--workers", "0")]
+)
+def test_bad_options_are_one_sentence(flag, value, tmp_path, capsys):
+    from diagrams import monte_carlo
+
+    options = {"--samples": "2", "--seed": "0", "--workers": "1", flag: value}
+    arguments = ["--scenario", str(REPO / "models" / "paper_experiment.yaml")]
+    for key, option in options.items():
+        arguments += [key, option]
+    assert monte_carlo.main([*arguments, "--output", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: {flag}"), err

@@ -427,3 +427,17 @@ def test_an_open_task_path_refuses_r_outside_its_domain(arm_kinematics, speed_la
     for r in (-0.01, 2.0 + 1e-6, 2.5):
         with pytest.raises(ValueError, match="outside the path's domain"):
             dut.evaluate(r)
+    # A domain whose end start + h * samples does not reproduce in floating
+    # point (the table's last point was 1 ulp short of 3.94): both ends work.
+    shifted = PiecewisePolynomial.CubicShapePreserving([2.0, 2.97, 3.94], points)
+    dut = TaskSpacePath(
+        curve=TrajectoryCurve(shifted, periodic=False),
+        kinematics=arm_kinematics,
+        guess=ARM.inverse(points[:, 0]),
+        speed=0.3,
+        speed_law=speed_law,
+    )
+    for r, point in ((2.0, points[:, 0]), (3.94, points[:, 2])):
+        np.testing.assert_allclose(
+            arm_kinematics.forward(dut.evaluate(r).phi), point, atol=1e-6
+        )
