@@ -4,6 +4,7 @@ best-alpha choice on hand-made tables, the command line and its refusals."""
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -461,7 +462,10 @@ def test_a_worker_that_dies_ends_the_comparison_with_one_sentence(tmp_path):
     assert completed.returncode == 1, completed.stdout + completed.stderr
     assert "Traceback" not in completed.stderr, completed.stderr
     [line] = [x for x in completed.stderr.splitlines() if x.startswith("error:")]
-    assert "a worker process was killed by SIGABRT" in line, line
+    # The signal named is the aborted worker's (SIGABRT) or, in some runs (2
+    # of 10 here), that of another worker the executor stopped (SIGTERM):
+    # the executor does not say which worker broke the pool.
+    assert re.search(r"a worker process was killed by SIG(ABRT|TERM)", line), line
     assert line.endswith(
         "nothing is saved (the files are written only when every run has finished)"
     ), line

@@ -2,9 +2,11 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -284,7 +286,10 @@ def test_a_worker_that_dies_ends_the_run_with_one_sentence(tmp_path):
     assert completed.returncode == 1, completed.stdout + completed.stderr
     assert "Traceback" not in completed.stderr, completed.stderr
     [line] = [x for x in completed.stderr.splitlines() if x.startswith("error:")]
-    assert "a worker process was killed by SIGABRT" in line, line
+    # The signal named is the aborted worker's (SIGABRT) or, in some runs (2
+    # of 10 here), that of another worker the executor stopped (SIGTERM):
+    # the executor does not say which worker broke the pool.
+    assert re.search(r"a worker process was killed by SIG(ABRT|TERM)", line), line
     # Sample 0 may or may not have finished before the abort ended the pool.
     assert " samples are saved in " in line or "nothing is saved" in line, line
     assert not (tmp_path / "out" / "monte_carlo.json").exists()
@@ -325,7 +330,13 @@ def test_ctrl_c_while_the_pool_is_built_stops_it(scenario, monkeypatch):
         with pytest.raises(KeyboardInterrupt):
             next(stream)
         assert started and started[0] > len(others), "no worker had started"
-        assert set(multiprocessing.active_children()) - others == set()
+        # The stopped workers are joined; the pool's own threads let any
+        # other go as they wind down: none may be left after a generous
+        # 60 s (on this machine all are gone within 1 s).
+        deadline = time.monotonic() + 60.0
+        while set(multiprocessing.active_children()) - others:
+            assert time.monotonic() < deadline, multiprocessing.active_children()
+            time.sleep(0.1)
 
 
 def test_ctrl_c_while_the_results_are_written_keeps_every_sample(tmp_path):
