@@ -350,7 +350,7 @@ def _run_local(scenario, pending, workers, task):
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
             signal.signal(signal.SIGINT, handler)
         if interrupted:
-            raise KeyboardInterrupt
+            _deliver_interrupt(handler)
         for future in concurrent.futures.as_completed(futures):
             try:
                 yield future.result()
@@ -370,6 +370,20 @@ def _run_local(scenario, pending, workers, task):
                     process.kill()
                     process.join()
             pool.shutdown(wait=True)
+
+
+def _deliver_interrupt(handler) -> None:
+    """Acts on a SIGINT noted while the pool was built as the disposition
+    that was in force would have: nothing if SIGINT was ignored (a process
+    started in the background honours that), the handler's own action if it
+    was a Python handler (KeyboardInterrupt for Python's default one), and
+    KeyboardInterrupt otherwise."""
+    if handler == signal.SIG_IGN:
+        return
+    if callable(handler):
+        handler(signal.SIGINT, None)
+        return
+    raise KeyboardInterrupt
 
 
 def _death_message(processes) -> str:

@@ -2,7 +2,15 @@
 
 import os
 
-os.environ.setdefault("MPLBACKEND", "Agg")
+# The suite sets what it depends on rather than inheriting it: a headless
+# matplotlib whatever backend the caller's environment names, and neither of
+# the variables that change navtrack's code paths (NAVTRACK_KERNEL=numpy would
+# silently skip the compiled kernel's tests; NAVTRACK_STALL is the stall of
+# tests/stalled_*.py, set by the tests that want one). SIGINT is given to the
+# children that need it (default_sigint).
+os.environ["MPLBACKEND"] = "Agg"
+os.environ.pop("NAVTRACK_KERNEL", None)
+os.environ.pop("NAVTRACK_STALL", None)
 
 from pathlib import Path  # noqa: E402
 
@@ -28,6 +36,21 @@ SUMMARY_KEYS = {
     "actuator_saturated",
     "qp",
 }
+
+
+def default_sigint() -> None:
+    """A subprocess preexec_fn: SIGINT at its default disposition in the child.
+
+    A POSIX shell starts a background job (``cmd &``), and many job runners
+    start their jobs, with SIGINT ignored, and an ignored disposition is
+    inherited across fork and exec: Python then installs no KeyboardInterrupt
+    handler in the child, and a test's Ctrl-C would never arrive. A test that
+    sends SIGINT to a child gives it a default SIGINT, whatever this process
+    inherited.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def run_module(module: str, *arguments, timeout: float = 300):

@@ -13,7 +13,7 @@ import pytest
 
 from diagrams.monte_carlo import PARTIAL_NAME, run, sample_initial_positions
 from systems.navigation_function import clearances
-from tests.conftest import REPO, load_continuous_paper_scenario
+from tests.conftest import REPO, default_sigint, load_continuous_paper_scenario
 
 SAMPLES, SEED = 3, 7
 
@@ -212,6 +212,8 @@ def interrupt_stalled_run(
         text=True,
         env={**os.environ, "NAVTRACK_STALL": stall},
         start_new_session=True,
+        # the Ctrl-C must arrive whatever disposition this process inherited
+        preexec_fn=default_sigint,
     )
     try:
         lines = []
@@ -322,21 +324,72 @@ def test_ctrl_c_while_the_pool_is_built_stops_it(scenario, monkeypatch):
     )
     items = sample_initial_positions(scenario, 3, seed=SEED)
     others = set(multiprocessing.active_children())
-    for _ in range(2):
-        started.clear()
-        stream = monte_carlo.run_tasks(
-            scenario, items, task=monte_carlo._sample_task, workers=2
+    # This process may have inherited an ignored SIGINT (a background job),
+    # which the pool honours (the next test): Python's own handler here.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for _ in range(2):
+            started.clear()
+            stream = monte_carlo.run_tasks(
+                scenario, items, task=monte_carlo._sample_task, workers=2
+            )
+            with pytest.raises(KeyboardInterrupt):
+                next(stream)
+            assert started and started[0] > len(others), "no worker had started"
+            wait_for_no_workers(others)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def wait_for_no_workers(others) -> None:
+    """Waits until no child process but `others` is alive."""
+    import multiprocessing
+
+    # The stopped workers are joined; the pool's own threads let any other
+    # go as they wind down: none may be left after a generous 60 s (on this
+    # machine all are gone within 1 s).
+    deadline = time.monotonic() + 60.0
+    while set(multiprocessing.active_children()) - others:
+        assert time.monotonic() < deadline, multiprocessing.active_children()
+        time.sleep(0.1)
+
+
+def test_an_ignored_sigint_while_the_pool_is_built_is_ignored(scenario, monkeypatch):
+    # A process started with SIGINT ignored (in the background) is not
+    # interrupted by one: the SIGINT noted during the build is dropped and
+    # the run goes on.
+    import concurrent.futures
+    import multiprocessing
+
+    from diagrams import monte_carlo
+
+    submit = concurrent.futures.ProcessPoolExecutor.submit
+    sent = []
+
+    def submit_then_interrupt(pool, *args, **kwargs):
+        future = submit(pool, *args, **kwargs)
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGINT)
+        return future
+
+    monkeypatch.setattr(
+        concurrent.futures.ProcessPoolExecutor, "submit", submit_then_interrupt
+    )
+    items = sample_initial_positions(scenario, 2, seed=SEED)
+    others = set(multiprocessing.active_children())
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        entries = list(
+            monte_carlo.run_tasks(
+                scenario, items, task=monte_carlo._sample_task, workers=2
+            )
         )
-        with pytest.raises(KeyboardInterrupt):
-            next(stream)
-        assert started and started[0] > len(others), "no worker had started"
-        # The stopped workers are joined; the pool's own threads let any
-        # other go as they wind down: none may be left after a generous
-        # 60 s (on this machine all are gone within 1 s).
-        deadline = time.monotonic() + 60.0
-        while set(multiprocessing.active_children()) - others:
-            assert time.monotonic() < deadline, multiprocessing.active_children()
-            time.sleep(0.1)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert sent
+    assert sorted(entry["index"] for entry in entries) == [0, 1]
+    wait_for_no_workers(others)
 
 
 def test_ctrl_c_while_the_results_are_written_keeps_every_sample(tmp_path):
@@ -472,3 +525,31 @@ def test_bad_options_are_one_sentence(flag, value, tmp_path, capsys):
     assert monte_carlo.main([*arguments, "--output", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"error: {flag}"), err
+
+
+def test_the_ctrl_c_tests_pass_in_a_job_started_with_sigint_ignored():
+    # A POSIX shell starts `cmd &` with SIGINT ignored, and children inherit
+    # that: the Ctrl-C tests must pass there as from a terminal, because
+    # they give their child a default SIGINT themselves.
+    def ignore_sigint():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    completed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "tests/test_monte_carlo.py::test_command_line_ctrl_c_saves_and_resumes",
+            "tests/test_monte_carlo.py::test_ctrl_c_while_the_pool_is_built_stops_it",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        preexec_fn=ignore_sigint,
+    )
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert "2 passed" in completed.stdout, completed.stdout
