@@ -14,7 +14,14 @@ MeshcatVisualizer only when a Meshcat is given.
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    GeometrySet,
+    Meshcat,
+    MeshcatVisualizer,
+    Role,
+    SceneGraph,
+)
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
@@ -34,7 +41,7 @@ from models import load_arm
 from systems.coulomb_friction import CoulombFriction
 from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
-from systems.navigation_function import SphereWorld
+from systems.navigation_function import ShapeWorld, SphereWorld
 from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
 CONTROLLER_LOGS = (
@@ -70,7 +77,7 @@ class PathTrackingHandles:
     scene_graph: object
     controller: object
     path: ReferencePath
-    world: SphereWorld
+    world: SphereWorld | ShapeWorld
     kinematics: PlantKinematics
     two_link: TwoLinkKinematics | None
     loggers: dict[str, VectorLogSink]
@@ -117,6 +124,22 @@ def add_torque_hold(builder, torque, sample_period: float, nv: int):
     return zero_order_hold.get_output_port(), zero_order_hold
 
 
+def exclude_contact(scene_graph: SceneGraph) -> None:
+    """Filters every pair of the model's collision geometries.
+
+    The obstacles are not physical (visual geometry only), and a model's own
+    collision geometry serves the sphere generator and the SceneGraph
+    distance check (diagrams/collision_spheres.py, diagrams/scene_distance.py),
+    not a contact model: the simulated arm has none, and the plant does no
+    contact query at each step.
+    """
+    ids = scene_graph.model_inspector().GetAllGeometryIds(Role.kProximity)
+    if ids:
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids))
+        )
+
+
 def make_path_tracking_diagram(
     scenario: Scenario,
     *,
@@ -141,17 +164,32 @@ def make_path_tracking_diagram(
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     load_arm(plant, scenario.arm.urdf)
-    world = scenario.workspace.sphere_world()
+    world = scenario.world()
     register_workspace_geometry(plant, world)
     plant.Finalize()
+    exclude_contact(scene_graph)
 
     two_link = robot.two_link_kinematics(scenario, plant)
     kinematics = robot.plant_kinematics(scenario, plant)
     path = robot.reference_path(scenario, kinematics, two_link)
+    # The default context is the scenario's start: q(0) as the plant's
+    # default positions and (g(0), r(0)) as the controller's default state,
+    # so that Simulator(diagram), MonteCarloSimulation or
+    # FirstOrderTaylorApproximation begin where simulate() does. r(0) and
+    # g(0) come from the controller's potential, so a first controller
+    # serves to compute them.
+    provisional = robot.make_controller(scenario, plant, path, world)
+    q0, r0 = _start(scenario, kinematics, two_link, path, provisional)
+    plant.SetDefaultPositions(q0)
     controller = builder.AddNamedSystem(
         "controller",
         robot.make_controller(
-            scenario, plant, path, world, continue_outside_F=stop_on_exit
+            scenario,
+            plant,
+            path,
+            world,
+            continue_outside_F=stop_on_exit,
+            default_state=provisional.initial_state(q0, r0),
         ),
     )
 
@@ -225,6 +263,23 @@ def make_path_tracking_diagram(
         free_space_monitor=free_space_monitor,
     )
     return diagram, handles
+
+
+@dataclass
+class _StartParts:
+    """What initial_configuration reads of the handles, before they exist."""
+
+    kinematics: object
+    two_link: object
+    path: object
+    controller: object
+
+
+def _start(scenario, kinematics, two_link, path, controller):
+    """q(0), r(0) of initial_configuration from the diagram's parts."""
+    return initial_configuration(
+        scenario, _StartParts(kinematics, two_link, path, controller)
+    )
 
 
 def initial_configuration(

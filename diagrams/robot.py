@@ -199,12 +199,14 @@ def make_controller(
     world: SphereWorld,
     *,
     continue_outside_F: bool = False,
+    default_state=None,
 ) -> PathTrackingController | CbfQpController:
     """The controller of ``controller.law``: a PathTrackingController, or for
     cbf_qp a CbfQpController (float only).
 
     Args:
         continue_outside_F: see ControllerParameters.continue_outside_F.
+        default_state: (g, r) of the controller's default context.
     """
     params = dataclasses.replace(
         scenario.controller_parameters(), continue_outside_F=continue_outside_F
@@ -212,6 +214,6 @@ def make_controller(
     frame = scenario.arm.end_effector_frame
     if scenario.controller.law == CBF_QP:
         return CbfQpController(
-            plant, frame, path, world, params, scenario.cbf_parameters()
+            plant, frame, path, world, params, scenario.cbf_parameters(), default_state
         )
-    return PathTrackingController(plant, frame, path, world, params)
+    return PathTrackingController(plant, frame, path, world, params, default_state)

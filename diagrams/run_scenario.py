@@ -37,7 +37,13 @@ from diagrams.path_tracking import (
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from diagrams.trajectory import Trajectory
 from systems.cbf_qp_controller import CBF_QP, CONTROLLER_LAWS, CbfQpController
-from systems.navigation_function import clearances
+from systems.kinematics import RobotPoints
+from systems.navigation_function import (
+    ShapeWorld,
+    clearances,
+    shape_clearances,
+    sphere_clearances,
+)
 
 
 @dataclass
@@ -153,6 +159,7 @@ class ScenarioSimulation:
         self.monitor = RunMonitor(self.diagram, self.handles)
         self.simulator.set_monitor(self.monitor)
         self._default_context = self.diagram.CreateDefaultContext()
+        self._scene_distance = None  # diagrams.scene_distance, made when needed
 
     def prepare(self, *, end_effector=None, r0=None) -> tuple[np.ndarray, float]:
         """Resets the context to t = 0 with the given (or the scenario's) start.
@@ -243,6 +250,10 @@ class ScenarioSimulation:
             wall_time_s=wall_time,
             actuator_saturated=saturation is not None,
             qp=qp,
+            min_clearance_spheres=spheres_summary(
+                self.handles, trajectory.q, self.scenario.arm.end_effector_frame
+            ),
+            min_signed_distance_links=self.link_distance(trajectory.q),
         )
         kinematics = self.handles.kinematics
         return Result(
@@ -255,6 +266,23 @@ class ScenarioSimulation:
             reference=np.array([kinematics.forward(phi) for phi in trajectory.phi]),
             angular=kinematics.angular,
         )
+
+    def link_distance(self, q: np.ndarray) -> float | None:
+        """summary.json ``min_signed_distance_links``: the least signed
+        distance between the model's own collision geometry and the obstacles
+        SceneGraph supports, over the logged positions q (diagrams.
+        scene_distance), or None (no collision geometry, no such obstacle)."""
+        if self._scene_distance is None:
+            from diagrams.scene_distance import SceneDistance
+
+            self._scene_distance = SceneDistance(
+                self.scenario.arm.urdf,
+                [_obstacle_dict(o) for o in self.scenario.workspace.obstacles],
+                len(self.scenario.workspace.boundary.center),
+            )
+        if self._scene_distance.num_pairs == 0:
+            return None
+        return float(self._scene_distance.min_signed_distance(q)["distance"])
 
     def qp_statistics(self) -> dict | None:
         """The cbf_qp law's QP statistics since the run started (summary.json
@@ -492,8 +520,48 @@ def _trajectory(
         v_path=rows["path_speed"][:, 0],
         phi=reference[:, :nq],
         phi_dot=reference[:, nq:],
-        clearance=clearances(p_WE, handles.world),
+        clearance=world_clearances(p_WE, handles.world),
     )
+
+
+def world_clearances(p_WE: np.ndarray, world) -> np.ndarray:
+    """The end effector's Euclidean clearance to the wall and each obstacle,
+    shape (m, l), for a SphereWorld or a ShapeWorld."""
+    if isinstance(world, ShapeWorld):
+        return shape_clearances(p_WE, world)
+    return clearances(p_WE, world)
+
+
+def spheres_summary(
+    handles: PathTrackingHandles, q: np.ndarray, end_effector_frame: str
+) -> list[dict]:
+    """summary.json ``min_clearance_spheres``: per collision sphere, in the
+    order of ``arm.collision_spheres``, {frame, radius, boundary, obstacles}
+    (least clearances over the logged positions q, shape (m, nq); boundary
+    None where the wall does not apply). Empty without collision spheres."""
+    world = handles.world
+    if not isinstance(world, ShapeWorld) or not world.spheres:
+        return []
+    plant = handles.plant
+    context = plant.CreateDefaultContext()
+    robot_points = RobotPoints(
+        plant, end_effector_frame, world.spheres, world.dimension
+    )
+    points = np.empty((q.shape[0], robot_points.count, world.dimension))
+    for i in range(q.shape[0]):
+        plant.SetPositions(context, q[i])
+        points[i] = robot_points.positions(context)
+    return [
+        {
+            "frame": sphere.frame,
+            "radius": float(sphere.radius),
+            "boundary": entry["boundary"],
+            "obstacles": entry["obstacles"],
+        }
+        for sphere, entry in zip(
+            world.spheres, sphere_clearances(points, world), strict=True
+        )
+    ]
 
 
 EXIT_CAUSES = {
@@ -569,6 +637,8 @@ def summarize(
     wall_time_s: float,
     actuator_saturated: bool = False,
     qp: dict | None = None,
+    min_clearance_spheres: list | None = None,
+    min_signed_distance_links: float | None = None,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
@@ -608,6 +678,20 @@ def summarize(
         "wall_time_s": float(wall_time_s),
         "actuator_saturated": bool(actuator_saturated),
         "qp": qp,
+        "min_clearance_spheres": list(min_clearance_spheres or []),
+        "min_signed_distance_links": min_signed_distance_links,
+    }
+
+
+def _obstacle_dict(obstacle) -> dict:
+    """A workspace obstacle as diagrams.scene_distance takes it."""
+    if obstacle.is_sphere:
+        return {"center": list(obstacle.center), "radius": obstacle.radius}
+    return {
+        "center": list(obstacle.center),
+        "semi_axes": list(obstacle.semi_axes),
+        "exponent": 2 if obstacle.exponent is None else int(obstacle.exponent),
+        "rotation": obstacle.rotation,
     }
 
 

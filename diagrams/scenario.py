@@ -27,7 +27,7 @@ from diagrams.validation import (
     numerical_exit_risks,
 )
 from systems.cbf_qp_controller import CBF_QP, NOMINAL_LAW, CbfParameters
-from systems.navigation_function import SphereWorld
+from systems.navigation_function import CollisionSphere, ShapeWorld, SphereWorld
 from systems.path_tracking_controller import ControllerParameters
 
 __all__ = [
@@ -45,15 +45,68 @@ REQUIRED = {"required": True}
 
 
 @dataclass
+class CollisionSphereConfig:
+    """``arm.collision_spheres[j]``: a ball on a link kept clear of the obstacles."""
+
+    frame: str = field(default="", metadata=REQUIRED)
+    offset: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0], metadata=REQUIRED
+    )  # the centre in `frame` [m]
+    radius: float = field(default=0.0, metadata=REQUIRED)  # [m], >= 0
+    inside_boundary: bool = False  # whether the wall applies to it
+
+
+@dataclass
 class Arm:
     urdf: str = "package://navtrack/two_link_arm.urdf"
     end_effector_frame: str = "end_effector"
+    collision_spheres: list[CollisionSphereConfig] = field(default_factory=list)
+
+    def collision_spheres_of_world(self) -> tuple:
+        """The collision spheres as the navigation function's CollisionSphere."""
+        return tuple(
+            CollisionSphere(
+                frame=s.frame,
+                offset=np.asarray(s.offset, dtype=float),
+                radius=float(s.radius),
+                inside_boundary=bool(s.inside_boundary),
+            )
+            for s in self.collision_spheres
+        )
 
 
 @dataclass
 class Circle:
+    """A wall or an obstacle: a circle (sphere) of ``radius``, or a
+    superellipsoid of ``semi_axes``, ``exponent`` and ``rotation``
+    (systems/shapes.py); exactly one of radius and semi_axes."""
+
     center: list[float] = field(default_factory=lambda: [0.0, 0.0], metadata=REQUIRED)
-    radius: float = field(default=1.0, metadata=REQUIRED)
+    radius: float | None = None
+    semi_axes: list[float] | None = None
+    exponent: int | None = None  # even, >= 2; default 2
+    rotation: list[float] | None = None  # 2-D [theta], 3-D [roll, pitch, yaw] [rad]
+
+    @property
+    def is_sphere(self) -> bool:
+        """Whether it is given by its radius."""
+        return self.semi_axes is None
+
+    def shape(self):
+        """The systems.shapes Sphere or Superellipsoid."""
+        from systems.shapes import shape_from_config
+
+        return shape_from_config(
+            self.center,
+            radius=self.radius,
+            semi_axes=self.semi_axes,
+            exponent=self.exponent,
+            rotation=self.rotation,
+        )
+
+
+Shape = Circle
+"""A wall or an obstacle (the historical name Circle is kept)."""
 
 
 @dataclass
@@ -61,13 +114,34 @@ class Workspace:
     boundary: Circle = field(default_factory=Circle, metadata=REQUIRED)
     obstacles: list[Circle] = field(default_factory=list)
 
+    @property
+    def spheres_only(self) -> bool:
+        """Whether the wall and every obstacle are given by a radius."""
+        return all(c.is_sphere for c in (self.boundary, *self.obstacles))
+
     def sphere_world(self) -> SphereWorld:
-        """The workspace F as the navigation function's SphereWorld."""
+        """The workspace F as the navigation function's SphereWorld.
+
+        Raises:
+            ValueError: a shape is not a sphere (use Scenario.world()).
+        """
+        if not self.spheres_only:
+            raise ValueError(
+                "the workspace has shapes other than spheres: use Scenario.world()"
+            )
         return SphereWorld.make(
             self.boundary.center,
             self.boundary.radius,
             [o.center for o in self.obstacles] or np.zeros((0, 2)),
             [o.radius for o in self.obstacles],
+        )
+
+    def shape_world(self, spheres: tuple = ()) -> ShapeWorld:
+        """The workspace F as a ShapeWorld, with the given collision spheres."""
+        return ShapeWorld(
+            boundary=self.boundary.shape(),
+            obstacles=tuple(o.shape() for o in self.obstacles),
+            spheres=tuple(spheres),
         )
 
 
@@ -196,6 +270,20 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     implementation: Implementation = field(default_factory=Implementation)
     simulation: Simulation = field(default_factory=Simulation)
+
+    @property
+    def uses_shapes(self) -> bool:
+        """Whether the scenario protects more than the end effector among
+        spheres: collision spheres on the links, or shapes other than spheres."""
+        return bool(self.arm.collision_spheres) or not self.workspace.spheres_only
+
+    def world(self) -> SphereWorld | ShapeWorld:
+        """The workspace F with what must stay in it: a SphereWorld (the end
+        effector among spheres, the paper's case, whose numbers are today's),
+        or a ShapeWorld (collision spheres, other shapes)."""
+        if not self.uses_shapes:
+            return self.workspace.sphere_world()
+        return self.workspace.shape_world(self.arm.collision_spheres_of_world())
 
     def controller_parameters(self) -> ControllerParameters:
         """The controller's design parameters, with friction compensation.

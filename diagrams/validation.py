@@ -198,38 +198,11 @@ def check_values(scenario) -> None:
         "workspace.boundary.center",
         f"must have 2 or 3 entries (the task-space dimension), got {d}",
     )
-    _check(
-        ws.boundary.radius > 0,
-        "workspace.boundary.radius",
-        f"must be > 0, got {ws.boundary.radius}",
-    )
-    wall_center = np.asarray(ws.boundary.center, dtype=float)
-    for i, obstacle in enumerate(ws.obstacles):
-        key = f"workspace.obstacles[{i}]"
-        _check_point(obstacle.center, f"{key}.center", d)
-        _check(
-            obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}"
-        )
-        center = np.asarray(obstacle.center, dtype=float)
-        reach = np.linalg.norm(center - wall_center) + obstacle.radius
-        _check(
-            reach < ws.boundary.radius,
-            key,
-            f"must lie strictly inside the boundary: it reaches {reach:.6g} m "
-            f"from the boundary's centre, whose radius is {ws.boundary.radius}",
-        )
-        for j, other in enumerate(ws.obstacles[:i]):
-            gap = (
-                np.linalg.norm(center - np.asarray(other.center, dtype=float))
-                - obstacle.radius
-                - other.radius
-            )
-            _check(
-                gap > 0,
-                key,
-                f"overlaps workspace.obstacles[{j}] (gap {gap:.6g} m); the "
-                "paper's obstacles are disjoint",
-            )
+    if ws.spheres_only:
+        _check_sphere_workspace(ws)
+    else:
+        _check_shape_workspace(ws, d)
+    _check_collision_spheres(scenario)
 
     _check_path_config(scenario.path, d)
     if scenario.path.joint_waypoints is None:
@@ -255,7 +228,7 @@ def check_values(scenario) -> None:
         f"must be a number or 'nearest', got {init.r0!r}",
     )
     x0 = np.asarray(init.end_effector, dtype=float)
-    c0 = clearances(x0, ws.sphere_world())
+    c0 = _end_effector_clearances(x0, scenario)
     worst = int(np.argmin(c0))
     _check(
         c0[worst] > 0,
@@ -347,6 +320,172 @@ def check_values(scenario) -> None:
         "simulation.simulator_config.accuracy",
         f"must be a finite number > 0, got {config.accuracy}",
     )
+
+
+def _check_sphere_workspace(ws) -> None:
+    """The paper's workspace: a circle (sphere) with disjoint circular holes."""
+    _check(
+        ws.boundary.radius is not None,
+        "workspace.boundary",
+        "needs exactly one of radius and semi_axes, got neither",
+    )
+    _check(
+        ws.boundary.radius > 0,
+        "workspace.boundary.radius",
+        f"must be > 0, got {ws.boundary.radius}",
+    )
+    d = len(ws.boundary.center)
+    wall_center = np.asarray(ws.boundary.center, dtype=float)
+    for i, obstacle in enumerate(ws.obstacles):
+        key = f"workspace.obstacles[{i}]"
+        _check_point(obstacle.center, f"{key}.center", d)
+        _check(
+            obstacle.radius is not None,
+            key,
+            "needs exactly one of radius and semi_axes, got neither",
+        )
+        _check(
+            obstacle.radius > 0, f"{key}.radius", f"must be > 0, got {obstacle.radius}"
+        )
+        center = np.asarray(obstacle.center, dtype=float)
+        reach = np.linalg.norm(center - wall_center) + obstacle.radius
+        _check(
+            reach < ws.boundary.radius,
+            key,
+            f"must lie strictly inside the boundary: it reaches {reach:.6g} m "
+            f"from the boundary's centre, whose radius is {ws.boundary.radius}",
+        )
+        for j, other in enumerate(ws.obstacles[:i]):
+            gap = (
+                np.linalg.norm(center - np.asarray(other.center, dtype=float))
+                - obstacle.radius
+                - other.radius
+            )
+            _check(
+                gap > 0,
+                key,
+                f"overlaps workspace.obstacles[{j}] (gap {gap:.6g} m); the "
+                "paper's obstacles are disjoint",
+            )
+
+
+def _check_shape(shape, key: str, d: int):
+    """One wall or obstacle given by radius or semi_axes; returns its
+    systems.shapes shape."""
+    _check_point(shape.center, f"{key}.center", d)
+    given = [
+        name for name in ("radius", "semi_axes") if getattr(shape, name) is not None
+    ]
+    _check(
+        len(given) == 1,
+        key,
+        "needs exactly one of radius and semi_axes, got "
+        + (" and ".join(given) if given else "neither"),
+    )
+    if shape.radius is not None:
+        _check(shape.radius > 0, f"{key}.radius", f"must be > 0, got {shape.radius}")
+        for name in ("exponent", "rotation"):
+            _check(
+                getattr(shape, name) is None,
+                f"{key}.{name}",
+                "applies to semi_axes only (a radius gives a sphere)",
+            )
+    else:
+        _check(
+            len(shape.semi_axes) == d,
+            f"{key}.semi_axes",
+            f"must have {d} entries (one per task coordinate), got "
+            f"{len(shape.semi_axes)}",
+        )
+        _check(
+            all(a > 0 for a in shape.semi_axes),
+            f"{key}.semi_axes",
+            f"must all be > 0, got {shape.semi_axes}",
+        )
+        p = 2 if shape.exponent is None else shape.exponent
+        _check(
+            p >= 2 and p % 2 == 0,
+            f"{key}.exponent",
+            f"must be an even integer >= 2, got {shape.exponent}",
+        )
+        if shape.rotation is not None:
+            size = 1 if d == 2 else 3
+            what = "one angle [rad]" if d == 2 else "[roll, pitch, yaw] [rad]"
+            _check(
+                len(shape.rotation) == size,
+                f"{key}.rotation",
+                f"must be {what} in {d}-D, got {len(shape.rotation)} entries",
+            )
+    try:
+        return shape.shape()
+    except ValueError as error:
+        _fail(key, str(error))
+
+
+def _check_shape_workspace(ws, d: int) -> None:
+    """Superellipsoids and spheres: each valid, the obstacles strictly inside
+    the wall and pairwise disjoint, by exact distances between convex shapes
+    (systems.shapes.containment_margin and separation)."""
+    from systems.shapes import containment_margin, separation
+
+    wall = _check_shape(ws.boundary, "workspace.boundary", d)
+    shapes = []
+    for i, obstacle in enumerate(ws.obstacles):
+        key = f"workspace.obstacles[{i}]"
+        shape = _check_shape(obstacle, key, d)
+        margin = containment_margin(shape, wall)
+        _check(
+            margin > 0,
+            key,
+            "must lie strictly inside the boundary: "
+            + (
+                f"its least distance to the boundary is {margin:.6g} m"
+                if margin > 0
+                else f"it reaches the boundary or beyond (margin {margin:.6g} m)"
+            ),
+        )
+        for j, other in enumerate(shapes):
+            gap = separation(shape, other)
+            _check(
+                gap > 0,
+                key,
+                f"overlaps workspace.obstacles[{j}] (gap {gap:.6g} m); the "
+                "obstacles must be disjoint",
+            )
+        shapes.append(shape)
+
+
+def _check_collision_spheres(scenario) -> None:
+    """``arm.collision_spheres``: offsets of 3 numbers, radii >= 0, and a
+    sphere under the wall smaller than the wall."""
+    ws = scenario.workspace
+    wall = ws.boundary
+    wall_size = wall.radius if wall.is_sphere else min(wall.semi_axes or [0.0])
+    for j, sphere in enumerate(scenario.arm.collision_spheres):
+        key = f"arm.collision_spheres[{j}]"
+        _check(bool(sphere.frame), f"{key}.frame", "must name a frame of the model")
+        _check_point(sphere.offset, f"{key}.offset", 3)
+        _check(
+            sphere.radius >= 0, f"{key}.radius", f"must be >= 0, got {sphere.radius}"
+        )
+        if sphere.inside_boundary:
+            _check(
+                sphere.radius < wall_size,
+                f"{key}.radius",
+                f"must be smaller than the boundary's "
+                f"{'radius' if wall.is_sphere else 'least semi-axis'} "
+                f"({wall_size}) for inside_boundary: true, got {sphere.radius}",
+            )
+
+
+def _end_effector_clearances(p, scenario) -> np.ndarray:
+    """The end effector's Euclidean clearance at p to the wall and each
+    obstacle (wall first), for spheres or shapes."""
+    if scenario.workspace.spheres_only:
+        return clearances(p, scenario.workspace.sphere_world())
+    from systems.navigation_function import shape_clearances
+
+    return shape_clearances(p, scenario.workspace.shape_world())
 
 
 def _check_path_config(p, d: int) -> None:
@@ -452,12 +591,12 @@ def _path_points(scenario, count: int = PATH_SAMPLES):
 def _check_clearance_along(scenario, r, position_of, what: str) -> None:
     """Assumption (as2): the least clearance of position_of(r) over the grid
     `r`, refined near the closest point, is at least path.epsilon."""
-    world = scenario.workspace.sphere_world()
     r_min, value = minimize_over_r(
-        lambda s: float(np.min(clearances(position_of(s), world))), r
+        lambda s: float(np.min(_end_effector_clearances(position_of(s), scenario))),
+        r,
     )
     x = position_of(r_min)
-    j = int(np.argmin(clearances(x, world)))
+    j = int(np.argmin(_end_effector_clearances(x, scenario)))
     epsilon = scenario.path.epsilon
     _check(
         value >= epsilon,
@@ -620,8 +759,84 @@ def check_arm(scenario):
             lambda s: kinematics.forward(path.phi(float(s))),
             "the reference path f(phi(r))",
         )
+    if scenario.arm.collision_spheres:
+        _check_collision_spheres_clear(scenario, plant, path, q0)
     return robot.ScenarioRobot(
         plant=plant, kinematics=kinematics, two_link=two_link, path=path, q0=q0
+    )
+
+
+def _sphere_clearance_table(scenario, world, robot_points, plant, q) -> np.ndarray:
+    """Each collision sphere's clearance to the wall (where it applies;
+    +inf elsewhere) and each obstacle at the joint positions q, shape
+    (spheres, l)."""
+    from systems.navigation_function import shape_clearances
+
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    points = robot_points.positions(context)
+    table = np.empty((len(world.spheres), 1 + len(world.obstacles)))
+    for j, sphere in enumerate(world.spheres):
+        table[j] = shape_clearances(points[j + 1], world) - sphere.radius
+        if not sphere.inside_boundary:
+            table[j, 0] = np.inf
+    return table
+
+
+def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
+    """Every collision sphere clear of every obstacle (and of the wall where
+    it applies) at q(0), and by path.epsilon along the reference path phi(r):
+    a path that drives a link into an obstacle cannot be tracked by any law."""
+    from systems.kinematics import RobotPoints
+
+    spheres = scenario.arm.collision_spheres_of_world()
+    world = scenario.workspace.shape_world(spheres)
+    d = world.dimension
+    for j, sphere in enumerate(spheres):
+        _check(
+            plant.HasFrameNamed(sphere.frame),
+            f"arm.collision_spheres[{j}].frame",
+            f"the URDF has no frame named {sphere.frame!r}",
+        )
+    robot_points = RobotPoints(plant, scenario.arm.end_effector_frame, spheres, d)
+
+    def describe(j, i):
+        where = "the boundary" if i == 0 else f"workspace.obstacles[{i - 1}]"
+        return f"arm.collision_spheres[{j}] (frame {spheres[j].frame!r})", where
+
+    table = _sphere_clearance_table(scenario, world, robot_points, plant, q0)
+    j, i = np.unravel_index(int(np.argmin(table)), table.shape)
+    sphere, where = describe(j, i)
+    _check(
+        table[j, i] > 0,
+        "arm.collision_spheres",
+        f"{sphere} starts {-table[j, i]:.6g} m inside {where} at q(0) = "
+        f"{np.round(q0, 4).tolist()}; every sphere must start clear",
+    )
+    if path.period is not None:
+        r = np.linspace(0.0, path.period, PATH_SAMPLES, endpoint=False)
+    else:
+        r = np.linspace(*path.curve.domain, PATH_SAMPLES)
+
+    def least(s):
+        table = _sphere_clearance_table(
+            scenario, world, robot_points, plant, path.phi(float(s))
+        )
+        return float(np.min(table))
+
+    r_min, value = minimize_over_r(least, r)
+    table = _sphere_clearance_table(
+        scenario, world, robot_points, plant, path.phi(float(r_min))
+    )
+    j, i = np.unravel_index(int(np.argmin(table)), table.shape)
+    sphere, where = describe(j, i)
+    epsilon = scenario.path.epsilon
+    _check(
+        value >= epsilon,
+        "path",
+        f"the reference path drives {sphere} within {value:.6g} m of {where} at "
+        f"r = {r_min:.4f}; no law can track it there (every collision sphere "
+        f"needs at least path.epsilon = {epsilon} m along the path)",
     )
 
 

@@ -22,7 +22,7 @@ from pydrake.geometry import Box, Cylinder, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 
-from systems.navigation_function import SphereWorld
+from systems.navigation_function import ShapeWorld, SphereWorld
 
 OBSTACLE_HEIGHT = 0.08  # [m], cylinders centred on the arm's plane z = 0
 PAPER_BOUNDARY_RADIUS = 0.5  # [m], the wall O_1 of the paper's Section 5
@@ -74,6 +74,11 @@ def register_workspace_geometry(plant: MultibodyPlant, world: SphereWorld) -> No
     Raises:
         ValueError: the workspace is neither 2-D nor 3-D.
     """
+    if isinstance(world, ShapeWorld):
+        if world.sphere_world is None:
+            _register_shapes(plant, world)
+            return
+        world = world.sphere_world
     if task_dimension(world) == 2:
         _register_planar(plant, world)
     else:
@@ -130,3 +135,24 @@ def _register_spatial(plant: MultibodyPlant, world: SphereWorld) -> None:
         "wall",
         wall_rgba,
     )
+
+
+def _register_shapes(plant: MultibodyPlant, world: ShapeWorld) -> None:
+    """A ShapeWorld's spheres as in a SphereWorld; other shapes are drawn by
+    the playback (diagrams/playback.py) as triangle meshes."""
+    from systems.shapes import Sphere as SphereShape
+
+    body = plant.world_body()
+    d = task_dimension(world)
+    for i, shape in enumerate(world.obstacles):
+        if not isinstance(shape, SphereShape):
+            continue
+        if d == 2:
+            height = OBSTACLE_HEIGHT
+            pose = RigidTransform([shape.center[0], shape.center[1], 0.0])
+            geometry = Cylinder(shape.radius, height)
+        else:
+            pose, geometry = RigidTransform(shape.center), Sphere(shape.radius)
+        plant.RegisterVisualGeometry(
+            body, pose, geometry, f"obstacle_{i}", OBSTACLE_RGBA
+        )

@@ -565,6 +565,7 @@ class CbfQpController(PathTrackingController_[float]):
         world: SphereWorld,
         params: ControllerParameters,
         cbf: CbfParameters,
+        default_state=None,
     ):
         """
         Args:
@@ -575,6 +576,8 @@ class CbfQpController(PathTrackingController_[float]):
             params: the design parameters; the law is replaced by
                 ``quadratic`` (the nominal), the rest is used as given.
             cbf: the safety filter's parameters.
+            default_state: (g, r) of the default context, as for
+                PathTrackingController.
         """
         # The base's TemplateSystem __init__ constructs the base class only;
         # the converter refuses every scalar type with one message.
@@ -583,7 +586,14 @@ class CbfQpController(PathTrackingController_[float]):
         converter._AddConstructor[Expression, float](_refuse_conversion)
         nominal = dataclasses.replace(params, law=NOMINAL_LAW)
         PathTrackingController_[float].__init__(
-            self, plant, end_effector_frame, path, world, nominal, converter=converter
+            self,
+            plant,
+            end_effector_frame,
+            path,
+            world,
+            nominal,
+            default_state,
+            converter=converter,
         )
         self._cbf = cbf
         self._model = plant.Clone()

@@ -184,6 +184,51 @@ def rate_and_acceleration(
         if not ok:
             zero = np.zeros(n)
             return False, 0.0, 0.0, 0.0, 0.0, qbar, zero, zero, zero, zero, zero
+    return _law_terms(
+        t,
+        v,
+        g,
+        qbar,
+        W,
+        dW_dqbar,
+        dW_dphi,
+        dphi,
+        ddphi,
+        path_v,
+        path_dv,
+        law,
+        k,
+        gamma1,
+        gamma2,
+        gamma3,
+        gamma4,
+        D2,
+    )
+
+
+@compiled
+def _law_terms(
+    t,
+    v,
+    g,
+    qbar,
+    W,
+    dW_dqbar,
+    dW_dphi,
+    dphi,
+    ddphi,
+    path_v,
+    path_dv,
+    law,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+):
+    """rdot (33), gdot (28), rddot and phi_ddot from the potential's value
+    and gradients (see rate_and_acceleration)."""
     # (33): rdot = v(r) b e h, b = beta(W), e = 1 - exp(-gamma1 t),
     # h = (k - g) / ((k - g) + gamma2 W^gamma3)
     b = db = e = de = h = w_pow = w_pow_slope = den = 0.0
@@ -236,6 +281,242 @@ def rate_and_acceleration(
         qbar_dot,
         phi_dot,
         phi_ddot,
+    )
+
+
+@compiled
+def pair_factor(x, kind, center, rotation, inverse_axes, exponent, size2, sign):
+    """One factor O of Psi and grad_x O at the point x (shapes.shape_function).
+
+    kind 0, a sphere: O = sign (||x - c||^2 - rho^2), size2 = rho^2.
+    kind 1, a superellipsoid: with y = R^T (x - c), z = y / a, t = max |z_j|
+    and sigma = sum (z_j / t)^p (in [1, d], so nothing over- or underflows),
+    n^2 = t^2 sigma^(2/p), O = sign a_min^2 (n^2 - 1) with size2 = a_min^2, and
+    dO/dy_j = sign a_min^2 2 t sigma^(2/p - 1) (z_j / t)^(p - 1) / a_j,
+    grad_x O = R dO/dy (0 at the centre, the limit of the formula).
+    """
+    d = x.size
+    gradient = np.zeros(d)
+    if kind == 0:
+        squared_distance = 0.0
+        for j in range(d):
+            offset = x[j] - center[j]
+            squared_distance += offset * offset
+            gradient[j] = 2.0 * sign * offset
+        return sign * (squared_distance - size2), gradient
+    y = np.zeros(d)
+    for j in range(d):
+        for i in range(d):
+            y[j] += rotation[i, j] * (x[i] - center[i])
+    t = 0.0
+    for j in range(d):
+        t = max(t, abs(y[j] * inverse_axes[j]))
+    if t == 0.0:
+        return -sign * size2, gradient
+    sigma = 0.0
+    for j in range(d):
+        sigma += (y[j] * inverse_axes[j] / t) ** exponent
+    n2 = t * t * sigma ** (2.0 / exponent)
+    scale = sign * size2 * 2.0 * t * sigma ** (2.0 / exponent - 1.0)
+    dy = np.zeros(d)
+    for j in range(d):
+        dy[j] = scale * (y[j] * inverse_axes[j] / t) ** (exponent - 1) * inverse_axes[j]
+    for i in range(d):
+        for j in range(d):
+            gradient[i] += rotation[i, j] * dy[j]
+    return sign * size2 * (n2 - 1.0), gradient
+
+
+@compiled
+def pairs_interior(
+    qbar,
+    points,
+    jacobians,
+    pair_point,
+    kinds,
+    centers,
+    rotations,
+    inverse_axes,
+    exponents,
+    sizes2,
+    signs,
+    kappa,
+    lam,
+    k,
+):
+    """W = k U of (26) with Psi over (point, shape) pairs, and its gradients,
+    where every factor is positive and qbar != 0 (navigation_function.
+    shape_navigation_value_and_gradients; the same formulas).
+
+    Returns:
+        (ok, W, dW_dqbar, dW_dphi); ok is False where a factor is <= 0 or
+        qbar = 0, where the general code must serve.
+    """
+    count = pair_point.size
+    n = qbar.size
+    d = points.shape[1]
+    dW_dqbar = np.zeros(n)
+    dW_dphi = np.zeros(n)
+    s = _dot(qbar, qbar)
+    if not s > 0.0:
+        return False, 0.0, dW_dqbar, dW_dphi
+    values = np.empty(count)
+    gradients = np.empty((count, d))
+    log_psi = math.log(lam)
+    for m in range(count):
+        value, gradient = pair_factor(
+            points[pair_point[m]],
+            kinds[m],
+            centers[m],
+            rotations[m],
+            inverse_axes[m],
+            exponents[m],
+            sizes2[m],
+            signs[m],
+        )
+        if not value > 0.0:
+            return False, 0.0, dW_dqbar, dW_dphi
+        values[m] = value
+        gradients[m] = gradient
+        log_psi += math.log(value)
+    log_s_kappa = kappa * math.log(s)
+    if log_s_kappa > log_psi:
+        log_a = log_s_kappa + math.log(1.0 + math.exp(log_psi - log_s_kappa))
+    else:
+        log_a = log_psi + math.log(1.0 + math.exp(log_s_kappa - log_psi))
+    inv_root = math.exp(-log_a / kappa)  # A^(-1/kappa)
+    u = s * inv_root
+    # grad_q Psi / A = sum_m (Psi_{-m} / A) J_(point m)^T grad_x O_m
+    grad = np.zeros(n)
+    for m in range(count):
+        weight = math.exp(log_psi - log_a - math.log(values[m]))
+        J = jacobians[pair_point[m]]
+        for j in range(n):
+            projection = 0.0
+            for i in range(d):
+                projection += gradients[m, i] * J[i, j]
+            grad[j] += weight * projection
+    scale = -k * u / kappa
+    qbar_scale = 2.0 * k * inv_root * math.exp(log_psi - log_a)
+    for j in range(n):
+        dW_dphi[j] = scale * grad[j]
+        dW_dqbar[j] = qbar_scale * qbar[j] + dW_dphi[j]
+    return True, k * u, dW_dqbar, dW_dphi
+
+
+@compiled
+def pairs_rate_and_acceleration(
+    t,
+    q,
+    v,
+    g,
+    phi,
+    dphi,
+    ddphi,
+    path_v,
+    path_dv,
+    points,
+    jacobians,
+    pair_point,
+    kinds,
+    centers,
+    rotations,
+    inverse_axes,
+    exponents,
+    sizes2,
+    signs,
+    law,
+    kappa,
+    lam,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+):
+    """rate_and_acceleration for a ShapeWorld: the potential from
+    pairs_interior (the proposed and naive laws; the quadratic law has no
+    factors and uses rate_and_acceleration)."""
+    qbar = q - phi
+    ok, W, dW_dqbar, dW_dphi = pairs_interior(
+        qbar,
+        points,
+        jacobians,
+        pair_point,
+        kinds,
+        centers,
+        rotations,
+        inverse_axes,
+        exponents,
+        sizes2,
+        signs,
+        kappa,
+        lam,
+        k,
+    )
+    if not ok:
+        zero = np.zeros(q.size)
+        return False, 0.0, 0.0, 0.0, 0.0, qbar, zero, zero, zero, zero, zero
+    return _law_terms(
+        t,
+        v,
+        g,
+        qbar,
+        W,
+        dW_dqbar,
+        dW_dphi,
+        dphi,
+        ddphi,
+        path_v,
+        path_dv,
+        law,
+        k,
+        gamma1,
+        gamma2,
+        gamma3,
+        gamma4,
+        D2,
+    )
+
+
+def pair_arrays(world) -> tuple:
+    """A ShapeWorld's pairs as the arrays pairs_interior takes: (pair_point,
+    kinds, centers, rotations, inverse_axes, exponents, sizes2, signs)."""
+    pairs = world.pairs
+    d = world.dimension
+    count = len(pairs)
+    pair_point = np.array([pair.point for pair in pairs], dtype=np.int64)
+    kinds = np.zeros(count, dtype=np.int64)
+    centers = np.zeros((count, d))
+    rotations = np.zeros((count, d, d))
+    inverse_axes = np.ones((count, d))
+    exponents = np.full(count, 2, dtype=np.int64)
+    sizes2 = np.zeros(count)
+    signs = np.ones(count)
+    for m, pair in enumerate(pairs):
+        shape = pair.function
+        centers[m] = shape.center
+        signs[m] = -1.0 if pair.wall else 1.0
+        radius = getattr(shape, "radius", None)
+        if radius is not None:
+            sizes2[m] = float(radius) ** 2
+            rotations[m] = np.eye(d)
+        else:
+            kinds[m] = 1
+            rotations[m] = shape.rotation
+            inverse_axes[m] = 1.0 / np.asarray(shape.semi_axes, dtype=float)
+            exponents[m] = int(shape.exponent)
+            sizes2[m] = float(shape.a_min) ** 2
+    return (
+        pair_point,
+        kinds,
+        centers,
+        rotations,
+        inverse_axes,
+        exponents,
+        sizes2,
+        signs,
     )
 
 

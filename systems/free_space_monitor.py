@@ -12,6 +12,12 @@ EventStatus.ReachedTermination. The Simulator localises the crossing inside
 the integrator step that contains it, to 0.01 times the context's accuracy
 in time (Drake's witness isolation; the accuracy must be set on the context,
 ``context.SetAccuracy``), so no exit is missed however long the steps are.
+
+For a ShapeWorld (collision spheres on the links, shapes other than
+spheres), the witness is the least level over every factor of Psi,
+``navigation_function.factor_levels``: each has its factor's sign and zero
+set, so the run ends the moment any point of the robot (the end effector or
+a collision sphere) reaches any shape it must avoid.
 """
 
 import numpy as np
@@ -24,8 +30,8 @@ from pydrake.systems.framework import (
 )
 
 from systems import float_kernel
-from systems.kinematics import PlantKinematics
-from systems.navigation_function import SphereWorld
+from systems.kinematics import PlantKinematics, RobotPoints
+from systems.navigation_function import ShapeWorld, SphereWorld, factor_levels
 
 
 class FreeSpaceMonitor(LeafSystem):
@@ -42,11 +48,17 @@ class FreeSpaceMonitor(LeafSystem):
     Attributes:
         exit: None, or {"time", "obstacle", "position"} of the exit (obstacle
             "boundary" or the 0-based index into the obstacles), the
-            summary.json ``collision`` entry. Call reset() before each run.
+            summary.json ``collision`` entry; for a ShapeWorld also
+            "sphere" (the collision sphere's 0-based index, or
+            "end_effector"), and "position" is that point's. Call reset()
+            before each run.
     """
 
     def __init__(
-        self, plant: MultibodyPlant, end_effector_frame: str, world: SphereWorld
+        self,
+        plant: MultibodyPlant,
+        end_effector_frame: str,
+        world: SphereWorld | ShapeWorld,
     ):
         """
         Args:
@@ -63,11 +75,24 @@ class FreeSpaceMonitor(LeafSystem):
         self._kinematics = PlantKinematics(
             plant, end_effector_frame, world.boundary_center.size
         )
+        self._points = None
+        if isinstance(world, ShapeWorld) and world.sphere_world is not None:
+            world = world.sphere_world
+        if isinstance(world, ShapeWorld):
+            self._points = RobotPoints(
+                plant, end_effector_frame, world.spheres, world.dimension
+            )
+            self._plant = plant
+            self._plant_context = plant.CreateDefaultContext()
         self._world = world
         self._circles = (
-            np.ascontiguousarray(world.centers),
-            np.ascontiguousarray(world.signs),
-            np.ascontiguousarray(world.radii),
+            None
+            if self._points is not None
+            else (
+                np.ascontiguousarray(world.centers),
+                np.ascontiguousarray(world.signs),
+                np.ascontiguousarray(world.radii),
+            )
         )
         self._witness = self.MakeWitnessFunction(
             "the end effector leaves F",
@@ -91,13 +116,38 @@ class FreeSpaceMonitor(LeafSystem):
         least, index = float_kernel.least_clearance(p, *self._circles)
         return float(least), int(index)
 
+    def points(self, context) -> np.ndarray:
+        """The robot's points (end effector first) at `context` (ShapeWorld)."""
+        q = self._state_port.Eval(context)[: self._nq]
+        self._plant.SetPositions(self._plant_context, q)
+        return self._points.positions(self._plant_context)
+
     def _least_clearance(self, context) -> float:
+        if self._points is not None:
+            return float(np.min(factor_levels(self.points(context), self._world)))
         return self.least_clearance(self.end_effector(context))[0]
 
     def _on_exit(self, context, event):
+        t = context.get_time()
+        if self._points is not None:
+            points = self.points(context)
+            pair = self._world.pairs[int(np.argmin(factor_levels(points, self._world)))]
+            what = (
+                "the end effector"
+                if pair.point == 0
+                else f"collision sphere {pair.point - 1}"
+            )
+            self.exit = {
+                "time": float(t),
+                "obstacle": "boundary" if pair.shape == 0 else pair.shape - 1,
+                "position": [float(x) for x in points[pair.point]],
+                "sphere": "end_effector" if pair.point == 0 else pair.point - 1,
+            }
+            return EventStatus.ReachedTermination(
+                self, f"{what} left F at t = {t:.6f} s"
+            )
         p = self.end_effector(context)
         index = self.least_clearance(p)[1]
-        t = context.get_time()
         self.exit = {
             "time": float(t),
             "obstacle": "boundary" if index == 0 else index - 1,

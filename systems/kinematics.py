@@ -342,3 +342,87 @@ def _finite_vector(value, size: int, name: str) -> np.ndarray:
 
 def _show(array: np.ndarray) -> list:
     return np.round(array, 6).tolist()
+
+
+class RobotPoints:
+    """The points of a robot that must stay clear of the obstacles.
+
+    Point 0 is the origin of the end-effector frame E; point j + 1 is the
+    centre of collision sphere j (systems.navigation_function.
+    CollisionSphere), a fixed offset in its frame. Each is given by the
+    first d world coordinates of its position, and its Jacobian by the
+    first d rows of the translational Jacobian with respect to v (= qdot
+    for the joints navtrack supports). Points fixed in one frame are
+    evaluated by one call each for positions and Jacobians.
+    """
+
+    def __init__(self, plant, end_effector_frame: str, spheres, dimension: int):
+        """
+        Args:
+            plant: a finalized MultibodyPlant of any scalar type; the
+                contexts passed later belong to it.
+            end_effector_frame: the name of E.
+            spheres: the collision spheres (frame, offset, radius, ...).
+            dimension: d.
+
+        Raises:
+            ValueError: a sphere names a frame the plant does not have.
+        """
+        self._plant = plant
+        self._world = plant.world_frame()
+        self._dimension = int(dimension)
+        self._count = 1 + len(spheres)
+        groups: dict[str, list] = {end_effector_frame: [(0, np.zeros(3))]}
+        for j, sphere in enumerate(spheres):
+            if not plant.HasFrameNamed(sphere.frame):
+                raise ValueError(
+                    f"collision sphere {j}: the model has no frame named "
+                    f"{sphere.frame!r}"
+                )
+            offset = np.asarray(sphere.offset, dtype=float).reshape(3)
+            groups.setdefault(sphere.frame, []).append((j + 1, offset))
+        self._groups = [
+            (
+                plant.GetFrameByName(name),
+                np.array([offset for _, offset in members]).T.copy(),
+                [index for index, _ in members],
+            )
+            for name, members in groups.items()
+        ]
+
+    @property
+    def count(self) -> int:
+        """The number of points (the end effector and every sphere)."""
+        return self._count
+
+    def positions(self, context) -> np.ndarray:
+        """The points' positions, shape (count, d), at the context's q."""
+        d = self._dimension
+        out = None
+        for frame, offsets, indices in self._groups:
+            p = self._plant.CalcPointsPositions(context, frame, offsets, self._world)
+            if out is None:
+                out = np.empty((self._count, d), dtype=p.dtype)
+            out[indices] = p[:d].T
+        return out
+
+    def positions_and_jacobians(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, shape (count, d); Jacobians, shape (count, d, nv))."""
+        d, nv = self._dimension, self._plant.num_velocities()
+        points = jacobians = None
+        for frame, offsets, indices in self._groups:
+            p = self._plant.CalcPointsPositions(context, frame, offsets, self._world)
+            J = self._plant.CalcJacobianTranslationalVelocity(
+                context,
+                JacobianWrtVariable.kV,
+                frame,
+                offsets,
+                self._world,
+                self._world,
+            )
+            if points is None:
+                points = np.empty((self._count, d), dtype=p.dtype)
+                jacobians = np.empty((self._count, d, nv), dtype=J.dtype)
+            points[indices] = p[:d].T
+            jacobians[indices] = J.reshape(len(indices), 3, nv)[:, :d]
+        return points, jacobians

@@ -31,6 +31,7 @@ shorter path with the same formulas (the tests check that both agree to
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -330,3 +331,319 @@ def navigation_values(
         W = k * np.exp(log_s - log_a / kappa)
     W = np.where(s > 0.0, W, 0.0)
     return np.where(inside, W, np.inf)
+
+
+# --- The whole robot among shapes: Psi as a product over (point, shape) pairs.
+#
+# The points that must stay clear are the end effector (point 0, radius 0,
+# under the wall and every obstacle, exactly as in the paper) and the
+# collision spheres on the links (point j + 1 for sphere j, centre p_j(q),
+# radius r_j). Each pair (point, shape) contributes one factor
+#
+#     O_ij(p_j(q)),   the shape's function (systems/shapes.py) for a shape
+#                     inflated by r_j (obstacles) or deflated by r_j (the
+#                     wall, only for spheres with inside_boundary),
+#
+# whose zero set is conservative for the whole ball (shapes.
+# inflated_for_sphere), and
+#
+#     Psi(q) = lambda prod_(pairs) O_ij(p_j(q)),
+#     grad_q Psi = sum_(pairs) Psi_{-ij} J_j(q)^T grad_x O_ij(p_j(q)),
+#
+# with J_j the translational Jacobian of point j. (26) is unchanged, and the
+# avoidance argument with it (PAPER_NOTES, "The whole robot"): U < 1 along
+# solutions keeps every factor positive. A world of spheres with no collision
+# spheres is a SphereWorld (above), whose code and numbers are the paper's.
+
+
+@dataclass(frozen=True)
+class CollisionSphere:
+    """A ball on a link that must stay clear of the obstacles.
+
+    Attributes:
+        frame: the name of the frame it is fixed in.
+        offset: its centre in that frame, shape (3,) [m].
+        radius: r_j >= 0 [m].
+        inside_boundary: whether the wall applies to it (the end effector's
+            workspace; the arm's base usually stands on it).
+    """
+
+    frame: str
+    offset: np.ndarray
+    radius: float
+    inside_boundary: bool = False
+
+
+class FactorPair(NamedTuple):
+    """One factor of Psi: point `point` against shape `shape`.
+
+    Attributes:
+        point: 0 for the end effector, j + 1 for collision sphere j.
+        shape: 0 for the wall, i + 1 for obstacle i.
+        function: the shape whose function is the factor (inflated by the
+            point's radius for an obstacle, deflated for the wall).
+        wall: whether the factor is a wall's (positive inside).
+        scale: a length of `function` (its radius, or its least semi-axis)
+            that turns the factor into a level in metres near its surface.
+    """
+
+    point: int
+    shape: int
+    function: object
+    wall: bool
+    scale: float
+
+
+@dataclass(frozen=True)
+class ShapeWorld:
+    """The workspace F among shapes, and the points of the robot kept in it.
+
+    Attributes:
+        boundary: the wall (systems.shapes.Sphere or Superellipsoid); F is
+            inside it.
+        obstacles: the obstacles, each a Sphere or Superellipsoid.
+        spheres: the collision spheres on the links (CollisionSphere).
+    """
+
+    boundary: object
+    obstacles: tuple
+    spheres: tuple = ()
+
+    @property
+    def boundary_center(self) -> np.ndarray:
+        """The wall's centre, shape (d,)."""
+        return self.boundary.center
+
+    @property
+    def dimension(self) -> int:
+        """d, the number of task coordinates."""
+        return int(self.boundary.center.size)
+
+    @property
+    def num_points(self) -> int:
+        """The end effector and the collision spheres."""
+        return 1 + len(self.spheres)
+
+    @cached_property
+    def shapes(self) -> tuple:
+        """The wall first, then the obstacles."""
+        return (self.boundary, *self.obstacles)
+
+    @cached_property
+    def pairs(self) -> tuple:
+        """Every factor of Psi, as FactorPair: the end effector against the
+        wall and each obstacle, then each sphere against the wall (where it
+        applies) and each obstacle."""
+        from systems.shapes import inflated_for_sphere
+
+        pairs = []
+        radii = [0.0] + [float(s.radius) for s in self.spheres]
+        inside = [True] + [bool(s.inside_boundary) for s in self.spheres]
+        for point, (radius, walled) in enumerate(zip(radii, inside, strict=True)):
+            for index, shape in enumerate(self.shapes):
+                wall = index == 0
+                if wall and not walled:
+                    continue
+                function = inflated_for_sphere(shape, radius, wall=wall)
+                pairs.append(
+                    FactorPair(point, index, function, wall, _shape_scale(function))
+                )
+        return tuple(pairs)
+
+    @cached_property
+    def sphere_world(self) -> SphereWorld | None:
+        """The same world as a SphereWorld when it is one (spheres only, no
+        collision spheres), else None."""
+        from systems.shapes import Sphere
+
+        if self.spheres or not all(isinstance(s, Sphere) for s in self.shapes):
+            return None
+        return SphereWorld.make(
+            self.boundary.center,
+            self.boundary.radius,
+            [s.center for s in self.obstacles] or np.zeros((0, self.dimension)),
+            [s.radius for s in self.obstacles],
+        )
+
+
+def _shape_scale(shape) -> float:
+    radius = getattr(shape, "radius", None)
+    return float(radius) if radius is not None else float(shape.a_min)
+
+
+def factor_values(points, world: ShapeWorld):
+    """Every factor O_ij(p_j) of Psi and its gradient in task space.
+
+    Args:
+        points: the points' positions, shape (world.num_points, d), float or
+            AutoDiffXd.
+        world: the ShapeWorld.
+
+    Returns:
+        (values, gradients): shape (K,) and (K, d), in the order of
+        world.pairs.
+    """
+    from systems.shapes import shape_function
+
+    values, gradients = [], []
+    for pair in world.pairs:
+        value, gradient = shape_function(
+            pair.function, points[pair.point], wall=pair.wall
+        )
+        values.append(value)
+        gradients.append(gradient)
+    dtype = object if points.dtype == object else float
+    return np.array(values, dtype=dtype), np.array(gradients, dtype=dtype).reshape(
+        len(values), world.dimension
+    )
+
+
+def factor_levels(points: np.ndarray, world: ShapeWorld) -> np.ndarray:
+    """Each factor as a level in metres: O_ij / (2 a_ij), with a_ij the
+    radius (or least semi-axis) of the factor's shape (float).
+
+    It has the factor's sign and zero set, and near a sphere's surface it is
+    the distance to it to first order: the free-space monitor's witness.
+    """
+    values, _ = factor_values(points, world)
+    scales = np.array([pair.scale for pair in world.pairs])
+    return values / (2.0 * scales)
+
+
+def shape_navigation_value_and_gradients(
+    qbar, points, jacobians, world: ShapeWorld, *, kappa: int, lam: float, k: float
+):
+    """W = k U of (26) with Psi over every (point, shape) pair, and its gradients.
+
+    Args:
+        qbar: q - phi(r), shape (n,).
+        points: the points p_j(q) at q = qbar + phi (the end effector first),
+            shape (world.num_points, d).
+        jacobians: their translational Jacobians dp_j/dq, shape
+            (world.num_points, d, n).
+        world, kappa, lam, k: as navigation_value_and_gradients.
+
+    Returns:
+        (W, dW_dqbar, dW_dphi), each gradient of shape (n,).
+
+    The gradient is evaluated as
+
+        dU/dqbar = A^(-1/kappa - 1) (2 qbar Psi - (s / kappa) grad Psi)
+
+    through Psi / A and grad Psi / A = sum Psi_{-ij} / A ..., each the
+    exponential of a difference of logarithms: no 1 - U is formed, so the
+    plateau where 1 - U is 1e-10 (many factors, a small lambda) keeps its
+    digits.
+    """
+    values, gradients = factor_values(points, world)
+    # grad_q O_ij = J_j^T grad_x O_ij, one row per pair
+    point_index = [pair.point for pair in world.pairs]
+    gradients_q = np.array(
+        [gradients[m].dot(jacobians[j]) for m, j in enumerate(point_index)],
+        dtype=gradients.dtype,
+    ).reshape(len(point_index), qbar.size)
+    return product_potential(qbar, values, gradients_q, kappa=kappa, lam=lam, k=k)
+
+
+def product_potential(qbar, values, gradients_q, *, kappa: int, lam: float, k: float):
+    """k U of (26) for Psi = lambda prod_m values_m, with grad_q values_m the
+    rows of gradients_q (float or AutoDiffXd), in the log domain.
+
+    Returns:
+        (W, dW_dqbar, dW_dphi).
+
+    Raises:
+        ValueError: s^kappa + Psi <= 0 (a point outside F), or the target
+            (qbar = 0) is outside F.
+    """
+    signs = np.where(values < 0.0, -1.0, 1.0)
+    magnitudes = values * signs
+    with np.errstate(divide="ignore"):
+        log_magnitudes = np.log(magnitudes)
+    # log |Psi_{-m}| from a prefix and a suffix sum, so that a vanishing
+    # factor affects only its own term
+    log_lam = np.log(lam)
+    prefix = np.concatenate([[0.0], np.cumsum(log_magnitudes)[:-1]])
+    suffix = np.concatenate([np.cumsum(log_magnitudes[::-1])[::-1][1:], [0.0]])
+    log_psi_without = log_lam + prefix + suffix
+    log_psi = log_psi_without[0] + log_magnitudes[0]
+    psi_sign = np.prod(signs)
+    s = qbar.dot(qbar)
+    if s > 0.0:
+        log_s_kappa = kappa * np.log(s)
+        if psi_sign > 0.0:
+            log_a = _log_sum_exp2(log_s_kappa, log_psi)
+        elif log_s_kappa > log_psi:
+            log_a = _log_diff_exp2(log_s_kappa, log_psi)
+        else:
+            raise ValueError(
+                "the navigation function is undefined here: a point of the robot "
+                "is outside F and s^kappa + Psi <= 0"
+            )
+    else:
+        if not psi_sign > 0.0:
+            raise ValueError("the target of the navigation function is outside F")
+        log_a = log_psi
+    inv_root = np.exp(-log_a / kappa)  # A^(-1/kappa)
+    u = s * inv_root
+    psi_over_a = psi_sign * np.exp(log_psi - log_a)
+    weights = psi_sign * signs * np.exp(log_psi_without - log_a)  # Psi_{-m} / A
+    grad_psi_over_a = weights.dot(gradients_q)  # grad_q Psi / A, shape (n,)
+    dphi_term = -(u / kappa) * grad_psi_over_a
+    dqbar = 2.0 * inv_root * psi_over_a * qbar + dphi_term
+    return k * u, k * dqbar, k * dphi_term
+
+
+def shape_clearances(p, world: ShapeWorld) -> np.ndarray:
+    """Euclidean distance of the point(s) p to each shape's surface, negative
+    inside an obstacle or outside the wall, as clearances() for a SphereWorld.
+
+    Args:
+        p: point(s), shape (d,) or (m, d).
+
+    Returns:
+        Shape (l,) or (m, l): the wall first, then each obstacle.
+    """
+    from systems.shapes import signed_distance
+
+    p = np.asarray(p, dtype=float)
+    points = p.reshape(-1, world.dimension)
+    columns = [-np.asarray(signed_distance(world.boundary, points), dtype=float)]
+    columns += [
+        np.asarray(signed_distance(shape, points), dtype=float)
+        for shape in world.obstacles
+    ]
+    result = np.stack([c.reshape(-1) for c in columns], axis=1)
+    return result[0] if p.ndim == 1 else result
+
+
+def sphere_clearances(points: np.ndarray, world: ShapeWorld) -> list[dict]:
+    """Each collision sphere's least clearance over a run.
+
+    Args:
+        points: the robot's points at each sample, shape (m, num_points, d),
+            the end effector first.
+
+    Returns:
+        One dict per collision sphere, in order: {"boundary": the least rho_0
+        - r_j - ||p_j - c_0|| (Euclidean, to the wall's surface) where the
+        wall applies, else None; "obstacles": the least distance from p_j to
+        each obstacle's surface minus r_j, in workspace order} [m]; with the
+        sample index of each least value ("boundary_index",
+        "obstacle_indices").
+    """
+    result = []
+    for j, sphere in enumerate(world.spheres):
+        clearance = shape_clearances(points[:, j + 1], world) - sphere.radius
+        entry = {
+            "boundary": (
+                float(clearance[:, 0].min()) if sphere.inside_boundary else None
+            ),
+            "obstacles": [float(c) for c in clearance[:, 1:].min(axis=0)],
+            "boundary_index": (
+                int(clearance[:, 0].argmin()) if sphere.inside_boundary else None
+            ),
+            "obstacle_indices": [int(i) for i in clearance[:, 1:].argmin(axis=0)],
+        }
+        result.append(entry)
+    return result

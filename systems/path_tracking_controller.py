@@ -27,15 +27,18 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from systems import float_kernel
 from systems.coulomb_friction import coulomb_friction_force
+from systems.kinematics import RobotPoints
 from systems.navigation_function import (
+    ShapeWorld,
     SphereWorld,
     navigation_value_and_gradients,
     quadratic_value_and_gradients,
+    shape_navigation_value_and_gradients,
 )
 from systems.reference_path import PathPoint, ReferencePath
 
@@ -420,6 +423,43 @@ def has_gravity_forces(plant: MultibodyPlant, samples: int = 8) -> bool:
     return False
 
 
+def _terms_from_kernel(results, point) -> ControlTerms | None:
+    """ControlTerms from float_kernel's (ok, W, rdot, ...) tuple, or None."""
+    (
+        ok,
+        W,
+        rdot,
+        gdot,
+        rddot,
+        qbar,
+        dW_dqbar,
+        dW_dphi,
+        qbar_dot,
+        phi_dot,
+        phi_ddot,
+    ) = results
+    if not ok:
+        return None
+    return ControlTerms(
+        W=W,
+        dW_dqbar=dW_dqbar,
+        dW_dphi=dW_dphi,
+        qbar=qbar,
+        qbar_dot=qbar_dot,
+        rdot=rdot,
+        rddot=rddot,
+        gdot=gdot,
+        phi=point.phi,
+        phi_dot=phi_dot,
+        phi_ddot=phi_ddot,
+        point=point,
+    )
+
+
+_NO_SPHERES = SphereWorld.make([0.0, 0.0], 1.0, np.zeros((0, 2)), [])
+"""A world without obstacles, for the kernel's arguments where no factor is read."""
+
+
 def _kernel_arguments(world: SphereWorld, params: ControllerParameters) -> tuple:
     """The arguments of float_kernel.rate_and_acceleration after p and J."""
     from systems.navigation_function import _NEAR_BOUNDARY
@@ -513,8 +553,9 @@ def PathTrackingController_(T):
             plant: MultibodyPlant,
             end_effector_frame: str,
             path: ReferencePath,
-            world: SphereWorld,
+            world: SphereWorld | ShapeWorld,
             params: ControllerParameters,
+            default_state=None,
             converter=None,
         ):
             """
@@ -523,8 +564,16 @@ def PathTrackingController_(T):
                     keeps its own copy at scalar type T.
                 end_effector_frame: name of the frame whose origin is E.
                 path: the reference path.
-                world: the workspace F, in the task-space plane (X, Y, ...).
+                world: the workspace F, in the task-space plane (X, Y, ...):
+                    a SphereWorld (the end effector among spheres), or a
+                    ShapeWorld (collision spheres on the links, shapes other
+                    than spheres), whose Psi has a factor for every (point,
+                    shape) pair. A ShapeWorld that is a SphereWorld is used
+                    as one, with the same numbers.
                 params: the controller's design parameters.
+                default_state: (g, r) of the default context (a scenario's
+                    start, so that tools beginning from CreateDefaultContext
+                    start where a simulation does); default (0, 0).
             """
             LeafSystem_[T].__init__(self, converter)
             nq, nv = plant.num_positions(), plant.num_velocities()
@@ -532,7 +581,14 @@ def PathTrackingController_(T):
                 raise ValueError(
                     "the controller needs qdot = v (revolute or prismatic joints)"
                 )
-            self._init_args = (plant, end_effector_frame, path, world, params)
+            self._init_args = (
+                plant,
+                end_effector_frame,
+                path,
+                world,
+                params,
+                default_state,
+            )
             self._plant = plant.Clone() if T is float else plant.ToScalarType[T]()
             self._plant_context = self._plant.CreateDefaultContext()
             self._plant_positions = None  # q in _plant_context, see _set_positions
@@ -540,17 +596,33 @@ def PathTrackingController_(T):
             self._origin = np.zeros(3)  # E is the frame's origin
             self._world_frame = self._plant.world_frame()
             self._path = path
+            self._points = None  # RobotPoints of a ShapeWorld, see _potential_at
+            if isinstance(world, ShapeWorld):
+                if world.sphere_world is not None:
+                    world = world.sphere_world
+                else:
+                    self._points = RobotPoints(
+                        self._plant, end_effector_frame, world.spheres, world.dimension
+                    )
             self._world = world
             self._params = params
             self._nq = nq
             self._dimension = world.boundary_center.size
             self._D = joint_damping(plant)
             self._has_gravity = has_gravity_forces(plant)
-            self._kernel_arguments = (
-                _kernel_arguments(world, params)
-                if T is float and float_kernel.ENABLED
-                else None
-            )
+            kernel = T is float and float_kernel.ENABLED
+            self._kernel_arguments = None
+            self._pair_kernel_arguments = None
+            if kernel and self._points is None:
+                self._kernel_arguments = _kernel_arguments(world, params)
+            elif kernel and params.law != "quadratic":
+                self._pair_kernel_arguments = (
+                    *float_kernel.pair_arrays(world),
+                    *_kernel_arguments(_NO_SPHERES, params)[4:],
+                )
+            elif kernel:
+                # the quadratic law reads no factor: an empty world serves
+                self._kernel_arguments = _kernel_arguments(_NO_SPHERES, params)
 
             # the quadratic law has no use for f(q) and df/dq
             self._no_kinematics = (
@@ -558,7 +630,12 @@ def PathTrackingController_(T):
                 np.zeros((self._dimension, nq)),
             )
             self._state_port = self.DeclareVectorInputPort("estimated_state", nq + nv)
-            self.DeclareContinuousState(2)  # (g, r)
+            # (g, r)
+            if default_state is None:
+                self.DeclareContinuousState(2)
+            else:
+                values = [T(float(x)) for x in default_state]
+                self.DeclareContinuousState(BasicVector_[T](values), 0, 0, 2)
             inputs = {self.time_ticket(), self._state_port.ticket(), self.xc_ticket()}
             self._rate_terms = self.DeclareCacheEntry(
                 description="path rate terms",
@@ -602,7 +679,7 @@ def PathTrackingController_(T):
             return self._path
 
         @property
-        def world(self) -> SphereWorld:
+        def world(self) -> SphereWorld | ShapeWorld:
             return self._world
 
         @property
@@ -624,8 +701,22 @@ def PathTrackingController_(T):
             p = self._params
             if p.law == "quadratic":
                 return quadratic_value_and_gradients(qbar, k=p.k)
-            p_WE, J_WE = self._task_kinematics(q)
             try:
+                if self._points is not None:
+                    self._set_positions(q)
+                    points, jacobians = self._points.positions_and_jacobians(
+                        self._plant_context
+                    )
+                    return shape_navigation_value_and_gradients(
+                        qbar,
+                        points,
+                        jacobians,
+                        self._world,
+                        kappa=p.kappa,
+                        lam=p.lam,
+                        k=p.k,
+                    )
+                p_WE, J_WE = self._task_kinematics(q)
                 return navigation_value_and_gradients(
                     qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
                 )
@@ -659,6 +750,26 @@ def PathTrackingController_(T):
             None where the kernel declines (outside the interior of F, at
             qbar = 0, near a circle): the general code serves there.
             """
+            if self._pair_kernel_arguments is not None:
+                self._set_positions(q)
+                points, jacobians = self._points.positions_and_jacobians(
+                    self._plant_context
+                )
+                results = float_kernel.pairs_rate_and_acceleration(
+                    t,
+                    q,
+                    v,
+                    g,
+                    point.phi,
+                    point.dphi,
+                    point.ddphi,
+                    float(point.v),
+                    float(point.dv),
+                    points,
+                    jacobians,
+                    *self._pair_kernel_arguments,
+                )
+                return _terms_from_kernel(results, point)
             if self._params.law == "quadratic":
                 p_WE, J_WE = self._no_kinematics
             else:
@@ -752,7 +863,10 @@ def PathTrackingController_(T):
                 )
             q, v = x[: self._nq], x[self._nq :]
             point = self._path.evaluate(r)
-            if self._kernel_arguments is not None:
+            if (
+                self._kernel_arguments is not None
+                or self._pair_kernel_arguments is not None
+            ):
                 terms = self._kernel_rate_terms(t, q, v, g, point)
                 if terms is not None:
                     terms.inputs = ControllerInputs(t, q, v, g, r, values)

@@ -35,6 +35,8 @@ SUMMARY_KEYS = {
     "wall_time_s",
     "actuator_saturated",
     "qp",
+    "min_clearance_spheres",
+    "min_signed_distance_links",
 }
 
 

@@ -181,6 +181,35 @@ def test_visualiser_free_diagram_converts_to_autodiff(continuous_scenario):
     assert diagram_ad.num_continuous_states() == diagram.num_continuous_states() == 6
 
 
+@pytest.mark.parametrize("name", ["paper", "spatial_arm.yaml", "mobile_base.yaml"])
+def test_the_default_context_is_the_scenarios_start(name):
+    # Tools that begin from CreateDefaultContext (Simulator(diagram),
+    # MonteCarloSimulation, FirstOrderTaylorApproximation) must start where
+    # simulate() does: q(0), qdot(0) = 0 and (g(0), r(0)) exactly as
+    # set_initial_conditions sets them.
+    from pydrake.systems.framework import InputPortSelection, OutputPortSelection
+    from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+    scenario = (
+        load_continuous_paper_scenario() if name == "paper" else load_continuous(name)
+    )
+    diagram, handles = make_path_tracking_diagram(scenario)
+    default = diagram.CreateDefaultContext()
+    expected = diagram.CreateDefaultContext()
+    q0, r0 = initial_configuration(scenario, handles)
+    set_initial_conditions(diagram, handles, expected, q0, r0)
+    np.testing.assert_array_equal(
+        default.get_continuous_state_vector().CopyToVector(),
+        expected.get_continuous_state_vector().CopyToVector(),
+    )
+    # Today's NaN at q = 0 (on the paper's wall) is gone: the linearisation
+    # at the default context is finite.
+    linear = FirstOrderTaylorApproximation(
+        diagram, default, InputPortSelection.kNoInput, OutputPortSelection.kNoOutput
+    )
+    assert np.all(np.isfinite(linear.A())) and np.all(np.isfinite(linear.f0()))
+
+
 # Beyond the paper's arm: the same identities on other Lagrange systems.
 
 NEW_SCENARIOS = ["spatial_arm.yaml", "mobile_base.yaml", "paper_arm_spline.yaml"]

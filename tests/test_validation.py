@@ -98,8 +98,13 @@ CASES = [
     ),
     (
         "missing required nested",
+        deleter("workspace", "boundary", "center"),
+        "workspace.boundary.center: missing required key",
+    ),
+    (
+        "a shape without its size",
         deleter("workspace", "boundary", "radius"),
-        "workspace.boundary.radius: missing required key",
+        "workspace.boundary: needs exactly one of radius and semi_axes, got neither",
     ),
     ("missing section", deleter("initial"), "initial: missing required key"),
     (
