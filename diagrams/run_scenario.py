@@ -251,9 +251,10 @@ class ScenarioSimulation:
             actuator_saturated=saturation is not None,
             qp=qp,
             min_clearance_spheres=spheres_summary(
-                self.handles, trajectory.q, self.scenario.arm.end_effector_frame
+                self.scenario, self.handles.plant, trajectory.q
             ),
             min_signed_distance_links=self.link_distance(trajectory.q),
+            lam=self.scenario.controller.lambda_,
         )
         kinematics = self.handles.kinematics
         return Result(
@@ -532,20 +533,18 @@ def world_clearances(p_WE: np.ndarray, world) -> np.ndarray:
     return clearances(p_WE, world)
 
 
-def spheres_summary(
-    handles: PathTrackingHandles, q: np.ndarray, end_effector_frame: str
-) -> list[dict]:
+def spheres_summary(scenario: Scenario, plant, q: np.ndarray) -> list[dict]:
     """summary.json ``min_clearance_spheres``: per collision sphere, in the
     order of ``arm.collision_spheres``, {frame, radius, boundary, obstacles}
     (least clearances over the logged positions q, shape (m, nq); boundary
-    None where the wall does not apply). Empty without collision spheres."""
-    world = handles.world
-    if not isinstance(world, ShapeWorld) or not world.spheres:
+    None where the wall does not apply), whether the spheres are guarded or
+    only measured. Empty without collision spheres."""
+    world = scenario.measured_world()
+    if world is None:
         return []
-    plant = handles.plant
     context = plant.CreateDefaultContext()
     robot_points = RobotPoints(
-        plant, end_effector_frame, world.spheres, world.dimension
+        plant, scenario.arm.end_effector_frame, world.spheres, world.dimension
     )
     points = np.empty((q.shape[0], robot_points.count, world.dimension))
     for i in range(q.shape[0]):
@@ -639,6 +638,7 @@ def summarize(
     qp: dict | None = None,
     min_clearance_spheres: list | None = None,
     min_signed_distance_links: float | None = None,
+    lam: float | None = None,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
@@ -680,6 +680,7 @@ def summarize(
         "qp": qp,
         "min_clearance_spheres": list(min_clearance_spheres or []),
         "min_signed_distance_links": min_signed_distance_links,
+        "lambda": None if lam is None else float(lam),
     }
 
 

@@ -19,12 +19,15 @@ from pydrake.systems.analysis import SimulatorConfig
 from diagrams.validation import (
     NavigationFunctionWarning,
     NumericalExitWarning,
+    PlateauWarning,
     ScenarioError,
     check_arm,
     check_structure,
     check_values,
     find_spurious_minima,
     numerical_exit_risks,
+    plateau_risks,
+    resolve_potential_width,
 )
 from systems.cbf_qp_controller import CBF_QP, NOMINAL_LAW, CbfParameters
 from systems.navigation_function import CollisionSphere, ShapeWorld, SphereWorld
@@ -33,6 +36,7 @@ from systems.path_tracking_controller import ControllerParameters
 __all__ = [
     "NavigationFunctionWarning",
     "NumericalExitWarning",
+    "PlateauWarning",
     "Scenario",
     "ScenarioError",
     "ScenarioWarning",
@@ -61,6 +65,10 @@ class Arm:
     urdf: str = "package://navtrack/two_link_arm.urdf"
     end_effector_frame: str = "end_effector"
     collision_spheres: list[CollisionSphereConfig] = field(default_factory=list)
+    # false: the spheres only are measured (summary.json min_clearance_spheres),
+    # as an end-effector-only run of the same robot; Psi and the exit test
+    # leave them out
+    guard_collision_spheres: bool = True
 
     def collision_spheres_of_world(self) -> tuple:
         """The collision spheres as the navigation function's CollisionSphere."""
@@ -202,6 +210,10 @@ class ControllerConfig:
     gamma3: float = 0.8
     gamma4: float = 5.0
     cbf: CbfConfig = field(default_factory=CbfConfig)  # law cbf_qp only
+    # lambda stated as a tracking error [rad or m]: the geometric mean of
+    # Psi^(1/kappa) along the path is its square (validation.
+    # resolve_potential_width); lambda is then derived, not given
+    potential_width: float | None = None
 
 
 def _rename_field(cls, attribute: str, key: str) -> None:
@@ -275,7 +287,8 @@ class Scenario:
     def uses_shapes(self) -> bool:
         """Whether the scenario protects more than the end effector among
         spheres: collision spheres on the links, or shapes other than spheres."""
-        return bool(self.arm.collision_spheres) or not self.workspace.spheres_only
+        guarded = self.arm.guard_collision_spheres and bool(self.arm.collision_spheres)
+        return guarded or not self.workspace.spheres_only
 
     def world(self) -> SphereWorld | ShapeWorld:
         """The workspace F with what must stay in it: a SphereWorld (the end
@@ -283,6 +296,15 @@ class Scenario:
         or a ShapeWorld (collision spheres, other shapes)."""
         if not self.uses_shapes:
             return self.workspace.sphere_world()
+        if not self.arm.guard_collision_spheres:
+            return self.workspace.shape_world()
+        return self.workspace.shape_world(self.arm.collision_spheres_of_world())
+
+    def measured_world(self) -> ShapeWorld | None:
+        """The ShapeWorld whose collision spheres summary.json measures
+        (guarded or not), or None without collision spheres."""
+        if not self.arm.collision_spheres:
+            return None
         return self.workspace.shape_world(self.arm.collision_spheres_of_world())
 
     def controller_parameters(self) -> ControllerParameters:
@@ -386,6 +408,14 @@ def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenar
         )
     _drop_removed_simulator_keys(data)
     check_structure(data, Scenario)
+    controller = data.get("controller")
+    if isinstance(controller, dict) and {"lambda", "potential_width"} <= set(
+        controller
+    ):
+        raise ScenarioError(
+            f"{filename}: controller: give lambda or potential_width, not both "
+            "(potential_width derives lambda)"
+        )
     try:
         scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(data))
     except Exception as error:
@@ -439,11 +469,19 @@ def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = T
     check_structure(scenario.to_dict(), Scenario)
     check_values(scenario)
     model = check_arm(scenario)
+    try:
+        resolved = resolve_potential_width(scenario, model)
+    except ValueError as error:
+        raise ScenarioError(f"controller.potential_width: {error}") from None
+    if resolved is not None:
+        scenario.controller.lambda_ = resolved
     quadratic_potential = scenario.controller.law in ("quadratic", CBF_QP)
     if check_navigation_function and not quadratic_potential:
         warn_about_spurious_minima(scenario, model)
     for risk in numerical_exit_risks(scenario, model):
         warnings.warn(risk, NumericalExitWarning, stacklevel=3)
+    for risk in plateau_risks(scenario, model):
+        warnings.warn(risk, PlateauWarning, stacklevel=3)
     return model
 
 

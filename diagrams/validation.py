@@ -53,6 +53,10 @@ class NavigationFunctionWarning(UserWarning):
     """(26) has a minimum other than the target: kappa may be too small."""
 
 
+class PlateauWarning(UserWarning):
+    """kU(0) is within 1e-6 of k: the proposed law will wait, nearly still."""
+
+
 class NumericalExitWarning(UserWarning):
     """The gains make a run likely to leave F through the implementation (torque
     saturation, the zero-order hold), although the continuous-time law cannot."""
@@ -246,6 +250,11 @@ def check_values(scenario) -> None:
         c.kappa >= 1, "controller.kappa", f"must be a positive integer, got {c.kappa}"
     )
     _check(c.lambda_ > 0, "controller.lambda", f"must be > 0, got {c.lambda_}")
+    _check(
+        c.potential_width is None or c.potential_width > 0,
+        "controller.potential_width",
+        f"must be > 0 (a tracking error in the joints' units), got {c.potential_width}",
+    )
     _check(c.k >= 1, "controller.k", f"must be >= 1 (Corollary 1), got {c.k}")
     _check(c.gamma1 > 0, "controller.gamma1", f"must be > 0, got {c.gamma1}")
     _check(c.gamma2 > 0, "controller.gamma2", f"must be > 0, got {c.gamma2}")
@@ -989,6 +998,104 @@ def _potential(q, phi, world, kinematics, kappa, lam, k):
     )
 
 
+PLATEAU = 1e-6
+"""k - kU(0) below this: the proposed law waits on the plateau U = 1."""
+
+
+def log_factor_product(scenario, plant, q) -> float:
+    """log prod O of every factor of Psi (without lambda) at the joint
+    positions q, for the scenario's SphereWorld or ShapeWorld.
+
+    Raises:
+        ValueError: a factor is <= 0 (q is not in F).
+    """
+    return factor_product_evaluator(scenario, plant)(q)
+
+
+def factor_product_evaluator(scenario, plant):
+    """q -> log prod O of every factor of Psi at q (see log_factor_product)."""
+    from systems.kinematics import RobotPoints
+    from systems.navigation_function import ShapeWorld, factor_values
+
+    world = scenario.world()
+    spheres = world.spheres if isinstance(world, ShapeWorld) else ()
+    points = RobotPoints(
+        plant, scenario.arm.end_effector_frame, spheres, robot.task_dimension(scenario)
+    )
+    context = plant.CreateDefaultContext()
+
+    def evaluate(q) -> float:
+        plant.SetPositions(context, np.asarray(q, dtype=float))
+        p = points.positions(context)
+        if isinstance(world, ShapeWorld):
+            values = factor_values(p, world)[0]
+        else:
+            values = obstacle_functions(p[0], world)[0]
+        if not np.all(values > 0.0):
+            raise ValueError("a point of the robot is outside F")
+        return float(np.sum(np.log(values)))
+
+    return evaluate
+
+
+def resolve_potential_width(scenario, model) -> float | None:
+    """lambda for ``controller.potential_width`` w: the lambda with which the
+    geometric mean of Psi^(1/kappa) along the reference path phi(r) is w^2.
+
+    Psi^(1/kappa) is where the potential saturates: U = s / (s^kappa +
+    Psi)^(1/kappa) reaches 2^(-1/kappa) of its ceiling (0.917 for kappa = 8)
+    at ||qbar|| = Psi^(1/(2 kappa)). So w is the tracking error, in the
+    joints' units (rad, or m), at which the pull stops growing: a number a
+    person can choose, where lambda is in units of m^(-2N) for N factors.
+
+    Returns:
+        The lambda, or None when potential_width is not given.
+    """
+    c = scenario.controller
+    if c.potential_width is None:
+        return None
+    evaluate = factor_product_evaluator(scenario, model.plant)
+    path = model.path
+    if path.period is not None:
+        r = np.linspace(0.0, path.period, 720, endpoint=False)
+    else:
+        r = np.linspace(*path.curve.domain, 720)
+    mean_log = float(np.mean([evaluate(path.phi(float(x))) for x in r]))
+    return float(math.exp(2.0 * c.kappa * math.log(c.potential_width) - mean_log))
+
+
+def plateau_risks(scenario, model) -> list[str]:
+    """Whether the proposed law starts on the plateau U = 1: kU(0) within
+    PLATEAU of k, where beta = 0 freezes r and the pull is proportional to
+    1 - U (many factors, or a small lambda).
+
+    Returns:
+        One sentence if so (empty: not).
+    """
+    c = scenario.controller
+    if c.law in ("quadratic", CBF_QP):
+        return []
+    controller = robot.make_controller(
+        scenario, model.plant, model.path, scenario.world()
+    )
+    q0 = model.q0
+    r0 = scenario.initial.r0
+    if r0 == "nearest":
+        period = model.path.period or 2.0 * np.pi
+        grid = np.linspace(0.0, period, 720, endpoint=False)
+        r0 = minimize_over_r(lambda r: controller.potential(q0, r)[0], grid)[0]
+    W0 = float(controller.potential(q0, float(r0))[0])
+    if c.k - W0 > PLATEAU:
+        return []
+    return [
+        f"controller.lambda: kU(0) = {W0:.9g} is within {c.k - W0:.2g} of "
+        f"k = {c.k:g}: Psi is so small on the path (many factors, or a small "
+        "lambda) that U is 1 to within 1e-6 at the start, beta = 0 freezes r "
+        "and the pull is proportional to 1 - U, so the arm barely moves; raise "
+        "lambda, or give controller.potential_width"
+    ]
+
+
 def numerical_exit_risks(scenario, model) -> list[str]:
     """Why a run of this scenario may leave F although the law cannot.
 
@@ -1011,7 +1118,7 @@ def numerical_exit_risks(scenario, model) -> list[str]:
 
     c, impl = scenario.controller, scenario.implementation
     plant, path, q0 = model.plant, model.path, model.q0
-    world = scenario.workspace.sphere_world()
+    world = scenario.world()
     controller = robot.make_controller(scenario, plant, path, world)
     r0 = scenario.initial.r0
     if r0 == "nearest":
@@ -1045,9 +1152,8 @@ def numerical_exit_risks(scenario, model) -> list[str]:
         if c.law in ("quadratic", CBF_QP):  # cbf_qp: its nominal law's
             hessian = 2.0
         else:
-            values, _ = obstacle_functions(model.kinematics.forward(q_d), world)
-            psi = c.lambda_ * float(np.prod(values))
-            hessian = 2.0 * psi ** (-1.0 / c.kappa)
+            log_psi = math.log(c.lambda_) + log_factor_product(scenario, plant, q_d)
+            hessian = 2.0 * math.exp(-log_psi / c.kappa)
         rho = held_loop_spectral_radius(
             M=M,
             D=joint_damping(plant),

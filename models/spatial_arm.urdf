@@ -26,6 +26,13 @@
 
   The base carries an inertia: a massless base link welded to the world breaks
   symbolic evaluation on newer Drake releases.
+
+  Collision geometry (the proximity role) repeats every visual shape at the
+  same pose, one <collision> per <visual>: cylinders for the base, the turret
+  and the two joint axes, boxes for the two links, a sphere for the hand. It
+  feeds diagrams/collision_spheres.py (the spheres that cover it) and distance
+  queries, not a contact model: the simulation filters every collision pair,
+  so it adds no force and the dynamics above are unchanged.
 -->
 <robot name="spatial_arm">
   <link name="base">
@@ -38,6 +45,10 @@
       <geometry><cylinder radius="0.12" length="0.05"/></geometry>
       <material name="base_grey"><color rgba="0.3 0.3 0.3 1"/></material>
     </visual>
+    <collision name="base_collision">
+      <origin xyz="0 0 -0.025"/>
+      <geometry><cylinder radius="0.12" length="0.05"/></geometry>
+    </collision>
   </link>
   <joint name="base_weld" type="fixed">
     <parent link="world"/>
@@ -61,6 +72,14 @@
       <geometry><cylinder radius="0.045" length="0.1"/></geometry>
       <material name="joint_dark"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
+    <collision name="turret_collision">
+      <origin xyz="0 0 0.15"/>
+      <geometry><cylinder radius="0.06" length="0.3"/></geometry>
+    </collision>
+    <collision name="shoulder_axis_collision">
+      <origin xyz="0 0 0.3" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.1"/></geometry>
+    </collision>
   </link>
   <joint name="yaw" type="continuous">
     <parent link="base"/>
@@ -86,6 +105,14 @@
       <geometry><cylinder radius="0.04" length="0.09"/></geometry>
       <material name="joint_dark"><color rgba="0.15 0.15 0.15 1"/></material>
     </visual>
+    <collision name="upper_arm_collision">
+      <origin xyz="0.25 0 0"/>
+      <geometry><box size="0.5 0.06 0.06"/></geometry>
+    </collision>
+    <collision name="elbow_axis_collision">
+      <origin xyz="0.5 0 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.09"/></geometry>
+    </collision>
   </link>
   <joint name="shoulder" type="continuous">
     <parent link="turret"/>
@@ -112,6 +139,14 @@
       <geometry><sphere radius="0.03"/></geometry>
       <material name="hand_black"><color rgba="0.05 0.05 0.05 1"/></material>
     </visual>
+    <collision name="forearm_collision">
+      <origin xyz="0.225 0 0"/>
+      <geometry><box size="0.45 0.05 0.05"/></geometry>
+    </collision>
+    <collision name="hand_collision">
+      <origin xyz="0.45 0 0"/>
+      <geometry><sphere radius="0.03"/></geometry>
+    </collision>
   </link>
   <joint name="elbow" type="continuous">
     <parent link="upper_arm"/>

@@ -480,6 +480,39 @@ def pairs_rate_and_acceleration(
     )
 
 
+@compiled
+def least_pair_level(
+    points,
+    pair_point,
+    kinds,
+    centers,
+    rotations,
+    inverse_axes,
+    exponents,
+    sizes2,
+    signs,
+):
+    """min over the pairs of navigation_function.factor_levels (O / (2 a),
+    a the factor's radius or least semi-axis), and the pair's index: the
+    free-space monitor's witness for a ShapeWorld."""
+    least, index = math.inf, 0
+    for m in range(pair_point.size):
+        value, _ = pair_factor(
+            points[pair_point[m]],
+            kinds[m],
+            centers[m],
+            rotations[m],
+            inverse_axes[m],
+            exponents[m],
+            sizes2[m],
+            signs[m],
+        )
+        level = value / (2.0 * math.sqrt(sizes2[m]))
+        if level < least:
+            least, index = level, m
+    return least, index
+
+
 def pair_arrays(world) -> tuple:
     """A ShapeWorld's pairs as the arrays pairs_interior takes: (pair_point,
     kinds, centers, rotations, inverse_axes, exponents, sizes2, signs)."""

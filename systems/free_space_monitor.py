@@ -84,6 +84,9 @@ class FreeSpaceMonitor(LeafSystem):
             )
             self._plant = plant
             self._plant_context = plant.CreateDefaultContext()
+            self._pair_arrays = (
+                float_kernel.pair_arrays(world) if float_kernel.ENABLED else None
+            )
         self._world = world
         self._circles = (
             None
@@ -122,16 +125,26 @@ class FreeSpaceMonitor(LeafSystem):
         self._plant.SetPositions(self._plant_context, q)
         return self._points.positions(self._plant_context)
 
+    def least_level(self, points) -> tuple[float, int]:
+        """(the least factor level, its pair's index in world.pairs) at the
+        robot's points (ShapeWorld)."""
+        if self._pair_arrays is not None:
+            least, index = float_kernel.least_pair_level(points, *self._pair_arrays)
+            return float(least), int(index)
+        levels = factor_levels(points, self._world)
+        index = int(np.argmin(levels))
+        return float(levels[index]), index
+
     def _least_clearance(self, context) -> float:
         if self._points is not None:
-            return float(np.min(factor_levels(self.points(context), self._world)))
+            return self.least_level(self.points(context))[0]
         return self.least_clearance(self.end_effector(context))[0]
 
     def _on_exit(self, context, event):
         t = context.get_time()
         if self._points is not None:
             points = self.points(context)
-            pair = self._world.pairs[int(np.argmin(factor_levels(points, self._world)))]
+            pair = self._world.pairs[self.least_level(points)[1]]
             what = (
                 "the end effector"
                 if pair.point == 0

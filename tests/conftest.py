@@ -37,6 +37,7 @@ SUMMARY_KEYS = {
     "qp",
     "min_clearance_spheres",
     "min_signed_distance_links",
+    "lambda",
 }
 
 
