@@ -17,13 +17,18 @@ goes through the support function h(u) = max_{x in K} u . x, which for a
 superellipsoid is u . c + ||a * (R^T u)||_q with q = p / (p - 1):
 
 * outside a superellipsoid the closest point is the root of a monotone 1-D
-  equation in the KKT multiplier (the distance is a convex problem);
+  equation in the optimality conditions' multiplier (the distance is a convex
+  problem), solved to machine precision;
 * inside, the distance to the surface is min_{|u|=1} (h(u) - u . x), the
   distance to the nearest supporting plane, which has several local minima: a
-  dense sampling of directions picks the basins and a bracketed search refines
-  each;
+  dense sampling of directions picks the basins, and a bracketed search (or in
+  3-D, first, Newton's method on the closest point) refines each;
 * separations and containment margins are the max / min over directions of
   support-function differences, found the same way.
+
+A ball of radius r centred at x is clear of a superellipsoid K when x is
+outside c + (1 + r / a_min)(K - c) (inflated_for_sphere); adding r to every
+semi-axis instead is not enough.
 """
 
 import math
@@ -189,8 +194,9 @@ def shape_function(shape: Shape, x, *, wall: bool):
     if isinstance(shape, Sphere):
         offset = x - shape.center
         # The expression of systems/navigation_function.py, so that spheres
-        # given either way produce bit-identical numbers.
-        value = sign * (np.sum(offset**2) - shape.radius**2)
+        # given either way produce bit-identical numbers (offset * offset is
+        # offset**2 to the bit, and spares AutoDiffXd a pow).
+        value = sign * (np.sum(offset * offset) - shape.radius**2)
         return value, 2.0 * sign * offset
     a = shape.semi_axes
     p = shape.exponent
@@ -210,7 +216,11 @@ def shape_function(shape: Shape, x, *, wall: bool):
             # near max_j |w_j|: S itself overflows or underflows for large p.
             s = math.ldexp(1.0, math.frexp(largest)[1])
             v = w / s
-            v_pm1 = v ** (p - 1)
+            # Newer Drake's AutoDiffXd pow evaluates log|v| for the exponent's
+            # (zero) derivative, raising floating-point flags that numpy
+            # reports for object arrays; the results are right.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                v_pm1 = v ** (p - 1)
             t = np.sum(v_pm1 * v)
             n2 = (s * s) * t ** (2.0 / p)
             dn2_dy = (2.0 * s * t ** (2.0 / p - 1.0)) * v_pm1 / a
@@ -259,10 +269,8 @@ def inflated_for_sphere(shape: Shape, radius: float, *, wall: bool) -> Shape:
             f"semi-axis is {shape.a_min}."
         )
     factor = 1.0 - t if wall else 1.0 + t
-    return Superellipsoid(
-        shape.center, _read_only(shape.semi_axes * factor), shape.exponent,
-        shape.rotation,
-    )  # fmt: skip
+    semi_axes = _read_only(shape.semi_axes * factor)
+    return Superellipsoid(shape.center, semi_axes, shape.exponent, shape.rotation)
 
 
 def support(shape: Shape, u) -> float | np.ndarray:
@@ -287,15 +295,15 @@ def signed_distance(shape: Shape, x) -> float | np.ndarray:
     Outside a superellipsoid the closest point solves a monotone 1-D equation
     (machine precision); inside, the distance min_{|u|=1} (h(u) - u . x) to the
     nearest supporting plane is searched over directions (dense sampling, then
-    a bracketed refinement of every basin that may hold the minimum), to about
-    1e-12 times the shape's size.
+    a refinement of every basin that may hold the minimum), to about 1e-12
+    times the shape's size. About 0.02 ms a point in 2-D, 0.1 ms in 3-D.
 
     Args:
         shape: the shape.
         x: a point, shape (d,), or points, shape (m, d).
 
     Returns:
-        A float, or shape (m,).
+        A float, or shape (m,); nan for a point that is not finite.
     """
     points = np.asarray(x, dtype=float)
     rows = np.atleast_2d(points)
@@ -475,7 +483,7 @@ def _superellipsoid_signed_distance(shape: Superellipsoid, rows: np.ndarray):
     y = np.abs((rows - shape.center) @ shape.rotation)
     a = shape.semi_axes
     norms = _power_norm(y / a, shape.exponent)
-    distances = np.zeros(len(y))
+    distances = np.where(np.isfinite(norms), 0.0, np.nan)
     outside = norms > 1.0
     inside = norms < 1.0
     if np.any(outside):
@@ -508,21 +516,32 @@ def _outside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
 
     def ratios(tau, rows):
         log_kappa = tau[:, np.newaxis] + offsets[rows]
+        mu = np.exp(tau)[:, np.newaxis] / (a * a)
+        eta_rows = eta[rows]
+
+        def kappa_r_pm1(r):
+            # mu zeta^(p-2) r has the rounding of a few products; exp of the
+            # logarithms loses |log kappa| eps, but cannot overflow.
+            with np.errstate(over="ignore", invalid="ignore"):
+                direct = mu * (eta_rows * r) ** (p - 2) * r
+            return np.where(
+                np.isfinite(direct), direct, np.exp(log_kappa + (p - 1) * np.log(r))
+            )
+
         # Both 1 and kappa^(-1/(p-1)) bound the root from above, and Newton's
         # method on the convex increasing r + kappa r^(p-1) - 1 started above
         # the root descends to it monotonically.
         with np.errstate(over="ignore"):
             r = np.minimum(1.0, np.exp(-log_kappa / (p - 1)))
         for _ in range(60):
-            w = np.exp(log_kappa + (p - 1) * np.log(r))  # kappa r^(p-1)
+            w = kappa_r_pm1(r)
             step = (r + w - 1.0) / (1.0 + (p - 1) * w / r)
             r = r - step
             if np.all(np.abs(step) <= 1e-16 * r):
                 break
         # At the root 1 - r = kappa r^(p-1): w carries 1 - r without the
         # cancellation, which keeps near-surface distances relatively exact.
-        w = np.exp(log_kappa + (p - 1) * np.log(r))
-        return r, w
+        return r, kappa_r_pm1(r)
 
     def residual(tau, rows):
         r, w = ratios(tau, rows)
@@ -533,8 +552,8 @@ def _outside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
         return n - 1.0, np.sum(dn_dzeta * eta[rows] * dr_dtau, axis=1), w
 
     # At t_hi = d^((p-1)/p) max_j(eta_j a_j^2), zeta_j^p <= 1/d for every j, so
-    # the residual is <= 0; 200 decades of e below, it is positive for every
-    # point not within rounding of the surface.
+    # the residual is <= 0; at e^-200 t_hi it is positive for every point not
+    # within rounding of the surface.
     hi = ((p - 1.0) / p) * math.log(d) + np.log(np.max(eta * a * a, axis=1))
     lo = hi - 200.0
     # t ~ distance * a: a first guess from the radial gap.
@@ -549,8 +568,8 @@ def _outside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
         hi_act = np.where(f > 0.0, hi_act, t_act)
         with np.errstate(divide="ignore", invalid="ignore"):
             newton = t_act - f / df
-        inside = (newton >= lo_act) & (newton <= hi_act)
-        new = np.where(inside, newton, 0.5 * (lo_act + hi_act))
+        bracketed = (newton >= lo_act) & (newton <= hi_act)
+        new = np.where(bracketed, newton, 0.5 * (lo_act + hi_act))
         new = np.where(f == 0.0, t_act, new)
         done = (np.abs(new - t_act) <= 1e-13) | (hi_act - lo_act <= 1e-13)
         tau[active], lo[active], hi[active] = new, lo_act, hi_act
@@ -660,16 +679,20 @@ def _nested_minimize(f, s_lo, s_hi, t_lo, t_hi, golden: bool):
     return s, t[:, 0], value[:, 0]
 
 
-def _refine_in_boxes(objective_for, s, t, half_width, domain, golden: bool):
-    """Nested searches in boxes centred at (s, t), moved while the result lies
-    on an edge of its box inside the domain (the minimum is further on).
+def _refine_in_boxes(objective_for, s, t, half_width, domain, golden, keep=np.inf):
+    """Nested searches in boxes centred at (s, t), moved (in boxes twice as
+    large each time) while the result lies on an edge of its box inside the
+    domain: the minimum is further on.
 
     Args:
         objective_for: objective_for(elements) is f(s, t) for those elements.
         s, t: the box centres, shape (M,).
-        half_width: the boxes' half width.
+        half_width: the first boxes' half width.
         domain: (s_min, s_max, t_min, t_max), the edges that are real.
         golden: golden-section (many elements) or zoom (few) searches.
+        keep: an element is moved only while its value is within `keep` of the
+            best of all (the sampling error: one further off cannot hold the
+            minimum).
 
     Returns:
         The best value found for every element, shape (M,).
@@ -692,10 +715,11 @@ def _refine_in_boxes(objective_for, s, t, half_width, domain, golden: bool):
             | ((s_hi - s < edge) & (s_hi < s_max))
             | ((t - t_lo < edge) & (t_lo > t_min))
             | ((t_hi - t < edge) & (t_hi < t_max))
-        )
+        ) & (value <= best.min() + keep)
         if not np.any(moved):
             break
         active, s, t = active[moved], s[moved], t[moved]
+        half_width = 2.0 * half_width
     return best
 
 
@@ -745,7 +769,9 @@ def _inside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
     min over unit u >= 0 of h0(u) - u . y, h0(u) = ||a * u||_q: every value is
     the distance to a supporting plane, so every sample bounds the distance from
     above. Sampled directions locate the basins; those whose sampled minimum is
-    within the sampling error of the best are refined.
+    within the sampling error of the best are refined, in 2-D by golden-section
+    search, in 3-D by Newton's method on the closest point with nested
+    golden-section searches where Newton does not settle.
     """
     q = p / (p - 1.0)
     # The objective's gradient is x*(u) - y with |x*(u)|, |y| <= |a|.
@@ -932,7 +958,11 @@ def _inside_newton(y, a, p, u, sampled, angle):
 
 
 def _extremum_on_sphere(f, d: int, *, maximize: bool) -> float:
-    """max or min of f(u) over unit u; f takes directions of shape (..., d)."""
+    """max or min of f(u) over unit u; f takes directions of shape (..., d).
+
+    The best eight local extrema of a dense sampling (2048 directions in 2-D,
+    6 x 51^2 in 3-D) are refined by bracketed searches.
+    """
     sign = -1.0 if maximize else 1.0
 
     def g(u):
@@ -995,8 +1025,13 @@ def _extremum_on_sphere(f, d: int, *, maximize: bool) -> float:
 
         return objective
 
+    # The largest step between neighbouring samples bounds the sampling error.
+    keep = max(
+        np.max(np.abs(np.diff(sampled, axis=1))),
+        np.max(np.abs(np.diff(sampled, axis=2))),
+    )
     unbounded = (-np.inf, np.inf, -np.inf, np.inf)
     refined = _refine_in_boxes(
-        objective_for, grid[i], grid[j], spacing, unbounded, False
+        objective_for, grid[i], grid[j], spacing, unbounded, False, keep
     )
     return sign * float(min(refined.min(initial=np.inf), sampled.min()))
