@@ -34,7 +34,12 @@ from diagrams.path_tracking import (
     make_path_tracking_diagram,
     set_initial_conditions,
 )
-from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.scenario import (
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    validate_scenario,
+)
 from diagrams.trajectory import Trajectory
 from systems.cbf_qp_controller import CBF_QP, CONTROLLER_LAWS, CbfQpController
 from systems.kinematics import RobotPoints
@@ -759,6 +764,12 @@ def main(argv=None) -> int:
         default=None,
         help="override simulation.duration [s]",
     )
+    parser.add_argument(
+        "--end-effector-only",
+        action="store_true",
+        help="guard only the end effector (arm.guard_collision_spheres: false): "
+        "the collision spheres are measured (min_clearance_spheres), not avoided",
+    )
     parser.add_argument("--output", required=True, help="folder for summary.json")
     parser.add_argument(
         "--figures",
@@ -774,6 +785,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
+        if args.end_effector_only:
+            if not scenario.arm.collision_spheres:
+                raise ScenarioError(
+                    "--end-effector-only: the scenario has no arm.collision_spheres"
+                )
+            scenario.arm.guard_collision_spheres = False
+            validate_scenario(scenario, check_navigation_function=False)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration: must be > 0, got {args.duration}")
         output_dir = prepare_output_folder(args.output)
@@ -793,8 +811,14 @@ def main(argv=None) -> int:
         into = (
             "the wall" if obstacle == "boundary" else f"workspace.obstacles[{obstacle}]"
         )
+        sphere = collision.get("sphere", "end_effector")
+        what = (
+            "the end effector"
+            if sphere == "end_effector"
+            else f"arm.collision_spheres[{sphere}]"
+        )
         print(
-            f"note: the end effector left F at t = {collision['time']:.6g} s into "
+            f"note: {what} left F at t = {collision['time']:.6g} s into "
             f"{into}; cause: {collision['cause']} ({EXIT_CAUSES[collision['cause']]})",
             file=sys.stderr,
         )

@@ -28,6 +28,7 @@ from diagrams.validation import (
     numerical_exit_risks,
     plateau_risks,
     resolve_potential_width,
+    resolve_start_potential,
 )
 from systems.cbf_qp_controller import CBF_QP, NOMINAL_LAW, CbfParameters
 from systems.navigation_function import CollisionSphere, ShapeWorld, SphereWorld
@@ -144,12 +145,14 @@ class Workspace:
             [o.radius for o in self.obstacles],
         )
 
-    def shape_world(self, spheres: tuple = ()) -> ShapeWorld:
-        """The workspace F as a ShapeWorld, with the given collision spheres."""
+    def shape_world(self, spheres: tuple = (), influence=None) -> ShapeWorld:
+        """The workspace F as a ShapeWorld, with the given collision spheres
+        and influence distance (ShapeWorld.influence)."""
         return ShapeWorld(
             boundary=self.boundary.shape(),
             obstacles=tuple(o.shape() for o in self.obstacles),
             spheres=tuple(spheres),
+            influence=None if influence is None else float(influence),
         )
 
 
@@ -214,6 +217,13 @@ class ControllerConfig:
     # Psi^(1/kappa) along the path is its square (validation.
     # resolve_potential_width); lambda is then derived, not given
     potential_width: float | None = None
+    # lambda stated as the target for kU(0) at the start, in (0, k)
+    # (validation.resolve_start_potential)
+    start_potential: float | None = None
+    # [m]: a shape farther than this from a point of the robot does not enter
+    # Psi (each factor saturates at 1, navigation_function.saturated_factor);
+    # null: the paper's factors
+    influence_distance: float | None = None
 
 
 def _rename_field(cls, attribute: str, key: str) -> None:
@@ -288,7 +298,8 @@ class Scenario:
         """Whether the scenario protects more than the end effector among
         spheres: collision spheres on the links, or shapes other than spheres."""
         guarded = self.arm.guard_collision_spheres and bool(self.arm.collision_spheres)
-        return guarded or not self.workspace.spheres_only
+        saturated = self.controller.influence_distance is not None
+        return guarded or saturated or not self.workspace.spheres_only
 
     def world(self) -> SphereWorld | ShapeWorld:
         """The workspace F with what must stay in it: a SphereWorld (the end
@@ -296,9 +307,12 @@ class Scenario:
         or a ShapeWorld (collision spheres, other shapes)."""
         if not self.uses_shapes:
             return self.workspace.sphere_world()
-        if not self.arm.guard_collision_spheres:
-            return self.workspace.shape_world()
-        return self.workspace.shape_world(self.arm.collision_spheres_of_world())
+        spheres = ()
+        if self.arm.guard_collision_spheres:
+            spheres = self.arm.collision_spheres_of_world()
+        return self.workspace.shape_world(
+            spheres, influence=self.controller.influence_distance
+        )
 
     def measured_world(self) -> ShapeWorld | None:
         """The ShapeWorld whose collision spheres summary.json measures
@@ -409,13 +423,14 @@ def load_scenario(filename, *, check_navigation_function: bool = True) -> Scenar
     _drop_removed_simulator_keys(data)
     check_structure(data, Scenario)
     controller = data.get("controller")
-    if isinstance(controller, dict) and {"lambda", "potential_width"} <= set(
-        controller
-    ):
-        raise ScenarioError(
-            f"{filename}: controller: give lambda or potential_width, not both "
-            "(potential_width derives lambda)"
-        )
+    derived = {"potential_width", "start_potential"}
+    if isinstance(controller, dict) and "lambda" in controller:
+        given = sorted(derived & set(controller))
+        if given:
+            raise ScenarioError(
+                f"{filename}: controller: give lambda or {given[0]}, not both "
+                f"({given[0]} derives lambda)"
+            )
     try:
         scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(data))
     except Exception as error:
@@ -469,12 +484,16 @@ def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = T
     check_structure(scenario.to_dict(), Scenario)
     check_values(scenario)
     model = check_arm(scenario)
-    try:
-        resolved = resolve_potential_width(scenario, model)
-    except ValueError as error:
-        raise ScenarioError(f"controller.potential_width: {error}") from None
-    if resolved is not None:
-        scenario.controller.lambda_ = resolved
+    for key, resolve in (
+        ("potential_width", resolve_potential_width),
+        ("start_potential", resolve_start_potential),
+    ):
+        try:
+            resolved = resolve(scenario, model)
+        except ValueError as error:
+            raise ScenarioError(f"controller.{key}: {error}") from None
+        if resolved is not None:
+            scenario.controller.lambda_ = resolved
     quadratic_potential = scenario.controller.law in ("quadratic", CBF_QP)
     if check_navigation_function and not quadratic_potential:
         warn_about_spurious_minima(scenario, model)

@@ -251,6 +251,22 @@ def check_values(scenario) -> None:
     )
     _check(c.lambda_ > 0, "controller.lambda", f"must be > 0, got {c.lambda_}")
     _check(
+        c.potential_width is None or c.start_potential is None,
+        "controller",
+        "give at most one of potential_width and start_potential (each derives lambda)",
+    )
+    _check(
+        c.influence_distance is None or c.influence_distance > 0,
+        "controller.influence_distance",
+        f"must be > 0 [m] or null (the paper's factors), got {c.influence_distance}",
+    )
+    _check(
+        c.start_potential is None or 0 < c.start_potential < c.k,
+        "controller.start_potential",
+        f"must be in (0, k) = (0, {c.k}) (the target for kU(0)), got "
+        f"{c.start_potential}",
+    )
+    _check(
         c.potential_width is None or c.potential_width > 0,
         "controller.potential_width",
         f"must be > 0 (a tracking error in the joints' units), got {c.potential_width}",
@@ -1036,6 +1052,61 @@ def factor_product_evaluator(scenario, plant):
         return float(np.sum(np.log(values)))
 
     return evaluate
+
+
+def resolve_start_potential(scenario, model) -> float | None:
+    """lambda for ``controller.start_potential`` W0: the lambda with which
+    kU(0) = W0 at the start (q(0), r(0)).
+
+    With s0 = ||q(0) - phi(r(0))||^2 and P0 the product of the factors at
+    q(0), U(0) = s0 / (s0^kappa + lambda P0)^(1/kappa) = W0 / k gives
+
+        log lambda = kappa log s0 + log((k / W0)^kappa - 1) - log P0.
+
+    W0 below gamma4 lets r move from the start (beta(W0) > 0); many factors
+    make P0 small, and a lambda chosen for the path (potential_width) can
+    leave kU(0) on the plateau at k. For ``initial.r0: nearest`` the r(0)
+    that minimises kU depends on lambda: three rounds of (r(0), lambda)
+    settle it (the minimiser moves by less than the scan's step after one).
+
+    Returns:
+        The lambda, or None when start_potential is not given.
+
+    Raises:
+        ValueError: the start is on the path (s0 = 0), where U(0) = 0.
+    """
+    c = scenario.controller
+    if c.start_potential is None:
+        return None
+    evaluate = factor_product_evaluator(scenario, model.plant)
+    q0, path = model.q0, model.path
+    log_p0 = evaluate(q0)
+    tail = math.log(math.expm1(c.kappa * math.log(c.k / c.start_potential)))
+
+    def solve(r0):
+        s0 = float(np.sum((q0 - path.phi(float(r0))) ** 2))
+        if not s0 > 0.0:
+            raise ValueError(
+                "the start lies on the path at r(0), where kU(0) = 0 for any lambda"
+            )
+        return math.exp(c.kappa * math.log(s0) + tail - log_p0)
+
+    r0 = scenario.initial.r0
+    if r0 != "nearest":
+        return solve(r0)
+    period = path.period or 2.0 * np.pi
+    grid = np.linspace(0.0, period, 720, endpoint=False)
+    r = grid[int(np.argmin([np.sum((q0 - path.phi(float(x))) ** 2) for x in grid]))]
+    lam = solve(r)
+    for _ in range(3):
+        trial = scenario.copy()
+        trial.controller.lambda_ = lam
+        controller = robot.make_controller(trial, model.plant, path, trial.world())
+        r = minimize_over_r(
+            lambda x, controller=controller: controller.potential(q0, x)[0], grid
+        )[0]
+        lam = solve(r)
+    return lam
 
 
 def resolve_potential_width(scenario, model) -> float | None:

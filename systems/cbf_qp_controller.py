@@ -27,9 +27,29 @@ a_i . u >= b_i (:func:`barrier_rows`). If h_i > 0 and hd_i + alpha h_i >= 0
 at the start (at rest: hd_i = 0), the condition keeps h_i > 0 for all time,
 as long as the QP is feasible and the model is the plant.
 
+For a ShapeWorld (collision spheres on the links, shapes other than
+spheres; systems/navigation_function.py), the barriers are the factors of
+the proposed law's Psi, so that both laws guard the same set: one barrier
+per (point, shape) pair m of ShapeWorld.pairs, h_m(q) = O_m(p_j(q)) with
+p_j the pair's point (the end effector, or collision sphere j - 1's centre),
+J_j its translational Jacobian and O_m the pair's shape function (the shape
+inflated by the sphere's radius, deflated for the wall):
+
+    hd_m  = grad_x O_m . (J_j qdot)
+    hdd_m = (J_j qdot)^T Hess_x O_m (J_j qdot) + grad_x O_m . (Jdot_j qdot)
+            + grad_x O_m . J_j qdd
+
+with qdd as above, so each row is again affine in u
+(:func:`pair_barrier_rows`). Hess_x O_m is 2 s I for a sphere and the closed
+form of :func:`shape_hessian` for a superellipsoid; Jdot_j qdot comes from
+MultibodyPlant.CalcBiasTranslationalAcceleration, one call per frame. A
+ShapeWorld that is a SphereWorld (spheres only, no collision spheres) is
+used as that SphereWorld: the rows and numbers above.
+
 The mathematics is in pure functions and a small solver class that tests
-call without a diagram: :func:`barrier_rows` (a_i, b_i),
-:class:`SafetyFilterQp` (the QP), :class:`QpStatistics`.
+call without a diagram: :func:`barrier_rows` and :func:`pair_barrier_rows`
+(a_i, b_i), :func:`shape_hessian`, :class:`SafetyFilterQp` (the QP),
+:class:`QpStatistics`.
 """
 
 import dataclasses
@@ -51,7 +71,13 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import SystemScalarConverter
 
 from systems.coulomb_friction import coulomb_friction_force
-from systems.navigation_function import SphereWorld, obstacle_functions
+from systems.kinematics import RobotPoints
+from systems.navigation_function import (
+    ShapeWorld,
+    SphereWorld,
+    factor_values,
+    obstacle_functions,
+)
 from systems.path_tracking_controller import (
     LAWS,
     ControllerParameters,
@@ -148,7 +174,8 @@ class CbfParameters:
 
 
 class BarrierRows(NamedTuple):
-    """The CBF conditions a_i . u >= b_i at one state, one row per O_i.
+    """The CBF conditions a_i . u >= b_i at one state, one row per O_i (per
+    (point, shape) pair of a ShapeWorld, in the order of its pairs).
 
     Attributes:
         A: the rows a_i = grad_x O_i^T J M^-1, shape (l, n).
@@ -200,6 +227,177 @@ def barrier_rows(
     h_ddot_free = 2.0 * world.signs * xdot.dot(xdot) + grad.dot(Jdot_v) + A.dot(drift)
     b = -(h_ddot_free + 2.0 * alpha * h_dot + alpha**2 * h)
     return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
+
+
+def shape_hessian(shape, x: np.ndarray, *, wall: bool) -> np.ndarray:
+    """Hess_x O of a shape's function (systems.shapes.shape_function), float.
+
+    A sphere's O = +-(||x - c||^2 - rho^2) has Hess_x O = 2 s I (s = -1 for
+    the wall, +1 for an obstacle). A superellipsoid's O = s a_min^2 (n^2 - 1)
+    with y = R^T (x - c), w = y / a, S = sum_j w_j^p and n^2 = S^(2/p) has
+
+        d n^2 / dw_j        = 2 S^(2/p - 1) w_j^(p-1)
+        d^2 n^2 / dw_j dw_k = 2 (2 - p) S^(2/p - 2) w_j^(p-1) w_k^(p-1)
+                              + 2 (p - 1) S^(2/p - 1) w_j^(p-2) delta_jk.
+
+    n^2 is homogeneous of degree 2 in w, so its Hessian is homogeneous of
+    degree 0: with t = max_j |w_j|, v = w / t and T = sum_j v_j^p (in [1, d])
+    the powers of t cancel,
+
+        Hess_w n^2 = 2 T^(2/p - 2) [(2 - p) v^(p-1) (v^(p-1))^T
+                                    + (p - 1) T diag(v^(p-2))],
+
+    where no power can overflow (|v_j| <= 1, T >= 1; v_j^(p-2) may underflow
+    to its limit 0), whatever p and however far x is. Then
+
+        Hess_x O = s a_min^2 R diag(1/a) Hess_w n^2 diag(1/a) R^T.
+
+    For p = 2, Hess_w n^2 = 2 I everywhere. At y = 0 (the centre) with
+    p > 2, n^2 is C^1 but not C^2: its Hessian is bounded but depends on the
+    direction of approach (2 e_1 e_1^T along an axis), so it has no limit
+    there, and 0 is returned (the second derivative of S = n^p, which
+    vanishes there). Only a point exactly at the centre gets that value.
+
+    Args:
+        shape: a systems.shapes Sphere or Superellipsoid.
+        x: the point, shape (d,), float.
+        wall: True for the wall's function (positive inside).
+
+    Returns:
+        Hess_x O, shape (d, d), symmetric.
+    """
+    # Imported here, as systems/navigation_function.py does: a world of
+    # spheres never reads systems/shapes.py.
+    from systems.shapes import Sphere
+
+    sign = -1.0 if wall else 1.0
+    d = x.size
+    if isinstance(shape, Sphere):
+        return (2.0 * sign) * np.eye(d)
+    a, p, R = shape.semi_axes, shape.exponent, shape.rotation
+    if p == 2:
+        hessian_w = 2.0 * np.eye(d)
+    else:
+        w = R.T.dot(x - shape.center) / a
+        t = float(np.max(np.abs(w)))
+        if t == 0.0:
+            return np.zeros((d, d))
+        v = w / t
+        v_pm2 = v ** (p - 2)
+        v_pm1 = v_pm2 * v
+        T = float(v_pm1.dot(v))
+        hessian_w = (2.0 * T ** (2.0 / p - 2.0)) * (
+            (2.0 - p) * np.outer(v_pm1, v_pm1) + ((p - 1.0) * T) * np.diag(v_pm2)
+        )
+    hessian_y = hessian_w / np.outer(a, a)
+    return (sign * shape.a_min**2) * R.dot(hessian_y).dot(R.T)
+
+
+def pair_barrier_rows(
+    *,
+    points: np.ndarray,
+    jacobians: np.ndarray,
+    bias_accelerations: np.ndarray,
+    v: np.ndarray,
+    M: np.ndarray,
+    drift: np.ndarray,
+    world: ShapeWorld,
+    alpha: float,
+) -> BarrierRows:
+    """The exponential-CBF conditions for every (point, shape) pair of a
+    ShapeWorld, affine in u: one row per factor of Psi, h_m = O_m(p_j).
+
+    With xdot_j = J_j qdot,
+
+        hd_m  = grad_x O_m . xdot_j
+        hdd_m = xdot_j^T Hess_x O_m xdot_j + grad_x O_m . (Jdot_j qdot)
+                + a_m . (u + drift),   a_m = grad_x O_m^T J_j M^-1.
+
+    Args:
+        points: the points p_j(q), the end effector first, shape
+            (world.num_points, d).
+        jacobians: their translational Jacobians dp_j/dq, shape
+            (world.num_points, d, n).
+        bias_accelerations: Jdot_j(q, qdot) qdot of every point, shape
+            (world.num_points, d).
+        v: qdot, shape (n,).
+        M: the mass matrix M(q), shape (n, n).
+        drift: the generalized force besides u, as for barrier_rows.
+        world: the ShapeWorld.
+        alpha: the CBF's double pole [1/s].
+
+    Returns:
+        The BarrierRows, one row per pair in the order of world.pairs.
+    """
+    h, grad = factor_values(points, world)  # grad_x O_m, shape (K, d)
+    point = np.array([pair.point for pair in world.pairs])
+    xdot = jacobians.dot(v)  # every point's velocity, shape (num_points, d)
+    xdot_m = xdot[point]
+    h_dot = np.sum(grad * xdot_m, axis=1)
+    grad_q = np.einsum("kd,kdn->kn", grad, jacobians[point])  # grad^T J_j
+    A = np.linalg.solve(M, grad_q.T).T  # grad^T J_j M^-1 (M is symmetric)
+    curvature = np.empty(len(world.pairs))  # xdot_j^T Hess_x O_m xdot_j
+    for m, pair in enumerate(world.pairs):
+        x, x_dot = points[pair.point], xdot[pair.point]
+        hessian = shape_hessian(pair.function, x, wall=pair.wall)
+        curvature[m] = x_dot.dot(hessian.dot(x_dot))
+    h_ddot_free = (
+        curvature + np.sum(grad * bias_accelerations[point], axis=1) + A.dot(drift)
+    )
+    b = -(h_ddot_free + 2.0 * alpha * h_dot + alpha**2 * h)
+    return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
+
+
+class PointBiasAccelerations:
+    """Jdot_j(q, qdot) qdot of the points of RobotPoints (systems.kinematics):
+    the end effector's origin, then each collision sphere's centre.
+
+    Points fixed in one frame are evaluated by one call of
+    MultibodyPlant.CalcBiasTranslationalAcceleration (with respect to v,
+    which is qdot for the joints navtrack supports), as RobotPoints groups
+    its positions and Jacobians.
+    """
+
+    def __init__(self, plant, end_effector_frame: str, spheres, dimension: int):
+        """
+        Args:
+            plant: a finalized MultibodyPlant; the contexts passed later
+                belong to it.
+            end_effector_frame: the name of E.
+            spheres: the collision spheres (CollisionSphere).
+            dimension: d.
+        """
+        self._plant = plant
+        self._world = plant.world_frame()
+        self._dimension = int(dimension)
+        self._count = 1 + len(spheres)
+        groups: dict[str, list] = {end_effector_frame: [(0, np.zeros(3))]}
+        for j, sphere in enumerate(spheres):
+            offset = np.asarray(sphere.offset, dtype=float).reshape(3)
+            groups.setdefault(sphere.frame, []).append((j + 1, offset))
+        self._groups = [
+            (
+                plant.GetFrameByName(name),
+                np.array([offset for _, offset in members]).T.copy(),
+                [index for index, _ in members],
+            )
+            for name, members in groups.items()
+        ]
+
+    def __call__(self, context) -> np.ndarray:
+        """Every point's Jdot qdot, shape (count, d), at the context's (q, v)."""
+        out = np.empty((self._count, self._dimension))
+        for frame, offsets, indices in self._groups:
+            bias = self._plant.CalcBiasTranslationalAcceleration(
+                context,
+                JacobianWrtVariable.kV,
+                frame,
+                offsets,
+                self._world,
+                self._world,
+            )
+            out[indices] = bias[: self._dimension].T
+        return out
 
 
 class QpSolution(NamedTuple):
@@ -562,7 +760,7 @@ class CbfQpController(PathTrackingController_[float]):
         plant: MultibodyPlant,
         end_effector_frame: str,
         path: ReferencePath,
-        world: SphereWorld,
+        world: SphereWorld | ShapeWorld,
         params: ControllerParameters,
         cbf: CbfParameters,
         default_state=None,
@@ -572,7 +770,10 @@ class CbfQpController(PathTrackingController_[float]):
             plant: the finalized plant of the arm (float).
             end_effector_frame: name of the frame whose origin is E.
             path: the reference path.
-            world: the workspace F.
+            world: the workspace F: a SphereWorld (one barrier per O_i, for
+                the end effector), or a ShapeWorld (one barrier per (point,
+                shape) pair). A ShapeWorld that is a SphereWorld is used as
+                one, with the same numbers.
             params: the design parameters; the law is replaced by
                 ``quadratic`` (the nominal), the rest is used as given.
             cbf: the safety filter's parameters.
@@ -602,9 +803,22 @@ class CbfQpController(PathTrackingController_[float]):
         self._model_world = self._model.world_frame()
         self._model_damping = joint_damping(plant)
         self._model_gravity = has_gravity_forces(plant)
+        # The base has replaced a ShapeWorld that is a SphereWorld by it.
+        world = self.world
+        self._model_points = self._model_biases = None
+        if isinstance(world, ShapeWorld):
+            self._model_points = RobotPoints(
+                self._model, end_effector_frame, world.spheres, world.dimension
+            )
+            self._model_biases = PointBiasAccelerations(
+                self._model, end_effector_frame, world.spheres, world.dimension
+            )
+            num_rows = len(world.pairs)
+        else:
+            num_rows = 1 + world.obstacle_radii.size
         self._filter = SafetyFilterQp(
             plant.num_velocities(),
-            1 + world.obstacle_radii.size,
+            num_rows,
             torque_limit=cbf.torque_limit,
             slack_penalty=cbf.slack_penalty,
         )
@@ -658,6 +872,18 @@ class CbfQpController(PathTrackingController_[float]):
         model, context = self._model, self._model_context
         model.SetPositions(context, q)
         model.SetVelocities(context, v)
+        if self._model_points is not None:
+            points, jacobians = self._model_points.positions_and_jacobians(context)
+            return pair_barrier_rows(
+                points=points,
+                jacobians=jacobians,
+                bias_accelerations=self._model_biases(context),
+                v=v,
+                M=model.CalcMassMatrix(context),
+                drift=self._drift(v),
+                world=self.world,
+                alpha=self._cbf.alpha,
+            )
         origin, world, frame = np.zeros(3), self._model_world, self._model_frame
         d = self.world.boundary_center.size
         p_WE = model.CalcPointsPositions(context, frame, origin, world)[:d, 0]
@@ -667,6 +893,20 @@ class CbfQpController(PathTrackingController_[float]):
         Jdot_v = model.CalcBiasTranslationalAcceleration(
             context, JacobianWrtVariable.kV, frame, origin, world, world
         )[:d, 0]
+        return barrier_rows(
+            p_WE=p_WE,
+            J=J,
+            Jdot_v=Jdot_v,
+            v=v,
+            M=model.CalcMassMatrix(context),
+            drift=self._drift(v),
+            world=self.world,
+            alpha=self._cbf.alpha,
+        )
+
+    def _drift(self, v: np.ndarray) -> np.ndarray:
+        """tau_g + tau_f - C(q, v) v - D v at the model context's (q, v)."""
+        model, context = self._model, self._model_context
         drift = -model.CalcBiasTerm(context) - self._model_damping.dot(v)
         if self._model_gravity:
             drift = drift + model.CalcGravityGeneralizedForces(context)
@@ -675,16 +915,7 @@ class CbfQpController(PathTrackingController_[float]):
             drift = drift + coulomb_friction_force(
                 v, p.friction_coefficients, p.friction_smoothing_velocity
             )
-        return barrier_rows(
-            p_WE=p_WE,
-            J=J,
-            Jdot_v=Jdot_v,
-            v=v,
-            M=model.CalcMassMatrix(context),
-            drift=drift,
-            world=self.world,
-            alpha=self._cbf.alpha,
-        )
+        return drift
 
     def _calc_terms(self, context, abstract_value):
         super()._calc_terms(context, abstract_value)

@@ -340,6 +340,7 @@ def pairs_interior(
     exponents,
     sizes2,
     signs,
+    saturations,
     kappa,
     lam,
     k,
@@ -376,6 +377,14 @@ def pairs_interior(
         )
         if not value > 0.0:
             return False, 0.0, dW_dqbar, dW_dphi
+        if saturations[m] < math.inf:  # navigation_function.saturated_factor
+            if value < saturations[m]:
+                u = 1.0 - value / saturations[m]
+                value = 1.0 - u * u * u
+                gradient = gradient * (3.0 * u * u / saturations[m])
+            else:
+                value = 1.0
+                gradient = gradient * 0.0
         values[m] = value
         gradients[m] = gradient
         log_psi += math.log(value)
@@ -425,6 +434,7 @@ def pairs_rate_and_acceleration(
     exponents,
     sizes2,
     signs,
+    saturations,
     law,
     kappa,
     lam,
@@ -451,6 +461,7 @@ def pairs_rate_and_acceleration(
         exponents,
         sizes2,
         signs,
+        saturations,
         kappa,
         lam,
         k,
@@ -515,7 +526,8 @@ def least_pair_level(
 
 def pair_arrays(world) -> tuple:
     """A ShapeWorld's pairs as the arrays pairs_interior takes: (pair_point,
-    kinds, centers, rotations, inverse_axes, exponents, sizes2, signs)."""
+    kinds, centers, rotations, inverse_axes, exponents, sizes2, signs,
+    saturations); least_pair_level takes all but the last."""
     pairs = world.pairs
     d = world.dimension
     count = len(pairs)
@@ -541,6 +553,7 @@ def pair_arrays(world) -> tuple:
             inverse_axes[m] = 1.0 / np.asarray(shape.semi_axes, dtype=float)
             exponents[m] = int(shape.exponent)
             sizes2[m] = float(shape.a_min) ** 2
+    saturations = np.array([pair.saturation for pair in pairs], dtype=float)
     return (
         pair_point,
         kinds,
@@ -550,6 +563,7 @@ def pair_arrays(world) -> tuple:
         exponents,
         sizes2,
         signs,
+        saturations,
     )
 
 

@@ -129,7 +129,9 @@ class FreeSpaceMonitor(LeafSystem):
         """(the least factor level, its pair's index in world.pairs) at the
         robot's points (ShapeWorld)."""
         if self._pair_arrays is not None:
-            least, index = float_kernel.least_pair_level(points, *self._pair_arrays)
+            least, index = float_kernel.least_pair_level(
+                points, *self._pair_arrays[:-1]
+            )
             return float(least), int(index)
         levels = factor_levels(points, self._world)
         index = int(np.argmin(levels))

@@ -385,6 +385,8 @@ class FactorPair(NamedTuple):
         wall: whether the factor is a wall's (positive inside).
         scale: a length of `function` (its radius, or its least semi-axis)
             that turns the factor into a level in metres near its surface.
+        saturation: O_d, the value beyond which the factor is 1 when the
+            world has an influence distance (inf without one).
     """
 
     point: int
@@ -392,6 +394,7 @@ class FactorPair(NamedTuple):
     function: object
     wall: bool
     scale: float
+    saturation: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -403,11 +406,17 @@ class ShapeWorld:
             inside it.
         obstacles: the obstacles, each a Sphere or Superellipsoid.
         spheres: the collision spheres on the links (CollisionSphere).
+        influence: None (the factors are the shapes' functions O), or a
+            distance d [m] beyond which a shape does not enter Psi: each
+            factor is then h(O) = 1 - (1 - O / O_d)^3 for O < O_d and 1
+            above, with O_d the value O takes at distance d from a sphere of
+            the factor's size (saturated_factor).
     """
 
     boundary: object
     obstacles: tuple
     spheres: tuple = ()
+    influence: float | None = None
 
     @property
     def boundary_center(self) -> np.ndarray:
@@ -445,8 +454,16 @@ class ShapeWorld:
                 if wall and not walled:
                     continue
                 function = inflated_for_sphere(shape, radius, wall=wall)
+                scale = _shape_scale(function)
                 pairs.append(
-                    FactorPair(point, index, function, wall, _shape_scale(function))
+                    FactorPair(
+                        point,
+                        index,
+                        function,
+                        wall,
+                        scale,
+                        _saturation(scale, self.influence, wall),
+                    )
                 )
         return tuple(pairs)
 
@@ -456,7 +473,11 @@ class ShapeWorld:
         collision spheres), else None."""
         from systems.shapes import Sphere
 
-        if self.spheres or not all(isinstance(s, Sphere) for s in self.shapes):
+        if (
+            self.spheres
+            or self.influence is not None
+            or not all(isinstance(s, Sphere) for s in self.shapes)
+        ):
             return None
         return SphereWorld.make(
             self.boundary.center,
@@ -464,6 +485,33 @@ class ShapeWorld:
             [s.center for s in self.obstacles] or np.zeros((0, self.dimension)),
             [s.radius for s in self.obstacles],
         )
+
+
+def _saturation(scale: float, influence: float | None, wall: bool) -> float:
+    """O_d: the value of a sphere's function of radius `scale` at distance d =
+    `influence` from its surface (outside an obstacle, inside a wall, where
+    it is at most scale^2, its value at the centre)."""
+    if influence is None:
+        return math.inf
+    d = float(influence)
+    if wall:
+        return scale * scale if d >= scale else 2.0 * scale * d - d * d
+    return 2.0 * scale * d + d * d
+
+
+def saturated_factor(value, gradient, saturation: float):
+    """(h(O), h'(O) grad O) with h(O) = 1 - (1 - O / O_d)^3 below O_d, 1 above.
+
+    h is C^2 (h' and h'' vanish at O_d), h(0) = 0 and h'(0) = 3 / O_d > 0, so
+    the factor keeps the sign and the zero set of O: the avoidance argument
+    is unchanged. A shape farther than the influence distance from a point
+    then contributes exactly 1 to Psi, and Psi's range over F no longer
+    shrinks with every factor added.
+    """
+    if not value < saturation:
+        return 0.0 * value + 1.0, 0.0 * gradient
+    u = 1.0 - value / saturation
+    return 1.0 - u * u * u, gradient * (3.0 * u * u / saturation)
 
 
 def _shape_scale(shape) -> float:
@@ -490,6 +538,8 @@ def factor_values(points, world: ShapeWorld):
         value, gradient = shape_function(
             pair.function, points[pair.point], wall=pair.wall
         )
+        if world.influence is not None:
+            value, gradient = saturated_factor(value, gradient, pair.saturation)
         values.append(value)
         gradients.append(gradient)
     dtype = object if points.dtype == object else float
@@ -500,12 +550,20 @@ def factor_values(points, world: ShapeWorld):
 
 def factor_levels(points: np.ndarray, world: ShapeWorld) -> np.ndarray:
     """Each factor as a level in metres: O_ij / (2 a_ij), with a_ij the
-    radius (or least semi-axis) of the factor's shape (float).
+    radius (or least semi-axis) of the factor's shape (float), from the
+    shape's function O (never saturated).
 
     It has the factor's sign and zero set, and near a sphere's surface it is
     the distance to it to first order: the free-space monitor's witness.
     """
-    values, _ = factor_values(points, world)
+    from systems.shapes import shape_function
+
+    values = np.array(
+        [
+            shape_function(pair.function, points[pair.point], wall=pair.wall)[0]
+            for pair in world.pairs
+        ]
+    )
     scales = np.array([pair.scale for pair in world.pairs])
     return values / (2.0 * scales)
 

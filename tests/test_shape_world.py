@@ -264,7 +264,7 @@ def test_the_compiled_pair_kernel_matches_the_numpy_code(arm):
         values, gradients = factor_values(points, WORLD)
         for m, pair in enumerate(WORLD.pairs):
             value, gradient = float_kernel.pair_factor(
-                points[pair.point], *[a[m] for a in arrays[1:]]
+                points[pair.point], *[a[m] for a in arrays[1:-1]]
             )
             np.testing.assert_allclose(value, values[m], rtol=1e-13, atol=1e-17)
             np.testing.assert_allclose(gradient, gradients[m], rtol=1e-12, atol=1e-15)
@@ -279,6 +279,75 @@ def test_the_compiled_witness_is_the_least_factor_level(arm):
     for q in (Q, Q + 0.03, Q - 0.05):
         points, _ = points_at(arm, q)
         levels = factor_levels(points, WORLD)
-        least, index = float_kernel.least_pair_level(points, *arrays)
+        least, index = float_kernel.least_pair_level(points, *arrays[:-1])
         assert index == int(np.argmin(levels))
         np.testing.assert_allclose(least, levels.min(), rtol=1e-13, atol=1e-17)
+
+
+INFLUENCE = ShapeWorld(boundary=WALL, obstacles=OBSTACLES, spheres=SPHERES, influence=0.08)
+
+
+def test_saturated_factors_keep_sign_and_zero_set_and_join_smoothly():
+    from systems.navigation_function import saturated_factor
+
+    saturation = 0.02
+    for value in (-1e-3, 0.0, 1e-9, 5e-3, 0.0199999, 0.02, 0.5):
+        h, g = saturated_factor(value, np.array([1.0]), saturation)
+        assert np.sign(h) == np.sign(value) or (value >= saturation and h == 1.0)
+    # C^1 at O_d: h -> 1 and h' -> 0 from below (h'(O) = 3 (1 - O/O_d)^2 / O_d)
+    h, g = saturated_factor(saturation * (1 - 1e-6), np.array([1.0]), saturation)
+    assert abs(h - 1.0) <= 1e-17 and abs(g[0]) <= 3.001e-12 / saturation
+    # slope at the surface: 3 / O_d
+    _, g = saturated_factor(0.0, np.array([1.0]), saturation)
+    assert g[0] == pytest.approx(3.0 / saturation, rel=1e-15)
+    # a point farther than the influence distance from every shape: Psi = lambda
+    far = np.array([[0.55, 0.0, 0.6]] * (1 + len(SPHERES)))
+    world = ShapeWorld(boundary=WALL, obstacles=OBSTACLES[:1], influence=0.01)
+    values, gradients = factor_values(far[:1], world)
+    assert np.all(values == 1.0) and np.all(gradients == 0.0)
+
+
+def test_saturated_gradients_against_central_differences(arm):
+    # As test_gradients_against_central_differences, with an influence
+    # distance (h is C^2, so the same truncation bound holds).
+    rng = np.random.default_rng(4)
+    active = 0
+    for _ in range(10):
+        phi = Q + rng.uniform(-0.05, 0.05, 3)
+        qbar = rng.uniform(-0.1, 0.1, 3)
+        points, _ = points_at(arm, qbar + phi)
+        if not np.all(factor_levels(points, INFLUENCE) > 1e-3):
+            continue  # a point within 1 mm of a shape: the steps could cross
+        values, _ = factor_values(points, INFLUENCE)
+        active += int(np.sum((values > 0.0) & (values < 1.0)))
+        W, dW_dqbar, dW_dphi = dut(arm, qbar, phi, world=INFLUENCE, lam=1.0)
+        h = 1e-6
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = h
+            plus = dut(arm, qbar + e, phi, world=INFLUENCE, lam=1.0)[0]
+            minus = dut(arm, qbar - e, phi, world=INFLUENCE, lam=1.0)[0]
+            dq = (plus - minus) / (2 * h)
+            assert abs(dq - dW_dqbar[i]) <= 1e-7 * max(1.0, abs(dq)), (i, dq)
+    assert active > 0  # some factors were inside their influence distance
+
+
+@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
+def test_the_compiled_kernel_saturates_as_the_numpy_code(arm):
+    arrays = float_kernel.pair_arrays(INFLUENCE)
+    rng = np.random.default_rng(6)
+    checked = 0
+    for _ in range(20):
+        phi = Q + rng.uniform(-0.05, 0.05, 3)
+        qbar = rng.uniform(-0.3, 0.3, 3)
+        points, jacobians = points_at(arm, qbar + phi)
+        ok, W, dW_dqbar, _ = float_kernel.pairs_interior(
+            qbar, points, jacobians, *arrays, float(KAPPA), 1.0, K
+        )
+        if not ok:
+            continue
+        checked += 1
+        want = dut(arm, qbar, phi, world=INFLUENCE, lam=1.0)
+        np.testing.assert_allclose(W, want[0], rtol=1e-12)
+        np.testing.assert_allclose(dW_dqbar, want[1], rtol=1e-11, atol=1e-14)
+    assert checked >= 5, checked
