@@ -513,11 +513,12 @@ def warn_about_spurious_minima(scenario: Scenario, model) -> list:
     Returns:
         The spurious minima found, as (r, p_WE, W).
     """
-    if model.two_link is None:
+    world = scenario.world()
+    if model.two_link is None or getattr(world, "spheres", ()):
         return []
     c = scenario.controller
     found = find_spurious_minima(
-        scenario.workspace.sphere_world(),
+        world,
         model.path,
         model.two_link,
         kappa=c.kappa,

@@ -31,6 +31,7 @@ from systems.kinematics import IKError
 from systems.navigation_function import (
     SphereWorld,
     clearances,
+    factor_levels,
     navigation_value_and_gradients,
     navigation_values,
     obstacle_functions,
@@ -616,10 +617,18 @@ def _path_points(scenario, count: int = PATH_SAMPLES):
 def _check_clearance_along(scenario, r, position_of, what: str) -> None:
     """Assumption (as2): the least clearance of position_of(r) over the grid
     `r`, refined near the closest point, is at least path.epsilon."""
-    r_min, value = minimize_over_r(
-        lambda s: float(np.min(_end_effector_clearances(position_of(s), scenario))),
-        r,
-    )
+
+    def least(s):
+        return float(np.min(_end_effector_clearances(position_of(s), scenario)))
+
+    if scenario.workspace.spheres_only:
+        r_min, value = minimize_over_r(least, r)
+    else:
+        # Exact distances to superellipsoids cost far more one point at a
+        # time: the grid is evaluated at once, then refined point by point.
+        grid = np.array([position_of(float(s)) for s in r])
+        values = np.min(_end_effector_clearances(grid, scenario), axis=1)
+        r_min, value = minimize_over_r(least, r, values=values)
     x = position_of(r_min)
     j = int(np.argmin(_end_effector_clearances(x, scenario)))
     epsilon = scenario.path.epsilon
@@ -794,18 +803,26 @@ def check_arm(scenario):
 def _sphere_clearance_table(scenario, world, robot_points, plant, q) -> np.ndarray:
     """Each collision sphere's clearance to the wall (where it applies;
     +inf elsewhere) and each obstacle at the joint positions q, shape
-    (spheres, l)."""
+    (spheres, l); for q of shape (m, nq), shape (m, spheres, l), the exact
+    distances evaluated for all m at once."""
     from systems.navigation_function import shape_clearances
 
+    q = np.asarray(q, dtype=float)
+    rows = q.reshape(-1, q.shape[-1])
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, q)
-    points = robot_points.positions(context)
-    table = np.empty((len(world.spheres), 1 + len(world.obstacles)))
+    points = np.empty((rows.shape[0], robot_points.count, world.dimension))
+    for m, row in enumerate(rows):
+        plant.SetPositions(context, row)
+        points[m] = robot_points.positions(context)
+    table = np.empty((rows.shape[0], len(world.spheres), 1 + len(world.obstacles)))
     for j, sphere in enumerate(world.spheres):
-        table[j] = shape_clearances(points[j + 1], world) - sphere.radius
+        table[:, j] = (
+            shape_clearances(points[:, j + 1], world).reshape(rows.shape[0], -1)
+            - sphere.radius
+        )
         if not sphere.inside_boundary:
-            table[j, 0] = np.inf
-    return table
+            table[:, j, 0] = np.inf
+    return table[0] if q.ndim == 1 else table
 
 
 def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
@@ -849,7 +866,10 @@ def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
         )
         return float(np.min(table))
 
-    r_min, value = minimize_over_r(least, r)
+    grid = _sphere_clearance_table(
+        scenario, world, robot_points, plant, np.array([path.phi(float(s)) for s in r])
+    )
+    r_min, value = minimize_over_r(least, r, values=grid.min(axis=(1, 2)))
     table = _sphere_clearance_table(
         scenario, world, robot_points, plant, path.phi(float(r_min))
     )
@@ -909,7 +929,7 @@ def _check_reach(kinematics: TwoLinkKinematics, point, key: str, where: str = ""
 
 
 def find_spurious_minima(
-    world: SphereWorld,
+    world,
     path: CirclePath,
     kinematics: TwoLinkKinematics,
     *,
@@ -927,12 +947,19 @@ def find_spurious_minima(
     grid's local minima away from the target are refined by gradient descent
     in joint space and kept if they converge to a critical point inside F.
 
+    world is a SphereWorld, or a ShapeWorld without collision spheres (the
+    end effector among shapes).
+
     Returns:
         A list of (r, p_WE, W) for each spurious minimum found.
     """
-    center, radius = world.boundary_center, world.boundary_radius
-    xs = np.linspace(center[0] - radius, center[0] + radius, grid)
-    ys = np.linspace(center[1] - radius, center[1] + radius, grid)
+    center = world.boundary_center
+    if isinstance(world, SphereWorld):
+        half = np.array([world.boundary_radius] * 2)
+    else:
+        half = _bounding_half_widths(world.boundary)
+    xs = np.linspace(center[0] - half[0], center[0] + half[0], grid)
+    ys = np.linspace(center[1] - half[1], center[1] + half[1], grid)
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     P = np.stack([X.ravel(), Y.ravel()], axis=1)
     d = P - kinematics.base
@@ -944,6 +971,8 @@ def find_spurious_minima(
         l2 * np.sin(theta2), l1 + l2 * np.cos(theta2)
     )
     Q = np.stack([theta1, theta2], axis=1)
+    if not isinstance(world, SphereWorld):
+        log_factors = _log_factor_sums(P, world)
     found = []
     for r in np.linspace(0.0, path.period, targets, endpoint=False):
         phi = path.phi(r)
@@ -951,7 +980,10 @@ def find_spurious_minima(
         # branch differs from the path's by a full turn.
         qbar = Q - phi
         qbar[:, 0] = (qbar[:, 0] + np.pi) % (2 * np.pi) - np.pi
-        W = navigation_values(qbar, P, world, kappa=kappa, lam=lam, k=k)
+        if isinstance(world, SphereWorld):
+            W = navigation_values(qbar, P, world, kappa=kappa, lam=lam, k=k)
+        else:
+            W = _shape_navigation_values(qbar, log_factors, kappa, lam, k)
         W = np.where(reachable, W, np.inf).reshape(grid, grid)
         inner = W[1:-1, 1:-1]
         is_min = np.isfinite(inner)
@@ -994,15 +1026,84 @@ def _descend(q, phi, world, kinematics, kappa, lam, k, iterations: int = 400):
             if step < 1e-14:
                 break
     p = kinematics.forward(q)
-    converged_elsewhere = (
-        np.linalg.norm(q - phi) > 1e-3 and np.min(clearances(p, world)) > 0
-    )
+    if isinstance(world, SphereWorld):
+        inside = np.min(clearances(p, world)) > 0
+    else:
+        inside = np.min(factor_levels(p[np.newaxis, :], world)) > 0
+    converged_elsewhere = np.linalg.norm(q - phi) > 1e-3 and inside
     if converged_elsewhere and np.linalg.norm(grad) < 1e-6 * k:
         return p, W
     return None
 
 
+def _bounding_half_widths(shape) -> np.ndarray:
+    """Half the width of the shape's axis-aligned bounding box, per axis."""
+    from systems.shapes import support
+
+    d = shape.center.size
+    return np.array([support(shape, np.eye(d)[i]) - shape.center[i] for i in range(d)])
+
+
+def _log_factor_sums(P: np.ndarray, world) -> np.ndarray:
+    """sum of log h(O) over the end effector's factors at each point of P
+    (a ShapeWorld without collision spheres), -inf outside F."""
+    from systems.navigation_function import saturated_factor
+
+    total = np.zeros(P.shape[0])
+    for pair in world.pairs:
+        values = _shape_values(pair.function, P, pair.wall)
+        if world.influence is not None:
+            values = np.array(
+                [saturated_factor(v, np.zeros(1), pair.saturation)[0] for v in values]
+            )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            total += np.where(values > 0.0, np.log(np.maximum(values, 1e-300)), -np.inf)
+    return total
+
+
+def _shape_values(shape, P: np.ndarray, wall: bool) -> np.ndarray:
+    """systems.shapes.shape_function's value at every row of P (float), in
+    numpy: the same formula, vectorised over the points (tested against it)."""
+    sign = -1.0 if wall else 1.0
+    offsets = P - shape.center
+    radius = getattr(shape, "radius", None)
+    if radius is not None:
+        return sign * (np.sum(offsets * offsets, axis=1) - radius * radius)
+    z = (offsets @ shape.rotation) / shape.semi_axes
+    t = np.max(np.abs(z), axis=1)
+    safe = np.where(t > 0.0, t, 1.0)
+    sigma = np.sum((z / safe[:, np.newaxis]) ** shape.exponent, axis=1)
+    n2 = np.where(t > 0.0, t * t * sigma ** (2.0 / shape.exponent), 0.0)
+    return sign * shape.a_min**2 * (n2 - 1.0)
+
+
+def _shape_navigation_values(qbar, log_factors, kappa, lam, k) -> np.ndarray:
+    """W = k U at many points from the log-sums of their factors (+inf
+    outside F), as navigation_values."""
+    inside = np.isfinite(log_factors)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_psi = np.log(lam) + np.where(inside, log_factors, 0.0)
+        s = np.sum(qbar**2, axis=1)
+        log_s = np.log(s)
+        log_a = np.logaddexp(kappa * log_s, log_psi)
+        W = k * np.exp(log_s - log_a / kappa)
+    W = np.where(s > 0.0, W, 0.0)
+    return np.where(inside, W, np.inf)
+
+
 def _potential(q, phi, world, kinematics, kappa, lam, k):
+    if not isinstance(world, SphereWorld):
+        from systems.navigation_function import shape_navigation_value_and_gradients
+
+        return shape_navigation_value_and_gradients(
+            q - phi,
+            kinematics.forward(q)[np.newaxis, :],
+            kinematics.jacobian(q)[np.newaxis, :, :],
+            world,
+            kappa=kappa,
+            lam=lam,
+            k=k,
+        )
     return navigation_value_and_gradients(
         q - phi,
         kinematics.forward(q),

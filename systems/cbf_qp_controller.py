@@ -33,7 +33,9 @@ the proposed law's Psi, so that both laws guard the same set: one barrier
 per (point, shape) pair m of ShapeWorld.pairs, h_m(q) = O_m(p_j(q)) with
 p_j the pair's point (the end effector, or collision sphere j - 1's centre),
 J_j its translational Jacobian and O_m the pair's shape function (the shape
-inflated by the sphere's radius, deflated for the wall):
+inflated by the sphere's radius, deflated for the wall; with an influence
+distance, Psi's factor is the saturated h(O_m), of the same sign and zero
+set, and the barrier stays O_m):
 
     hd_m  = grad_x O_m . (J_j qdot)
     hdd_m = (J_j qdot)^T Hess_x O_m (J_j qdot) + grad_x O_m . (Jdot_j qdot)
@@ -43,8 +45,9 @@ with qdd as above, so each row is again affine in u
 (:func:`pair_barrier_rows`). Hess_x O_m is 2 s I for a sphere and the closed
 form of :func:`shape_hessian` for a superellipsoid; Jdot_j qdot comes from
 MultibodyPlant.CalcBiasTranslationalAcceleration, one call per frame. A
-ShapeWorld that is a SphereWorld (spheres only, no collision spheres) is
-used as that SphereWorld: the rows and numbers above.
+ShapeWorld that is a SphereWorld (spheres only, no collision spheres, no
+influence distance: ShapeWorld.sphere_world) is used as that SphereWorld:
+the rows and numbers above.
 
 The mathematics is in pure functions and a small solver class that tests
 call without a diagram: :func:`barrier_rows` and :func:`pair_barrier_rows`
@@ -55,7 +58,7 @@ call without a diagram: :func:`barrier_rows` and :func:`pair_barrier_rows`
 import dataclasses
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -72,12 +75,7 @@ from pydrake.systems.framework import SystemScalarConverter
 
 from systems.coulomb_friction import coulomb_friction_force
 from systems.kinematics import RobotPoints
-from systems.navigation_function import (
-    ShapeWorld,
-    SphereWorld,
-    factor_values,
-    obstacle_functions,
-)
+from systems.navigation_function import ShapeWorld, SphereWorld, obstacle_functions
 from systems.path_tracking_controller import (
     LAWS,
     ControllerParameters,
@@ -87,6 +85,9 @@ from systems.path_tracking_controller import (
     joint_damping,
 )
 from systems.reference_path import ReferencePath
+
+if TYPE_CHECKING:
+    from systems.shapes import Shape
 
 CBF_QP = "cbf_qp"
 """The law's name (``controller.law: cbf_qp``)."""
@@ -229,7 +230,7 @@ def barrier_rows(
     return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
 
 
-def shape_hessian(shape, x: np.ndarray, *, wall: bool) -> np.ndarray:
+def shape_hessian(shape: "Shape", x: np.ndarray, *, wall: bool) -> np.ndarray:
     """Hess_x O of a shape's function (systems.shapes.shape_function), float.
 
     A sphere's O = +-(||x - c||^2 - rho^2) has Hess_x O = 2 s I (s = -1 for
@@ -313,6 +314,12 @@ def pair_barrier_rows(
         hdd_m = xdot_j^T Hess_x O_m xdot_j + grad_x O_m . (Jdot_j qdot)
                 + a_m . (u + drift),   a_m = grad_x O_m^T J_j M^-1.
 
+    O_m is the pair's shape function itself (systems.shapes.shape_function
+    of FactorPair.function), also when the world has an influence distance:
+    Psi's saturated factor h(O_m) has the same sign and zero set, so the
+    barriers guard the same set, and O_m keeps its gradient away from the
+    shape, where h(O_m) = 1 would leave the row empty.
+
     Args:
         points: the points p_j(q), the end effector first, shape
             (world.num_points, d).
@@ -329,21 +336,25 @@ def pair_barrier_rows(
     Returns:
         The BarrierRows, one row per pair in the order of world.pairs.
     """
-    h, grad = factor_values(points, world)  # grad_x O_m, shape (K, d)
-    point = np.array([pair.point for pair in world.pairs])
+    from systems.shapes import shape_function
+
+    count = len(world.pairs)
+    h, h_dot = np.empty(count), np.empty(count)
+    grad_q = np.empty((count, v.size))  # grad_x O_m^T J_j
+    motion = np.empty(count)  # xdot_j^T Hess_x O_m xdot_j + grad_x O_m . Jdot_j v
     xdot = jacobians.dot(v)  # every point's velocity, shape (num_points, d)
-    xdot_m = xdot[point]
-    h_dot = np.sum(grad * xdot_m, axis=1)
-    grad_q = np.einsum("kd,kdn->kn", grad, jacobians[point])  # grad^T J_j
-    A = np.linalg.solve(M, grad_q.T).T  # grad^T J_j M^-1 (M is symmetric)
-    curvature = np.empty(len(world.pairs))  # xdot_j^T Hess_x O_m xdot_j
     for m, pair in enumerate(world.pairs):
-        x, x_dot = points[pair.point], xdot[pair.point]
+        j, x = pair.point, points[pair.point]
+        value, gradient = shape_function(pair.function, x, wall=pair.wall)
         hessian = shape_hessian(pair.function, x, wall=pair.wall)
-        curvature[m] = x_dot.dot(hessian.dot(x_dot))
-    h_ddot_free = (
-        curvature + np.sum(grad * bias_accelerations[point], axis=1) + A.dot(drift)
-    )
+        h[m] = value
+        h_dot[m] = gradient.dot(xdot[j])
+        grad_q[m] = gradient.dot(jacobians[j])
+        motion[m] = xdot[j].dot(hessian.dot(xdot[j])) + gradient.dot(
+            bias_accelerations[j]
+        )
+    A = np.linalg.solve(M, grad_q.T).T  # grad^T J_j M^-1 (M is symmetric)
+    h_ddot_free = motion + A.dot(drift)
     b = -(h_ddot_free + 2.0 * alpha * h_dot + alpha**2 * h)
     return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
 
@@ -731,11 +742,13 @@ class CbfQpController(PathTrackingController_[float]):
             s.t. hdd_i + 2 alpha hd_i + alpha^2 h_i >= 0,  h_i = O_i(f(q))
                  |u_j| <= torque_limit (when set)
 
-    (the module docstring derives the rows). The subclass overrides only
+    (the module docstring derives the rows; for a ShapeWorld there is one
+    row per (point, shape) pair, h_m = O_m(p_j(q))). The subclass overrides only
     _calc_terms, the calculation of the control-terms cache entry: it lets
     the base compute the nominal terms, then adds the filter. The barrier
-    terms (M, C(q, qdot) qdot, tau_g, f(q), J, Jdot qdot) come from the
-    controller's own float copy of the plant.
+    terms (M, C(q, qdot) qdot, tau_g, f(q), J, Jdot qdot; for a ShapeWorld,
+    p_j, J_j and Jdot_j qdot of every point) come from the controller's own
+    float copy of the plant.
 
     Solver: Drake's MathematicalProgram with OSQP (:data:`OSQP_OPTIONS`:
     eps_abs = eps_rel = 1e-10, polishing on, rho = 1, max_iter 20000),

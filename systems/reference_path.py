@@ -764,14 +764,17 @@ def _quintic_hermite_any(u, h, phi, dphi, ddphi, j):
 _quintic_hermite = float_kernel.compiled(_quintic_hermite_any)
 
 
-def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60):
+def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60, values=None):
     """(r, function(r)) at the least of `function` over a path parameter.
 
     The least value on `grid` (evenly spaced), refined by golden-section
     search between its two neighbours; the grid point is kept if the search
-    does not improve on it.
+    does not improve on it. `values`, when given, are function(grid),
+    computed by the caller (at once, where that is cheaper).
     """
-    values = [function(float(r)) for r in grid]
+    if values is None:
+        values = [function(float(r)) for r in grid]
+    values = list(values)
     i = int(np.argmin(values))
     step = grid[1] - grid[0]
     lo, hi = grid[i] - step, grid[i] + step
