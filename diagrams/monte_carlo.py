@@ -23,6 +23,7 @@ Example:
 
 import argparse
 import concurrent.futures
+import dataclasses
 import functools
 import hashlib
 import json
@@ -52,9 +53,15 @@ from diagrams.scenario import (
     load_scenario,
     scenario_from_yaml,
 )
-from diagrams.validation import SINGULAR_MARGIN, SINGULAR_VALUE_MARGIN, check_arm
-from systems.kinematics import IKError
-from systems.navigation_function import clearances
+from diagrams.validation import (
+    SINGULAR_MARGIN,
+    SINGULAR_VALUE_MARGIN,
+    bounding_half_widths,
+    check_arm,
+    sphere_clearance_table,
+)
+from systems.kinematics import IKError, RobotPoints
+from systems.navigation_function import clearances, shape_clearances
 
 CONVERGED_ERROR = 1e-3  # [rad], "converged": ||q - phi(r)|| below this for good
 LAWS = ("proposed", "naive")
@@ -82,20 +89,43 @@ def sample_initial_positions(
 
     Returns:
         A list of {"index", "initial_end_effector": [...], "elbow"} (elbow
-        None for models without the closed form).
+        None for models without the closed form). With collision spheres,
+        a start is also rejected unless every sphere is more than 1 mm
+        clear of every obstacle (and of the wall where it applies), counted
+        as "spheres_not_clear".
     """
     model = check_arm(scenario)
-    world = scenario.workspace.sphere_world()
+    shapes = not scenario.workspace.spheres_only
+    world = (
+        scenario.workspace.shape_world()
+        if shapes
+        else scenario.workspace.sphere_world()
+    )
     rng = np.random.default_rng(seed)
-    center, radius = world.boundary_center, world.boundary_radius
+    center = np.asarray(world.boundary_center, dtype=float)
+    half = (
+        bounding_half_widths(world.boundary)
+        if shapes
+        else np.full(center.size, world.boundary_radius)
+    )
     counts = {"outside_F": 0, "singular": 0, "ik_failed": 0}
+    spheres = scenario.measured_world()
+    if spheres is not None:
+        counts["spheres_not_clear"] = 0
+        points = RobotPoints(
+            model.plant,
+            scenario.arm.end_effector_frame,
+            spheres.spheres,
+            spheres.dimension,
+        )
     guess = None
     if model.two_link is None:
         guess = np.asarray(scenario.initial.joint_guess, dtype=float)
     result = []
     while len(result) < samples:
-        p = center + rng.uniform(-radius, radius, center.size)
-        if np.min(clearances(p, world)) <= 1e-3:
+        p = center + rng.uniform(-half, half, center.size)
+        clearance = shape_clearances(p, world) if shapes else clearances(p, world)
+        if np.min(clearance) <= 1e-3:
             counts["outside_F"] += 1
             continue
         if model.two_link is not None:
@@ -104,6 +134,11 @@ def sample_initial_positions(
                 counts["singular"] += 1
                 continue
             elbow = "positive" if rng.random() < 0.5 else "negative"
+            if spheres is not None:
+                branch = dataclasses.replace(
+                    model.two_link, elbow=1 if elbow == "positive" else -1
+                )
+                q = branch.inverse(p)
         else:
             elbow = None
             try:
@@ -113,6 +148,12 @@ def sample_initial_positions(
                 continue
             if model.kinematics.singular_values(q)[-1] < SINGULAR_VALUE_MARGIN:
                 counts["singular"] += 1
+                continue
+        if spheres is not None:
+            # every collision sphere clear of every shape (by 1 mm, as p)
+            table = sphere_clearance_table(spheres, points, model.plant, q)
+            if np.min(table) <= 1e-3:
+                counts["spheres_not_clear"] += 1
                 continue
         result.append(
             {"index": len(result), "initial_end_effector": p.tolist(), "elbow": elbow}
@@ -195,16 +236,47 @@ def run_sample(scenario: Scenario, sample: dict) -> dict:
 
 
 def totals(entries: list) -> dict:
-    """Per law: samples, collisions, converged."""
-    return {
-        law: {
+    """Per law: samples, collisions, converged, failed; and the link
+    collisions: runs in which a collision sphere came within 0 of an
+    obstacle or the wall where it applies ("link_collisions_spheres", from
+    min_clearance_spheres), and runs in which SceneGraph's signed distance
+    between the model's collision geometry and the obstacles went below 0
+    ("link_collisions_scene", from min_signed_distance_links); None where
+    the scenario has no spheres or no such geometry."""
+    result = {}
+    for law in LAWS:
+        runs = [e[law] for e in entries]
+        result[law] = {
             "samples": len(entries),
-            "collisions": sum(e[law]["collided"] for e in entries),
-            "converged": sum(e[law]["time_to_converge"] is not None for e in entries),
-            "failed": sum("failed" in e[law] for e in entries),
+            "collisions": sum(run["collided"] for run in runs),
+            "converged": sum(run["time_to_converge"] is not None for run in runs),
+            "failed": sum("failed" in run for run in runs),
+            "link_collisions_spheres": _count_below_zero(runs, _least_sphere_clearance),
+            "link_collisions_scene": _count_below_zero(
+                runs, lambda run: run.get("min_signed_distance_links")
+            ),
         }
-        for law in LAWS
-    }
+    return result
+
+
+def _least_sphere_clearance(run: dict) -> float | None:
+    spheres = run.get("min_clearance_spheres") or []
+    values = [
+        value
+        for sphere in spheres
+        for value in [*sphere["obstacles"], sphere["boundary"]]
+        if value is not None
+    ]
+    return min(values) if values else None
+
+
+def _count_below_zero(runs: list, measure) -> int | None:
+    """How many runs have measure(run) < 0; None when no run has a value."""
+    values = [measure(run) for run in runs if "failed" not in run]
+    values = [v for v in values if v is not None]
+    if not values:
+        return None
+    return sum(v < 0.0 for v in values)
 
 
 def portable_scenario(scenario: Scenario) -> tuple[str, str | None]:
@@ -660,8 +732,19 @@ def format_totals(result: dict) -> str:
             f"({t['collisions'] / t['samples']:.1%}), {t['converged']} converged "
             f"({t['converged'] / t['samples']:.1%})"
             + (f", {t['failed']} failed" if t["failed"] else "")
+            + _link_collisions(t)
         )
     return "\n".join(lines)
+
+
+def _link_collisions(t: dict) -> str:
+    """', N link collisions by the spheres, M by SceneGraph' where measured."""
+    parts = []
+    if t.get("link_collisions_spheres") is not None:
+        parts.append(f"{t['link_collisions_spheres']} by the spheres")
+    if t.get("link_collisions_scene") is not None:
+        parts.append(f"{t['link_collisions_scene']} by SceneGraph")
+    return f"; link collisions: {', '.join(parts)}" if parts else ""
 
 
 def add_pool_options(parser: argparse.ArgumentParser) -> None:

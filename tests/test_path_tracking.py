@@ -250,7 +250,15 @@ def christoffel_coriolis(plant, context, q, v, h=1e-6):
     return gamma @ v
 
 
-@pytest.mark.parametrize("name", NEW_SCENARIOS)
+SHAPE_SCENARIOS = [
+    "spatial_arm_links.yaml",
+    "mobile_base_room.yaml",
+    "paper_arm_shapes.yaml",
+]
+"""The whole robot among shapes: collision spheres, superellipsoids."""
+
+
+@pytest.mark.parametrize("name", NEW_SCENARIOS + SHAPE_SCENARIOS)
 def test_error_system_20_holds_on_other_models(name):
     # M qbar_ddot + (C(qdot, q) + D + D1) qbar_dot + dW/dqbar = 0 with gravity
     # cancelled exactly by -tau_g: M and qddot from the simulated plant (M is
