@@ -319,12 +319,34 @@ _worker_scenario = None
 
 def _init_worker(portable: tuple[str, str | None]) -> None:
     global _worker_scenario
+    _watch_parent(os.getppid())
     _worker_scenario = scenario_on_worker(portable)
     # Ctrl-C reaches the whole process group: the parent stops the pool and
     # reports; the workers stay quiet instead of each printing a traceback.
     # A worker is born with SIGINT blocked (see _run_local).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+PARENT_POLL_S = 1.0
+"""How often a pool worker checks that the process that started it lives."""
+
+
+def _watch_parent(parent: int) -> None:
+    """Ends this worker when its parent is gone.
+
+    A parent killed outright (SIGKILL, SIGTERM, a crash) cannot stop its
+    pool, and a worker in the middle of a long simulation would otherwise run
+    on, orphaned, until it finishes: a daemon thread checks the parent's pid
+    and exits the process when it has changed (the worker was re-parented).
+    """
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="watch-parent", daemon=True).start()
 
 
 def _pool_task(task, item: dict) -> dict:

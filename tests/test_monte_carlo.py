@@ -553,3 +553,73 @@ def test_the_ctrl_c_tests_pass_in_a_job_started_with_sigint_ignored():
     )
     assert completed.returncode == 0, completed.stdout + completed.stderr
     assert "2 passed" in completed.stdout, completed.stdout
+
+
+def _children(pid: int) -> list[int]:
+    """The pids whose parent is `pid` (from /proc)."""
+    result = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = open(f"/proc/{entry}/stat").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                result.append(int(entry))
+    return result
+
+
+def _alive(pid: int) -> bool:
+    """Whether pid runs (a zombie, dead but not reaped, does not)."""
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc")
+def test_workers_do_not_outlive_a_killed_parent(tmp_path):
+    # A parent killed outright cannot stop its pool; its workers, in the
+    # middle of a simulation of 1e9 s, must notice and exit (they poll the
+    # parent's pid every PARENT_POLL_S = 1 s): all gone within a generous
+    # 30 s.
+    arguments = monte_carlo_arguments(
+        short_scenario_file(tmp_path), tmp_path / "out", samples=4, workers=2
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-m", "tests.stalled_monte_carlo", *arguments],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "NAVTRACK_STALL": "sample"},
+        start_new_session=True,
+    )
+    try:
+        lines = []
+        while not any(line.startswith("[1/4]") for line in lines):
+            line = process.stdout.readline()
+            assert line, "".join(lines) + process.stderr.read()
+            lines.append(line)
+        workers = [
+            pid
+            for pid in _children(process.pid)
+            if "spawn_main" in open(f"/proc/{pid}/cmdline").read()
+        ]
+        assert len(workers) == 2, workers
+        process.kill()
+        process.wait()
+        deadline = time.monotonic() + 30.0
+        while any(_alive(pid) for pid in workers):
+            assert time.monotonic() < deadline, [p for p in workers if _alive(p)]
+            time.sleep(0.2)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+        else:
+            try:
+                os.killpg(process.pid, signal.SIGKILL)  # anything left
+            except ProcessLookupError:
+                pass
