@@ -432,6 +432,76 @@ def navigation_function_us(
     return result
 
 
+FACTOR_COUNTS = (1, 10, 20, 40)
+"""Factors of Psi at which the pair kernel is timed (benchmark row)."""
+
+
+def pair_kernel_us(counts, samples: int, batches: int) -> dict:
+    """Microseconds per potential evaluation by the number of factors of Psi.
+
+    "today" is the compiled kernel of the paper's world (the end effector
+    against the wall and two obstacles, 3 factors, float_kernel.
+    navigation_interior); each count is the pair kernel (float_kernel.
+    pairs_interior) of the spatial arm's end effector and count - 1 collision
+    spheres against one obstacle inside a spherical wall, half the obstacles'
+    being superellipsoids. numba is required (None without it).
+    """
+    from systems.navigation_function import CollisionSphere, ShapeWorld
+    from systems.shapes import Sphere, Superellipsoid
+
+    if not float_kernel.ENABLED:
+        return {}
+    rng = np.random.default_rng(1)
+    result = {}
+    wall = SphereWorld.make([0.5, 0.0], 0.5, [[0.5, 0.0], [0.9, -0.08]], [0.09, 0.025])
+    p = np.array([0.62, 0.18])
+    qbar = np.array([0.2, -0.1])
+    J = np.array([[0.3, -0.2], [0.4, 0.5]])
+    arguments = (
+        np.ascontiguousarray(wall.centers),
+        np.ascontiguousarray(wall.signs),
+        np.ascontiguousarray(wall.radii**2),
+        0.0,
+    )
+
+    def today():
+        for _ in range(samples):
+            float_kernel.navigation_interior(qbar, p, J, *arguments, 8.0, 256.0, 10.0)
+
+    result["today"] = _best_microseconds(today, samples, batches)
+    for count in counts:
+        spheres = tuple(
+            CollisionSphere("forearm", np.zeros(3), 0.01) for _ in range(count - 1)
+        )
+        obstacle = (
+            Superellipsoid.make(
+                [0.55, 0.0, 0.3], [0.05, 0.03, 0.04], 4, [0.1, 0.2, 0.3]
+            )
+            if count % 2
+            else Sphere.make([0.55, 0.0, 0.3], 0.05)
+        )
+        world = ShapeWorld(
+            boundary=Sphere.make([0.55, 0.0, 0.3], 0.6),
+            obstacles=(obstacle,) if count > 1 else (),
+            spheres=spheres,
+        )
+        arrays = float_kernel.pair_arrays(world)
+        points = np.array([0.55, 0.25, 0.3]) + rng.uniform(-0.02, 0.02, (count, 3))
+        jacobians = rng.normal(0.0, 0.5, (count, 3, 3))
+
+        def loop(points=points, jacobians=jacobians, arrays=arrays):
+            qbar3 = np.array([0.2, -0.1, 0.15])
+            for _ in range(samples):
+                float_kernel.pairs_interior(
+                    qbar3, points, jacobians, *arrays, 8.0, 256.0, 10.0
+                )
+
+        # the wall (for the end effector) plus one obstacle per point
+        factors = len(world.pairs)
+        result[str(factors)] = _best_microseconds(loop, samples, batches)
+    return result
+
+
 def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
     """Samples per minute of the Monte Carlo tool itself on all local cores.
 
@@ -527,6 +597,9 @@ def run(
         for _ in range(repeats)
     ]
     nav_us = {key: statistics.median(n[key] for n in nav) for key in nav[0]}
+    say("the pair kernel against the number of factors")
+    pairs = [pair_kernel_us(FACTOR_COUNTS, samples, batches) for _ in range(repeats)]
+    pair_us = {key: statistics.median(n[key] for n in pairs) for key in pairs[0]}
     say(f"spatial arm (3 joints, 3-D), continuous, {repeats} x {duration:g} s")
     spatial_scenario = load_scenario(SPATIAL_SCENARIO, check_navigation_function=False)
     spatial, spatial_run = compare_with_inverse_dynamics(
@@ -554,6 +627,7 @@ def run(
         "ratio_continuous": continuous["ratio"],
         "controller_eval_us": eval_us,
         "navigation_function_us": nav_us,
+        "pair_kernel_us": pair_us,
         "monte_carlo_samples_per_minute": mc["samples_per_minute"],
         "peak_rss_mb_per_worker": mc["peak_rss_mb_per_worker"],
         "machine": machine(),
@@ -576,6 +650,7 @@ def format_table(results: dict) -> str:
     d = results["details"]
     e, c, sp = d["experiment"], d["continuous"], d["spatial_arm"]
     nav = results["navigation_function_us"]
+    pairs = results.get("pair_kernel_us") or {"today": float("nan")}
     m = results["machine"]
     rows = [
         ("quantity", "measured", "target"),
@@ -643,6 +718,12 @@ def format_table(results: dict) -> str:
             "navigation function, 1 / 4 / 16 / 64 obstacles",
             " / ".join(f"{nav[key]:.1f}" for key in nav) + " us",
             "linear",
+        ),
+        (
+            "pair kernel: paper's 3 factors today / "
+            + " / ".join(f"{key} factors" for key in pairs if key != "today"),
+            " / ".join(f"{pairs[key]:.2f}" for key in pairs) + " us",
+            "linear, <= 2x today at 20",
         ),
         (
             f"Monte Carlo, {d['monte_carlo']['workers']} workers, both laws, "

@@ -328,6 +328,49 @@ def pair_factor(x, kind, center, rotation, inverse_axes, exponent, size2, sign):
 
 
 @compiled
+def _shape_coordinate(x, center, rotation, j):
+    """y_j = (R^T (x - c))_j, recomputed rather than stored (d <= 3)."""
+    total = 0.0
+    for i in range(x.size):
+        total += rotation[i, j] * (x[i] - center[i])
+    return total
+
+
+@compiled
+def _factor_into(x, kind, center, rotation, inverse_axes, exponent, size2, sign, out):
+    """pair_factor's value, with grad_x O written into `out` (no allocation:
+    the pair kernel calls it for every factor at every stage)."""
+    d = x.size
+    if kind == 0:
+        squared_distance = 0.0
+        for j in range(d):
+            offset = x[j] - center[j]
+            squared_distance += offset * offset
+            out[j] = 2.0 * sign * offset
+        return sign * (squared_distance - size2)
+    t = 0.0
+    for j in range(d):
+        t = max(t, abs(_shape_coordinate(x, center, rotation, j) * inverse_axes[j]))
+    for i in range(d):
+        out[i] = 0.0
+    if t == 0.0:
+        return -sign * size2
+    sigma = 0.0
+    for j in range(d):
+        sigma += (_shape_coordinate(x, center, rotation, j) * inverse_axes[j] / t) ** (
+            exponent
+        )
+    n2 = t * t * sigma ** (2.0 / exponent)
+    scale = sign * size2 * 2.0 * t * sigma ** (2.0 / exponent - 1.0)
+    for j in range(d):
+        z = _shape_coordinate(x, center, rotation, j) * inverse_axes[j] / t
+        dy = scale * z ** (exponent - 1) * inverse_axes[j]
+        for i in range(d):
+            out[i] += rotation[i, j] * dy
+    return sign * size2 * (n2 - 1.0)
+
+
+@compiled
 def pairs_interior(
     qbar,
     points,
@@ -365,7 +408,7 @@ def pairs_interior(
     gradients = np.empty((count, d))
     log_psi = math.log(lam)
     for m in range(count):
-        value, gradient = pair_factor(
+        value = _factor_into(
             points[pair_point[m]],
             kinds[m],
             centers[m],
@@ -374,6 +417,7 @@ def pairs_interior(
             exponents[m],
             sizes2[m],
             signs[m],
+            gradients[m],
         )
         if not value > 0.0:
             return False, 0.0, dW_dqbar, dW_dphi
@@ -381,12 +425,13 @@ def pairs_interior(
             if value < saturations[m]:
                 u = 1.0 - value / saturations[m]
                 value = 1.0 - u * u * u
-                gradient = gradient * (3.0 * u * u / saturations[m])
+                slope = 3.0 * u * u / saturations[m]
             else:
                 value = 1.0
-                gradient = gradient * 0.0
+                slope = 0.0
+            for i in range(d):
+                gradients[m, i] *= slope
         values[m] = value
-        gradients[m] = gradient
         log_psi += math.log(value)
     log_s_kappa = kappa * math.log(s)
     if log_s_kappa > log_psi:

@@ -245,7 +245,7 @@ def test_every_new_rule_names_its_key(tmp_path, mutate, message):
 
 def test_the_plateau_is_warned_about(tmp_path):
     # The example's 88 factors with the paper's lambda = 256 and no influence
-    # distance: kU(0) is within 1e-6 of k (measured 10 - 1e-9).
+    # distance: kU(0) is within 1e-6 of k (measured: 10 in double precision).
     data = load_data("spatial_arm_links.yaml")
     data["controller"].pop("potential_width")
     data["controller"].pop("influence_distance")
