@@ -800,7 +800,7 @@ def check_arm(scenario):
     )
 
 
-def _sphere_clearance_table(scenario, world, robot_points, plant, q) -> np.ndarray:
+def sphere_clearance_table(world, robot_points, plant, q) -> np.ndarray:
     """Each collision sphere's clearance to the wall (where it applies;
     +inf elsewhere) and each obstacle at the joint positions q, shape
     (spheres, l); for q of shape (m, nq), shape (m, spheres, l), the exact
@@ -846,7 +846,7 @@ def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
         where = "the boundary" if i == 0 else f"workspace.obstacles[{i - 1}]"
         return f"arm.collision_spheres[{j}] (frame {spheres[j].frame!r})", where
 
-    table = _sphere_clearance_table(scenario, world, robot_points, plant, q0)
+    table = sphere_clearance_table(world, robot_points, plant, q0)
     j, i = np.unravel_index(int(np.argmin(table)), table.shape)
     sphere, where = describe(j, i)
     _check(
@@ -861,18 +861,14 @@ def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
         r = np.linspace(*path.curve.domain, PATH_SAMPLES)
 
     def least(s):
-        table = _sphere_clearance_table(
-            scenario, world, robot_points, plant, path.phi(float(s))
-        )
+        table = sphere_clearance_table(world, robot_points, plant, path.phi(float(s)))
         return float(np.min(table))
 
-    grid = _sphere_clearance_table(
-        scenario, world, robot_points, plant, np.array([path.phi(float(s)) for s in r])
+    grid = sphere_clearance_table(
+        world, robot_points, plant, np.array([path.phi(float(s)) for s in r])
     )
     r_min, value = minimize_over_r(least, r, values=grid.min(axis=(1, 2)))
-    table = _sphere_clearance_table(
-        scenario, world, robot_points, plant, path.phi(float(r_min))
-    )
+    table = sphere_clearance_table(world, robot_points, plant, path.phi(float(r_min)))
     j, i = np.unravel_index(int(np.argmin(table)), table.shape)
     sphere, where = describe(j, i)
     epsilon = scenario.path.epsilon
@@ -957,7 +953,7 @@ def find_spurious_minima(
     if isinstance(world, SphereWorld):
         half = np.array([world.boundary_radius] * 2)
     else:
-        half = _bounding_half_widths(world.boundary)
+        half = bounding_half_widths(world.boundary)
     xs = np.linspace(center[0] - half[0], center[0] + half[0], grid)
     ys = np.linspace(center[1] - half[1], center[1] + half[1], grid)
     X, Y = np.meshgrid(xs, ys, indexing="ij")
@@ -1036,7 +1032,7 @@ def _descend(q, phi, world, kinematics, kappa, lam, k, iterations: int = 400):
     return None
 
 
-def _bounding_half_widths(shape) -> np.ndarray:
+def bounding_half_widths(shape) -> np.ndarray:
     """Half the width of the shape's axis-aligned bounding box, per axis."""
     from systems.shapes import support
 
