@@ -96,6 +96,14 @@ DEFINITIONS = {
     "function ends the run at the crossing)",
     "min_clearance": "least distance [m] of the end effector to the wall and "
     "every obstacle over the run (summary.json min_clearance, their minimum)",
+    "min_sphere_clearance": "least clearance [m] of the collision spheres "
+    "to the obstacles (and the wall where it applies) over the run "
+    "(summary.json min_clearance_spheres, their minimum); null without "
+    "collision spheres; below 0: a link collision by the spheres",
+    "min_link_distance": "SceneGraph's least signed distance [m] between the "
+    "model's collision geometry and the obstacles over the run (summary.json "
+    "min_signed_distance_links); null without collision geometry; below 0: a "
+    "link collision by SceneGraph",
     "time_to_converge": "the time [s] after which ||q - phi(r)|| stays below "
     f"{CONVERGED_ERROR:g} rad to the end of the run "
     "(monte_carlo.time_to_converge); null: not within the run, or it left F",
@@ -307,6 +315,8 @@ def run_metrics(
         "duration": float(tr.t[-1]),
         "min_clearance": float(min(clearance["boundary"], *clearance["obstacles"])),
         "min_clearance_by_circle": clearance,
+        "min_sphere_clearance": _least_sphere_clearance(summary),
+        "min_link_distance": summary.get("min_signed_distance_links"),
         "time_to_converge": converged,
         "final_tracking_error": summary["final_tracking_error"],
         "mean_speed_error": mean_speed_error(tr.t, speed, v_d, converged),
@@ -324,6 +334,16 @@ def run_metrics(
             peak.max() > torque_limit + TORQUE_LIMIT_TOLERANCE
         )
     return metrics
+
+
+def _least_sphere_clearance(summary: dict) -> float | None:
+    values = [
+        value
+        for sphere in summary.get("min_clearance_spheres") or []
+        for value in [*sphere["obstacles"], sphere["boundary"]]
+        if value is not None
+    ]
+    return float(min(values)) if values else None
 
 
 def failed_metrics(message: str) -> dict:
