@@ -1,8 +1,10 @@
 """Every figure of a run, for any scenario, and atomic PNG files.
 
-The building blocks draw a workspace F (a SphereWorld of dimension 2 or 3,
-3-D as projections onto coordinate planes), end-effector traces, and time
-series of the logged signals, for one run or several runs compared (each a
+The building blocks draw a workspace F (a SphereWorld or a ShapeWorld of
+dimension 2 or 3, 3-D as projections onto coordinate planes; spheres as
+circles, superellipsoids as their outlines), end-effector traces, the
+collision spheres on the links at a few instants, and time series of the
+logged signals, for one run or several runs compared (each a
 :class:`PlottedRun` with its own style). :func:`standard_figures` composes
 them into the five figures of one run of any scenario; the paper experiment
 composes the same blocks into its Figs. 3-7.
@@ -24,10 +26,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patches import Polygon as PolygonPatch
 
 from diagrams.atomic_files import write_bytes_atomically
 from diagrams.scenario import Scenario
-from systems.navigation_function import SphereWorld
+from diagrams.workspace_geometry import (
+    boundary_radius,
+    superellipse_outline,
+    superellipsoid_surface,
+)
+from systems.navigation_function import CollisionSphere, ShapeWorld, SphereWorld
+from systems.shapes import Shape, signed_distance, support
+from systems.shapes import Sphere as SphereShape
 
 if TYPE_CHECKING:
     from diagrams.trajectory import Trajectory
@@ -127,9 +137,100 @@ def obstacle_name(index) -> str:
 # The workspace.
 
 
-def world_dimension(world: SphereWorld) -> int:
+Workspace = SphereWorld | ShapeWorld
+"""A workspace F the figures draw."""
+
+OUTLINE_SAMPLES = 720
+"""Points of a superellipse's drawn outline: half a degree of its parameter
+each."""
+SURFACE_RINGS, SURFACE_SEGMENTS = 90, 180
+"""The surface sampling of a 3-D superellipsoid whose projections are drawn:
+2 degrees of latitude and of longitude (16 000 points)."""
+
+
+def world_dimension(world: Workspace) -> int:
     """The dimension d of the task space of `world`."""
     return int(np.asarray(world.boundary_center).size)
+
+
+def workspace_shapes(world: Workspace) -> tuple:
+    """(wall, obstacles) of `world` as systems.shapes objects.
+
+    A SphereWorld's circles become Sphere shapes holding its own arrays, so
+    both kinds of world are drawn by one code path with the same numbers.
+    """
+    if isinstance(world, SphereWorld):
+        boundary = SphereShape(world.boundary_center, world.boundary_radius)
+        obstacles = tuple(
+            SphereShape(center, radius)
+            for center, radius in zip(
+                world.obstacle_centers, world.obstacle_radii, strict=True
+            )
+        )
+        return boundary, obstacles
+    return world.boundary, tuple(world.obstacles)
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull of points in the plane (Andrew's monotone chain).
+
+    Args:
+        points: shape (m, 2).
+
+    Returns:
+        The indices of the hull's vertices, counterclockwise from the point
+        of least x (then least y); points on an edge between two vertices,
+        and repeated points, are left out.
+    """
+    points = np.asarray(points, dtype=float)
+    order = np.lexsort((points[:, 1], points[:, 0]))
+    xs, ys = points[:, 0].tolist(), points[:, 1].tolist()
+
+    def turns_left(o: int, a: int, b: int) -> bool:
+        cross = (xs[a] - xs[o]) * (ys[b] - ys[o]) - (ys[a] - ys[o]) * (xs[b] - xs[o])
+        return cross > 0.0
+
+    def chain(indices) -> list[int]:
+        kept: list[int] = []
+        for i in indices:
+            while len(kept) >= 2 and not turns_left(kept[-2], kept[-1], i):
+                kept.pop()
+            if kept and xs[kept[-1]] == xs[i] and ys[kept[-1]] == ys[i]:
+                continue  # a repeated point
+            kept.append(i)
+        return kept
+
+    order = order.tolist()
+    lower, upper = chain(order), chain(order[::-1])
+    if len(lower) == 1:  # every point the same
+        return np.array(lower)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def shape_outline(shape: Shape, plane: tuple[int, int] = (0, 1)) -> np.ndarray:
+    """Points of the shape's surface whose projections onto `plane` outline
+    the projection of the shape.
+
+    2-D: the outline itself (superellipse_outline; for a sphere, its circle).
+    3-D: for a superellipsoid, the surface sampled (superellipsoid_surface)
+    and, of its projections, the convex hull's vertices (the shape is
+    convex, so its projection is); for a sphere, the great circle parallel
+    to the plane, whose projection is the sphere's.
+
+    Returns:
+        shape (m, d), points on the surface, in order around the outline.
+    """
+    i, j = plane
+    if isinstance(shape, SphereShape):
+        angles = 2.0 * np.pi * np.arange(OUTLINE_SAMPLES) / OUTLINE_SAMPLES
+        points = np.tile(np.asarray(shape.center, dtype=float), (angles.size, 1))
+        points[:, i] += shape.radius * np.cos(angles)
+        points[:, j] += shape.radius * np.sin(angles)
+        return points
+    if shape.dimension == 2:
+        return superellipse_outline(shape, OUTLINE_SAMPLES)
+    vertices, _ = superellipsoid_surface(shape, SURFACE_RINGS, SURFACE_SEGMENTS)
+    return vertices[convex_hull(vertices[:, [i, j]])]
 
 
 def projection_planes(dimension: int) -> list[tuple[int, int]]:
@@ -195,7 +296,7 @@ def circle_points(center, radius: float, samples: int = 361) -> np.ndarray:
 
 def draw_workspace(
     ax,
-    world: SphereWorld | Scenario,
+    world: Workspace | Scenario,
     reference_points=None,
     *,
     plane: tuple[int, int] = (0, 1),
@@ -203,15 +304,17 @@ def draw_workspace(
 ) -> None:
     """F white on grey: the wall's outside and the obstacles are shaded.
 
-    For a 3-D world this draws the projection onto the coordinate plane
-    `plane`, not a section: each sphere becomes the disc of the same radius
-    around its projected centre, so a trace that passes above or below an
-    obstacle crosses its disc.
+    Spheres are drawn as circles, superellipsoids as their outlines
+    (shape_outline). For a 3-D world this draws the projection onto the
+    coordinate plane `plane`, not a section: each sphere becomes the disc of
+    the same radius around its projected centre, each superellipsoid the
+    outline of its projection, so a trace that passes above or below an
+    obstacle crosses its shadow.
 
     Args:
         ax: the matplotlib Axes.
         world: the workspace, 2-D or 3-D. A Scenario is read as its
-            ``workspace.sphere_world()``, and when it has a 2-D
+            ``world()``, and when it has a 2-D
             ``path.circle`` and no `reference_points` are given, that circle
             is drawn as the reference (labelled "reference circle").
         reference_points: the task-space path, a closed curve, shape (N, d),
@@ -220,53 +323,40 @@ def draw_workspace(
         reference_label: the legend entry of the reference path.
 
     Raises:
-        ValueError: `world` is not a SphereWorld or Scenario, the dimension
+        ValueError: `world` is not a workspace or Scenario, the dimension
             is not 2 or 3, `plane` is not two different axes of it, or
             `reference_points` does not have d columns.
     """
     if isinstance(world, Scenario):
         scenario = world
-        world = scenario.workspace.sphere_world()
+        world = scenario.world()
         circle = getattr(scenario.path, "circle", None)
         if reference_points is None and circle is not None and len(circle.center) == 2:
             reference_points = circle_points(circle.center, circle.radius)
             reference_label = "reference circle"
-    if not isinstance(world, SphereWorld):
+    if not isinstance(world, (SphereWorld, ShapeWorld)):
         raise ValueError(
-            f"world must be a SphereWorld or a Scenario, got {type(world).__name__}"
+            "world must be a ShapeWorld, a SphereWorld or a Scenario, got "
+            f"{type(world).__name__}"
         )
     dimension = world_dimension(world)
     projection_planes(dimension)  # checks the dimension
     plane = _check_plane(plane, dimension)
+    boundary, obstacles = workspace_shapes(world)
     ax.set_facecolor("0.85")
-    ax.add_patch(
-        CirclePatch(
-            world.boundary_center[list(plane)],
-            world.boundary_radius,
-            facecolor="white",
-            edgecolor="0.2",
-            linewidth=1.5,
-            zorder=0,
-        )
+    patch, _ = _shape_patch(
+        boundary, plane, facecolor="white", edgecolor="0.2", linewidth=1.5, zorder=0
     )
-    for i, (center, radius) in enumerate(
-        zip(world.obstacle_centers, world.obstacle_radii, strict=True)
-    ):
-        center = center[list(plane)]
-        ax.add_patch(
-            CirclePatch(
-                center,
-                radius,
-                facecolor="0.6",
-                edgecolor="0.2",
-                linewidth=1.0,
-                zorder=1,
-            )
+    ax.add_patch(patch)
+    for i, shape in enumerate(obstacles):
+        patch, anchor = _shape_patch(
+            shape, plane, facecolor="0.6", edgecolor="0.2", linewidth=1.0, zorder=1
         )
-        # The label just outside the disc's upper right, clear of a small one.
+        ax.add_patch(patch)
+        # The label just outside the shape's upper right, clear of a small one.
         ax.annotate(
             f"$O_{i + 2}$",
-            center + radius * np.sqrt(0.5),
+            anchor,
             xytext=(2, 2),
             textcoords="offset points",
             fontsize=9,
@@ -289,10 +379,34 @@ def draw_workspace(
     ax.set_ylabel(f"{AXIS_NAMES[plane[1]]} [m]")
 
 
-def set_workspace_limits(ax, world: SphereWorld, plane=(0, 1), *, margin=0.1):
-    """Limits of `ax`: the wall's square in `plane`, widened by `margin` radii."""
-    c = np.asarray(world.boundary_center)[list(plane)]
-    half = world.boundary_radius * (1.0 + margin)
+def _shape_patch(shape, plane, **style):
+    """A sphere's disc, or the polygon of a superellipsoid's outline, and
+    the point where its name is written: up and right of its projection."""
+    if isinstance(shape, SphereShape):
+        center = shape.center[list(plane)]
+        patch = CirclePatch(center, shape.radius, **style)
+        return patch, center + shape.radius * np.sqrt(0.5)
+    outline = shape_outline(shape, plane)[:, list(plane)]
+    anchor = outline[np.argmax(outline.sum(axis=1))]
+    return PolygonPatch(outline, closed=True, **style), anchor
+
+
+def set_workspace_limits(ax, world: Workspace, plane=(0, 1), *, margin=0.1):
+    """Limits of `ax`: the wall's square in `plane`, widened by `margin` radii.
+
+    A superellipsoid wall's square is centred on it and as wide as its
+    larger extent along the plane's axes (its support function), widened by
+    `margin` of that.
+    """
+    boundary = workspace_shapes(world)[0]
+    if isinstance(boundary, SphereShape):
+        c = np.asarray(world.boundary_center)[list(plane)]
+        half = boundary.radius * (1.0 + margin)
+    else:
+        axes = np.eye(world_dimension(world))[list(plane)]
+        high, low = support(boundary, axes), -support(boundary, -axes)
+        c = 0.5 * (high + low)
+        half = 0.5 * float(np.max(high - low)) * (1.0 + margin)
     ax.set_xlim(c[0] - half, c[0] + half)
     ax.set_ylim(c[1] - half, c[1] + half)
 
@@ -334,14 +448,209 @@ def draw_run(ax, run: PlottedRun, plane=(0, 1), *, zorder: float = 3.0) -> None:
         )
 
 
-def _zoom_box(world: SphereWorld, runs: Sequence[PlottedRun]):
+# The collision spheres on the links.
+
+SPHERE_INSTANT_STYLES = {
+    "start": {"edgecolor": "0.35", "linestyle": "--"},
+    "least": {"edgecolor": "C1", "linestyle": "-"},
+    "end": {"edgecolor": "C4", "linestyle": ":"},
+}
+"""How the collision spheres are drawn at t = 0, at their least clearance
+and at the end of the run: thin unfilled circles."""
+
+
+def _signed_distance_bounds(shape, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds lo <= s <= hi on the signed distance s of points x (..., d) to
+    the shape's surface, cheap to evaluate; exact (lo = hi) for a sphere.
+
+    With the gauge n(x) (x = c + n(x) (z - c), z on the surface), a
+    superellipsoid K of least semi-axis a_min holds the ball B(c, a_min)
+    (it holds the ellipsoid of its semi-axes), so K + B((n - 1) a_min) lies
+    in c + n (K - c): outside, s >= a_min (n - 1); inside, the ball of radius
+    (1 - n) a_min about x is in K, s <= -a_min (1 - n). The surface point z
+    on the ray bounds |s| by |x - c| |1 - 1/n|, and inside, |s| <= a_min
+    (K lies between two planes 2 a_min apart).
+    """
+    offsets = x - shape.center
+    distances = np.linalg.norm(offsets, axis=-1)
+    if isinstance(shape, SphereShape):
+        value = distances - shape.radius
+        return value, value
+    w = np.abs(offsets @ shape.rotation) / shape.semi_axes
+    # The p-norm of w, scaled by its largest entry so that no power overflows.
+    largest = w.max(axis=-1)
+    safe = np.where(largest > 0.0, largest, 1.0)
+    n = largest * np.sum((w / safe[..., np.newaxis]) ** shape.exponent, axis=-1) ** (
+        1.0 / shape.exponent
+    )
+    a_min = shape.a_min
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ray = np.where(n > 0.0, distances * np.abs(1.0 - 1.0 / n), np.inf)
+    outside = n >= 1.0
+    lo = np.where(outside, a_min * (n - 1.0), -np.minimum(a_min, ray))
+    hi = np.where(outside, ray, -a_min * (1.0 - n))
+    return lo, hi
+
+
+def least_sphere_clearance(
+    sphere_points: np.ndarray, spheres: Sequence[CollisionSphere], world: Workspace
+) -> tuple[int, float] | None:
+    """The sample at which the collision spheres come closest to the
+    workspace's surfaces, and that clearance.
+
+    The clearance of sphere j at sample k is its least Euclidean clearance
+    to the obstacles and, where the wall applies to it (inside_boundary),
+    to the wall: the values whose least over the run summary.json reports
+    (navigation_function.sphere_clearances). The distance to a
+    superellipsoid costs a search (systems.shapes.signed_distance), so cheap
+    bounds (_signed_distance_bounds) screen the pairs first and only those
+    that may hold the least are measured exactly.
+
+    Args:
+        sphere_points: the spheres' centres at each sample, shape (m, J, d).
+        spheres: the J collision spheres (radius, inside_boundary), e.g.
+            navigation_function.CollisionSphere.
+        world: the workspace.
+
+    Returns:
+        (sample index, clearance [m]), the earliest sample on a tie; None
+        when no sphere has a shape to keep clear of.
+    """
+    points = np.asarray(sphere_points, dtype=float)
+    radii = np.array([float(sphere.radius) for sphere in spheres])
+    walled = np.array(
+        [bool(getattr(sphere, "inside_boundary", False)) for sphere in spheres]
+    )
+    boundary, obstacles = workspace_shapes(world)
+    pairs = []  # (shape, wall, spheres, lower bounds, upper bounds)
+    for shape, wall in [(boundary, True)] + [(o, False) for o in obstacles]:
+        chosen = np.flatnonzero(walled) if wall else np.arange(len(radii))
+        if chosen.size == 0:
+            continue
+        lo, hi = _signed_distance_bounds(shape, points[:, chosen])
+        if wall:  # the distance inside the wall is minus its signed distance
+            lo, hi = -hi, -lo
+        pairs.append((shape, wall, chosen, lo - radii[chosen], hi - radii[chosen]))
+    if not pairs:
+        return None
+    least_upper = min(float(hi.min()) for *_, hi in pairs)
+    # The bounds carry a few roundings of the shapes' size.
+    slack = 1e-9 * boundary_radius(world)
+    best = (np.inf, 0)
+    for shape, wall, chosen, lo, _ in pairs:
+        samples, columns = np.nonzero(lo <= least_upper + slack)
+        if samples.size == 0:
+            continue
+        if isinstance(shape, SphereShape):
+            values = lo[samples, columns]
+        else:
+            centers = points[samples, chosen[columns]]
+            distance = np.asarray(signed_distance(shape, centers), dtype=float)
+            values = (-distance if wall else distance) - radii[chosen[columns]]
+        # The earliest sample among equal values.
+        order = np.lexsort((samples, values))[0]
+        best = min(best, (float(values[order]), int(samples[order])))
+    return best[1], best[0]
+
+
+def collision_sphere_instants(
+    t: np.ndarray,
+    sphere_points: np.ndarray,
+    spheres: Sequence[CollisionSphere],
+    world: Workspace,
+) -> list[tuple[int, str, dict]]:
+    """The samples at which the workspace figure draws the collision spheres:
+    t = 0, the least clearance (least_sphere_clearance) and the end, each
+    once, with its legend entry and style (SPHERE_INSTANT_STYLES).
+
+    Args:
+        t: the sample times [s], shape (m,).
+        sphere_points, spheres, world: as least_sphere_clearance.
+
+    Returns:
+        (sample index, label, style) in time order.
+    """
+    t = np.asarray(t, dtype=float)
+    last = t.size - 1
+    least = least_sphere_clearance(sphere_points, spheres, world)
+    notes: dict[int, list[str]] = {0: [], last: []}
+    roles = {0: "start", last: "end"}
+    if last > 0:
+        notes[last].append("end")
+    if least is not None:
+        index, clearance = least
+        notes.setdefault(index, []).insert(
+            0, f"least clearance {1e3 * clearance:.1f} mm"
+        )
+        roles[index] = "least"
+    instants = []
+    for index in sorted(notes):
+        label = f"collision spheres at t = {t[index]:.3g} s"
+        if notes[index]:
+            label += f" ({', '.join(notes[index])})"
+        instants.append((index, label, SPHERE_INSTANT_STYLES[roles[index]]))
+    return instants
+
+
+def draw_collision_spheres(
+    ax,
+    centers: np.ndarray,
+    radii: Sequence[float],
+    plane: tuple[int, int] = (0, 1),
+    *,
+    label: str | None = None,
+    **style,
+) -> None:
+    """The collision spheres at one instant as thin circles of their radii
+    around their centres projected onto `plane` (a 3-D ball's projection is
+    the disc of its radius), between the workspace and the traces.
+
+    Args:
+        centers: shape (J, d).
+        radii: shape (J,).
+        label: the legend entry (on the first circle only).
+        style: Circle patch keywords (edgecolor, linestyle, ...).
+    """
+    style = {"fill": False, "linewidth": 0.8, "zorder": 2.5, **style}
+    for j, (center, radius) in enumerate(
+        zip(np.asarray(centers, dtype=float), radii, strict=True)
+    ):
+        ax.add_patch(
+            CirclePatch(
+                center[list(plane)],
+                float(radius),
+                label=label if j == 0 else None,
+                **style,
+            )
+        )
+
+
+def _check_sphere_points(sphere_points, spheres, world, runs, dimension: int):
+    """The collision spheres' centres and the spheres, checked against the
+    first run's samples; spheres default to the ShapeWorld's."""
+    if spheres is None:
+        spheres = getattr(world, "spheres", ())
+    spheres = tuple(spheres)
+    points = np.asarray(sphere_points, dtype=float)
+    samples = runs[0].trajectory.t.size
+    wanted = (samples, len(spheres), dimension)
+    if points.shape != wanted or not spheres:
+        raise ValueError(
+            "sphere_points must have shape (samples of the first run, number of "
+            f"spheres, d) = {wanted}, got {points.shape}"
+            + ("" if spheres else "; pass spheres (the world has none)")
+        )
+    return points, spheres
+
+
+def _zoom_box(world: Workspace, runs: Sequence[PlottedRun]):
     """The start and the end of the shortest run (where a run leaves F), as a
     centre and a half width: at least 0.16 wall radii, and 0.08 wall radii
-    beyond both points."""
+    beyond both points (a superellipsoid wall: its enclosing radius)."""
     start = runs[0].trajectory.p_WE[0]
     shortest = min(runs, key=lambda run: run.trajectory.t[-1])
     end = shortest.trajectory.p_WE[-1]
-    rho = world.boundary_radius
+    rho = boundary_radius(world)
     half = max(0.16 * rho, 0.6 * np.max(np.abs(start - end)) + 0.08 * rho)
     return 0.5 * (start + end), half
 
@@ -360,7 +669,7 @@ def _outside_legend(fig, ax) -> None:
 
 
 def figure_workspace(
-    world: SphereWorld,
+    world: Workspace,
     runs: Sequence[PlottedRun],
     reference_points=None,
     *,
@@ -370,11 +679,15 @@ def figure_workspace(
     zoom: bool = False,
     title: str = "End-effector path in F",
     figsize: tuple[float, float] | None = None,
+    sphere_points: np.ndarray | None = None,
+    spheres: Sequence[CollisionSphere] | None = None,
 ) -> Figure:
     """The end-effector traces in F, the start, the exits and the reference.
 
     2-D: the plane; 3-D: the projections onto the X-Y, X-Z and Y-Z planes side
-    by side (see draw_workspace), each with the same content.
+    by side (see draw_workspace), each with the same content. With
+    `sphere_points`, the first run's collision spheres at t = 0, at their
+    least clearance and at the end (collision_sphere_instants).
 
     Args:
         world: the workspace, 2-D or 3-D.
@@ -389,10 +702,16 @@ def figure_workspace(
         title: the heading, above the plane (2-D) or above the three
             projections (3-D).
         figsize: the figure's size [in]; None: one that fits the panels.
+        sphere_points: the centres of the first run's collision spheres at
+            each of its samples, shape (N, J, d) (N = len(trajectory.t)), or
+            None to draw none.
+        spheres: the J collision spheres (radius, inside_boundary), e.g.
+            navigation_function.CollisionSphere; None: the ShapeWorld's.
 
     Raises:
         ValueError: a trace, an exit position or the marked point does not
-            have d coordinates.
+            have d coordinates, or sphere_points does not fit the first run
+            and the spheres.
     """
     dimension = world_dimension(world)
     planes = projection_planes(dimension)
@@ -404,6 +723,15 @@ def figure_workspace(
             )
     if marked_point is not None:
         _check_point(marked_point, dimension, "marked_point")
+    instants = []
+    if sphere_points is not None:
+        sphere_points, spheres = _check_sphere_points(
+            sphere_points, spheres, world, runs, dimension
+        )
+        radii = [sphere.radius for sphere in spheres]
+        instants = collision_sphere_instants(
+            runs[0].trajectory.t, sphere_points, spheres, world
+        )
     columns = len(planes)
     if figsize is None:
         figsize = (7.5, 7.5) if dimension == 2 else (15.0, 6.0)
@@ -430,6 +758,10 @@ def figure_workspace(
                 plane=plane,
                 reference_label=reference_label,
             )
+            for sample, label, style in instants:
+                draw_collision_spheres(
+                    ax, sphere_points[sample], radii, plane, label=label, **style
+                )
             for order, run in enumerate(runs):
                 draw_run(ax, run, plane, zorder=3.0 + order)
             draw_point(
@@ -895,7 +1227,7 @@ def figure_internals(
 
 def standard_figures(
     *,
-    world: SphereWorld,
+    world: Workspace,
     trajectory: Trajectory,
     summary: dict,
     reference_points,
@@ -905,11 +1237,14 @@ def standard_figures(
     gamma4: float,
     title: str = "",
     angular: Sequence[bool] | None = None,
+    sphere_points: np.ndarray | None = None,
+    spheres: Sequence[CollisionSphere] | None = None,
 ) -> dict[str, Figure]:
     """The five figures of one run, for a task space of 2 or 3 dimensions.
 
     Args:
-        world: the workspace F.
+        world: the workspace F (a SphereWorld, or a ShapeWorld, e.g.
+            Scenario.world()).
         trajectory: the run's logged signals, p_WE of shape (N, d).
         summary: the run's summary (summary.json keys: ``controller`` names
             the run, ``collision`` marks its exit from F).
@@ -921,6 +1256,11 @@ def standard_figures(
             none.
         angular: which joint coordinates are angles (rad, N m) rather than
             lengths (m, N); None for all angles.
+        sphere_points: the centres of the collision spheres at each logged
+            sample, shape (N, J, d), drawn on the workspace figure at t = 0,
+            at their least clearance and at the end; None draws none.
+        spheres: the J collision spheres (radius, inside_boundary), e.g.
+            Scenario.arm.collision_spheres_of_world(); None: the ShapeWorld's.
 
     Returns:
         By name (STANDARD_FIGURES): "workspace" (the trace, start, exit and
@@ -932,7 +1272,8 @@ def standard_figures(
 
     Raises:
         ValueError: p_WE or reference_points does not have the world's
-            dimension, or the speed law is unknown.
+            dimension, sphere_points does not fit the trajectory and the
+            spheres, or the speed law is unknown.
     """
     dimension = world_dimension(world)
     projection_planes(dimension)
@@ -952,6 +1293,8 @@ def standard_figures(
             title=f"{title}: end-effector path in F"
             if title
             else "End-effector path in F",
+            sphere_points=sphere_points,
+            spheres=spheres,
         ),
         "tracking_error": figure_tracking_error([run], angular=angular),
         "speed": figure_speed([run], v_d=v_d, speed_law=speed_law),

@@ -13,7 +13,10 @@ width), in a task space of d = 2 or 3 coordinates, d being the length of the
 workspace's centres. Each run gets its own copy of the model, a model instance
 named after the run, so the meshcat scene tree lists the runs under
 ``/drake/visualizer`` and its check boxes hide or show each one. The workspace
-(obstacles and wall) is diagrams/workspace_geometry.py's visual geometry.
+(obstacles and wall, spheres and superellipsoids) is
+diagrams/workspace_geometry.py's visual geometry, and so are the collision
+spheres of ``arm.collision_spheres``: translucent balls fixed to each model's
+links, which the recording moves with the links (no track of their own).
 Lines and markers live under ``/overlays``:
 
     /overlays/reference_path        the closed reference path, from the
@@ -27,8 +30,9 @@ Lines and markers live under ``/overlays``:
 
 In 2-D the task space is the plane z = 0 and the overlays float at a height
 above the obstacles (overlay_height); in 3-D they are drawn where they are.
-Sizes and heights scale with the workspace (geometry_scale: rho_1 / 0.5 m), so
-the paper's workspace looks as it always has.
+Sizes and heights scale with the workspace (geometry_scale: rho_1 / 0.5 m, or
+a superellipsoid wall's enclosing radius / 0.5 m), so the paper's workspace
+looks as it always has.
 
 The page embeds meshcat.js and the recording, so it opens from disk with no
 network and no running Python. write_playback() does it all in one call:
@@ -63,12 +67,15 @@ from diagrams.scenario import Scenario
 from diagrams.workspace_geometry import (
     OBSTACLE_HEIGHT,
     PAPER_BOUNDARY_RADIUS,
+    boundary_radius,
     geometry_scale,
+    register_collision_spheres,
     register_workspace_geometry,
     task_dimension,
 )
 from models import ConfigureParser
-from systems.navigation_function import SphereWorld
+from systems.navigation_function import ShapeWorld, SphereWorld
+from systems.shapes import Sphere as SphereShape
 
 # In 2-D, lines and markers float just above the obstacle cylinders (centred on
 # the arm's plane z = 0), so neither the obstacles nor the links hide them.
@@ -177,6 +184,10 @@ def make_playback_diagram(
 ) -> tuple[Diagram, PlaybackHandles]:
     """Builds the visualisation-only diagram: one model per style, the workspace.
 
+    Each model carries the scenario's collision spheres (arm.collision_spheres,
+    guarded or only measured) as translucent visual geometry on its links,
+    which keeps its own colour when the style recolours the model.
+
     Args:
         scenario: the scenario whose model and workspace are drawn.
         meshcat: the Meshcat to draw in.
@@ -189,7 +200,8 @@ def make_playback_diagram(
         set from the logged runs.
 
     Raises:
-        ValueError: no style, two styles share a name, or the workspace is
+        ValueError: no style, two styles share a name, a collision sphere
+            names a frame the model does not have, or the workspace is
             neither 2-D nor 3-D.
     """
     names = [arm.name for arm in arms]
@@ -200,6 +212,8 @@ def make_playback_diagram(
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     instances = {}
+    spheres = scenario.arm.collision_spheres_of_world()
+    sphere_ids = set()
     for arm in arms:
         # The prefix keeps the instances' names distinct while parsing; the
         # rename gives the scene tree the run's name.
@@ -211,11 +225,12 @@ def make_playback_diagram(
             (instance,) = parser.AddModels(scenario.arm.urdf)
         plant.RenameModelInstance(instance, arm.name)
         instances[arm.name] = instance
-    register_workspace_geometry(plant, scenario.workspace.sphere_world())
+        sphere_ids.update(register_collision_spheres(plant, spheres, instance))
+    register_workspace_geometry(plant, playback_world(scenario))
     plant.Finalize()
     for arm in arms:
         if arm.arm_color is not None:
-            _recolor(plant, scene_graph, instances[arm.name], arm.arm_color)
+            _recolor(plant, scene_graph, instances[arm.name], arm.arm_color, sphere_ids)
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder,
         scene_graph,
@@ -234,7 +249,19 @@ def make_playback_diagram(
     )
 
 
-def _recolor(plant, scene_graph, instance, color: Rgba) -> None:
+def playback_world(scenario: Scenario) -> SphereWorld | ShapeWorld:
+    """The workspace the playback draws: the SphereWorld of a workspace of
+    spheres (today's scene, whatever the collision spheres), else the
+    ShapeWorld of its shapes (the collision spheres are drawn on the links,
+    not as part of the workspace)."""
+    if scenario.workspace.spheres_only:
+        return scenario.workspace.sphere_world()
+    return scenario.workspace.shape_world()
+
+
+def _recolor(plant, scene_graph, instance, color: Rgba, keep=frozenset()) -> None:
+    """Gives every visual geometry of `instance` the colour `color`, except
+    the geometry ids in `keep` (the collision spheres keep their own)."""
     inspector = scene_graph.model_inspector()
     drake_logger = logging.getLogger("drake")
     level = drake_logger.level
@@ -245,6 +272,8 @@ def _recolor(plant, scene_graph, instance, color: Rgba) -> None:
         for body_index in plant.GetBodyIndices(instance):
             body = plant.get_body(body_index)
             for geometry_id in plant.GetVisualGeometriesForBody(body):
+                if geometry_id in keep:
+                    continue
                 properties = inspector.GetIllustrationProperties(geometry_id)
                 if properties is None:
                     continue
@@ -256,12 +285,14 @@ def _recolor(plant, scene_graph, instance, color: Rgba) -> None:
         drake_logger.setLevel(level)
 
 
-def is_paper_workspace(world: SphereWorld) -> bool:
+def is_paper_workspace(world: SphereWorld | ShapeWorld) -> bool:
     """Whether `world`'s wall is the paper's: centre (0.5, 0), radius 0.5 m."""
+    if isinstance(world, ShapeWorld) and not isinstance(world.boundary, SphereShape):
+        return False
     return (
         task_dimension(world) == 2
         and np.array_equal(world.boundary_center, PAPER_BOUNDARY_CENTER)
-        and world.boundary_radius == PAPER_BOUNDARY_RADIUS
+        and boundary_radius(world) == PAPER_BOUNDARY_RADIUS
     )
 
 
@@ -295,7 +326,7 @@ def bounding_sphere(
 
 
 def camera_pose(
-    world: SphereWorld, fixed_points: np.ndarray | None = None
+    world: SphereWorld | ShapeWorld, fixed_points: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where the playback's camera stands and what it looks at.
 
@@ -307,7 +338,8 @@ def camera_pose(
     obliquely (CAMERA_AZIMUTH_3D, CAMERA_ELEVATION_3D).
 
     Args:
-        world: the workspace F.
+        world: the workspace F; a superellipsoid wall counts as its
+            enclosing ball (workspace_geometry.boundary_radius).
         fixed_points: world points that must be in view too (e.g. the bases
             of fixed-base models), shape (m, 3); in 2-D only their x and y
             count.
@@ -320,7 +352,7 @@ def camera_pose(
     d = task_dimension(world)
     points = np.zeros((0, 3)) if fixed_points is None else np.asarray(fixed_points)
     center, radius = bounding_sphere(
-        world.boundary_center, world.boundary_radius, points.reshape(-1, 3)[:, :d]
+        world.boundary_center, boundary_radius(world), points.reshape(-1, 3)[:, :d]
     )
     target = np.zeros(3)
     target[:d] = center
@@ -422,7 +454,7 @@ class Playback:
             raise ValueError(
                 f"trace_segment_duration must be positive, got {trace_segment_duration}"
             )
-        world = scenario.workspace.sphere_world()
+        world = playback_world(scenario)
         self._d = task_dimension(world)
         self._scale = geometry_scale(world)
         # Checked before the Meshcat is touched: bad input leaves it as it was.

@@ -538,6 +538,21 @@ def world_clearances(p_WE: np.ndarray, world) -> np.ndarray:
     return clearances(p_WE, world)
 
 
+def robot_point_positions(scenario: Scenario, plant, q: np.ndarray) -> np.ndarray:
+    """The end effector and every collision sphere at each row of q, shape
+    (m, 1 + spheres, d) (RobotPoints)."""
+    world = scenario.measured_world()
+    spheres = world.spheres if world is not None else ()
+    d = len(scenario.workspace.boundary.center)
+    robot_points = RobotPoints(plant, scenario.arm.end_effector_frame, spheres, d)
+    context = plant.CreateDefaultContext()
+    points = np.empty((q.shape[0], robot_points.count, d))
+    for i in range(q.shape[0]):
+        plant.SetPositions(context, q[i])
+        points[i] = robot_points.positions(context)
+    return points
+
+
 def spheres_summary(scenario: Scenario, plant, q: np.ndarray) -> list[dict]:
     """summary.json ``min_clearance_spheres``: per collision sphere, in the
     order of ``arm.collision_spheres``, {frame, radius, boundary, obstacles}
@@ -547,14 +562,7 @@ def spheres_summary(scenario: Scenario, plant, q: np.ndarray) -> list[dict]:
     world = scenario.measured_world()
     if world is None:
         return []
-    context = plant.CreateDefaultContext()
-    robot_points = RobotPoints(
-        plant, scenario.arm.end_effector_frame, world.spheres, world.dimension
-    )
-    points = np.empty((q.shape[0], robot_points.count, world.dimension))
-    for i in range(q.shape[0]):
-        plant.SetPositions(context, q[i])
-        points[i] = robot_points.positions(context)
+    points = robot_point_positions(scenario, plant, q)
     return [
         {
             "frame": sphere.frame,
@@ -706,8 +714,18 @@ def write_figures(result: Result, output_dir: Path) -> list[Path]:
     from diagrams.figures import standard_figures, write_standard_figures
 
     scenario = result.scenario
+    measured = scenario.measured_world()
+    sphere_points, spheres = None, None
+    if measured is not None:
+        # the spheres' centres at every logged sample, drawn at a few instants
+        spheres = measured.spheres
+        sphere_points = robot_point_positions(
+            scenario, robot.load_plant(scenario.arm.urdf), result.trajectory.q
+        )[:, 1:]
     figures = standard_figures(
-        world=scenario.workspace.sphere_world(),
+        world=scenario.world() if measured is None else measured,
+        sphere_points=sphere_points,
+        spheres=spheres,
         trajectory=result.trajectory,
         summary=result.summary,
         reference_points=result.reference_points,

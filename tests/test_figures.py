@@ -1,18 +1,32 @@
 """Tests of diagrams/figures.py on made-up runs (no simulation).
 
-The runs are closed-form curves in 2-D and 3-D sphere worlds; the tests read
-back what the figures drew (line data, labels, axes) and compare it with the
-arrays they were given.
+The runs are closed-form curves in 2-D and 3-D sphere worlds and worlds of
+superellipsoids; the tests read back what the figures drew (line data,
+patches, labels, axes) and compare it with the arrays they were given, with
+the shapes' own functions (outlines on the surfaces) and with today's drawing
+of a sphere world (the same PNG bytes).
 """
+
+import itertools
 
 import matplotlib.image
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patches import Polygon as PolygonPatch
 
 from diagrams import figures as dut
+from diagrams.scenario import Circle, Scenario, Workspace
 from diagrams.trajectory import Trajectory
-from systems.navigation_function import SphereWorld, clearances
+from systems.navigation_function import (
+    CollisionSphere,
+    ShapeWorld,
+    SphereWorld,
+    clearances,
+    sphere_clearances,
+)
+from systems.shapes import Sphere, Superellipsoid, shape_function, support
 
 # The paper's workspace (models/paper_experiment.yaml), and a 3-D one: a
 # ball of radius 0.5 m around (0.5, 0, 0.4) with two spherical obstacles.
@@ -335,3 +349,437 @@ def test_figure_workspace_rejects_a_marked_point_of_the_wrong_dimension():
     run = dut.PlottedRun(trajectory, summary, label="a", name="a")
     with pytest.raises(ValueError, match="marked_point must have 3 coordinates"):
         dut.figure_workspace(WORLD_3D, [run], marked_point=[0.5, 0.0])
+
+
+# --- workspaces among shapes ---------------------------------------------------
+
+# A rounded-rectangle wall (exponent 8) around the paper's workspace, with a
+# circle, a rotated ellipse and a rotated rounded box (exponent 4).
+SHAPES_2D = ShapeWorld(
+    boundary=Superellipsoid.make([0.5, 0.0], [0.55, 0.45], 8),
+    obstacles=(
+        Sphere.make([0.5, 0.0], 0.08),
+        Superellipsoid.make([0.85, -0.2], [0.08, 0.04], 2, [0.6]),
+        Superellipsoid.make([0.2, 0.25], [0.06, 0.05], 4, [0.3]),
+    ),
+)
+# An ellipsoid wall and a rotated ellipsoid obstacle in 3-D.
+SHAPES_3D = ShapeWorld(
+    boundary=Superellipsoid.make([0.5, 0.0, 0.4], [0.55, 0.5, 0.45], 2, [0.2, 0, 0.3]),
+    obstacles=(
+        Superellipsoid.make([0.5, 0.0, 0.4], [0.12, 0.06, 0.08], 2, [0.3, 0.2, 0.5]),
+        Sphere.make([0.75, 0.2, 0.55], 0.05),
+    ),
+)
+
+# A point on the surface has n(y)^2 = 1, and shape_function is
+# a_min^2 (n^2 - 1). The outline points carry a few roundings each (cos and
+# sin, the power 2/p, the rotation and the centre: under 10 eps relative to
+# |x| <= 1.1 m), and shape_function's own y = R^T (x - c) as many, so n^2
+# is 1 to within 20 eps |x| / a_min ~ 1e-13 for a_min >= 0.04 m; 1e-12 leaves
+# a margin.
+ON_SURFACE = 1e-12  # |n^2 - 1|
+
+
+def assert_on_surface(shape, points) -> None:
+    for x in points:
+        value, _ = shape_function(shape, np.asarray(x), wall=False)
+        assert abs(value) <= ON_SURFACE * shape.a_min**2, (x, value)
+
+
+def test_convex_hull_matches_a_brute_force_hull():
+    rng = np.random.default_rng(3)
+
+    def extreme(points) -> set[int]:
+        """Points in no closed triangle of three others and on no segment
+        between two others: the hull's vertices."""
+
+        def cross(o, a, b):
+            return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+        def on_segment(p, a, b):
+            between = (p[0] - a[0]) * (p[0] - b[0]) + (p[1] - a[1]) * (p[1] - b[1])
+            return cross(a, b, p) == 0 and between <= 0
+
+        def in_triangle(p, a, b, c):
+            if cross(a, b, c) == 0:
+                return False  # flat: on_segment covers it
+            signs = [cross(a, b, p), cross(b, c, p), cross(c, a, p)]
+            return all(s >= 0 for s in signs) or all(s <= 0 for s in signs)
+
+        found = set()
+        for i, p in enumerate(points):
+            others = [q for k, q in enumerate(points) if k != i]
+            covered = any(
+                on_segment(p, a, b) for a, b in itertools.combinations(others, 2)
+            ) or any(
+                in_triangle(p, a, b, c) for a, b, c in itertools.combinations(others, 3)
+            )
+            if not covered:
+                found.add(i)
+        return found
+
+    # Random points, and integer points on a small grid (exact arithmetic,
+    # with many collinear triples and points on the hull's edges).
+    cases = [rng.normal(size=(25, 2)) for _ in range(3)]
+    cases.append(rng.choice(np.arange(-3, 4), size=(30, 2)).astype(float))
+    cases[-1] = np.unique(cases[-1], axis=0)
+    for points in cases:
+        indices = dut.convex_hull(points)
+        assert set(indices.tolist()) == extreme(points.tolist())
+        # Counterclockwise, every point on the left of (or on) every edge.
+        hull = points[indices]
+        edges = np.roll(hull, -1, axis=0) - hull
+        turns = (
+            edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1]
+            - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+        )
+        assert np.all(turns > 0.0)
+        for start, edge in zip(hull, edges, strict=True):
+            offsets = points - start
+            assert np.all(edge[0] * offsets[:, 1] - edge[1] * offsets[:, 0] >= -1e-12)
+    # Repeated and collinear points: the two ends only.
+    line = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [1.0, 1.0], [0.0, 0.0]])
+    assert sorted(dut.convex_hull(line).tolist()) == [0, 2]
+
+
+def test_a_2d_shape_world_figure_draws_outlines_on_the_surfaces():
+    trajectory, summary = made_up_run(2, 2, collided=False)
+    figures = dut.standard_figures(
+        world=SHAPES_2D,
+        trajectory=trajectory,
+        summary=summary,
+        reference_points=reference_points(2),
+        v_d=0.5,
+        speed_law="task",
+        k=K,
+        gamma4=GAMMA4,
+    )
+    # 10 kB as in test_write_standard_figures_writes_five_pngs.
+    assert len(dut.figure_png(figures["workspace"])) > 10_000
+    (ax,) = figures["workspace"].axes
+    wall, circle, ellipse, box = ax.patches
+    assert isinstance(circle, CirclePatch)
+    np.testing.assert_array_equal(circle.center, SHAPES_2D.obstacles[0].center)
+    assert circle.radius == SHAPES_2D.obstacles[0].radius
+    for patch, shape in zip(
+        (wall, ellipse, box),
+        (SHAPES_2D.boundary, *SHAPES_2D.obstacles[1:]),
+        strict=True,
+    ):
+        assert isinstance(patch, PolygonPatch)
+        xy = patch.get_xy()
+        assert len(xy) > 100  # a smooth outline, closed
+        np.testing.assert_array_equal(xy[0], xy[-1])
+        assert_on_surface(shape, xy)
+        # It goes once around the shape: its angles about the centre cover
+        # the whole turn, and it is convex.
+        angles = np.unwrap(np.arctan2(*(xy - shape.center).T[::-1]))
+        assert abs(angles[-1] - angles[0]) == pytest.approx(2 * np.pi, rel=1e-12)
+        assert len(dut.convex_hull(xy[:-1])) > 0.9 * (len(xy) - 1)
+    # The obstacles are named up and right of their outlines.
+    names = [text.get_text() for text in ax.texts]
+    assert names == ["$O_2$", "$O_3$", "$O_4$"]
+    # The limits: the wall's extent along X (0.55 m, the larger) and 10 %.
+    np.testing.assert_allclose(ax.get_xlim(), [0.5 - 0.605, 0.5 + 0.605], atol=1e-12)
+    np.testing.assert_allclose(ax.get_ylim(), [-0.605, 0.605], atol=1e-12)
+    # The same drawing from a Scenario with these shapes.
+    scenario = Scenario()
+    scenario.workspace = Workspace(
+        boundary=Circle([0.5, 0.0], semi_axes=[0.55, 0.45], exponent=8),
+        obstacles=[
+            Circle([0.5, 0.0], 0.08),
+            Circle([0.85, -0.2], semi_axes=[0.08, 0.04], rotation=[0.6]),
+            Circle([0.2, 0.25], semi_axes=[0.06, 0.05], exponent=4, rotation=[0.3]),
+        ],
+    )
+    scenario.path.circle = None
+    from_scenario = Figure().add_subplot()
+    dut.draw_workspace(from_scenario, scenario)
+    for mine, theirs in zip(from_scenario.patches, ax.patches, strict=True):
+        assert type(mine) is type(theirs)
+        if isinstance(mine, CirclePatch):
+            np.testing.assert_array_equal(mine.center, theirs.center)
+            assert mine.radius == theirs.radius
+        else:
+            np.testing.assert_array_equal(mine.get_xy(), theirs.get_xy())
+
+
+def test_a_3d_shape_world_figure_outlines_the_projections():
+    trajectory, summary = made_up_run(3, 3, collided=False)
+    fig = dut.standard_figures(
+        world=SHAPES_3D,
+        trajectory=trajectory,
+        summary=summary,
+        reference_points=reference_points(3),
+        v_d=0.5,
+        speed_law="task",
+        k=K,
+        gamma4=GAMMA4,
+    )["workspace"]
+    assert len(dut.figure_png(fig)) > 10_000
+    rng = np.random.default_rng(11)
+    # Independent surface samples: random points of the unit sphere mapped
+    # onto each ellipsoid (p = 2: x = c + R (a * s)).
+    unit = rng.normal(size=(4000, 3))
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    # The drawn outline is the hull of surface samples 2 degrees apart in
+    # latitude and longitude, so it lies inside the true projection, by at
+    # most the gap of the hull of unit-sphere samples no more than a cell's
+    # diagonal (2 sqrt(2) degrees) apart, 1 - cos(sqrt(2) degrees), scaled by
+    # the largest semi-axis (the ellipsoid is a linear image of the sphere).
+    gap_bound = 1.0 - np.cos(np.radians(np.sqrt(2.0)))
+    for ax, plane in zip(fig.axes, dut.projection_planes(3), strict=True):
+        wall, obstacle, sphere = ax.patches
+        assert isinstance(sphere, CirclePatch)
+        for patch, shape in (
+            (wall, SHAPES_3D.boundary),
+            (obstacle, SHAPES_3D.obstacles[0]),
+        ):
+            outline = dut.shape_outline(shape, plane)
+            assert_on_surface(shape, outline)
+            xy = patch.get_xy()[:-1]
+            np.testing.assert_array_equal(xy, outline[:, list(plane)])
+            samples = (shape.center + (unit * shape.semi_axes) @ shape.rotation.T)[
+                :, list(plane)
+            ]
+            edges = np.roll(xy, -1, axis=0) - xy
+            normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # outward
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+            # How far each sample lies beyond each edge's line, and the gap
+            # between each edge and the true projection (the ellipsoid's
+            # support function in the edge's outward normal).
+            beyond = samples @ normals.T - np.sum(xy * normals, axis=1)
+            directions = np.zeros((len(normals), 3))
+            directions[:, list(plane)] = normals
+            gap = support(shape, directions) - np.sum(xy * normals, axis=1)
+            assert gap.min() >= -1e-12  # the hull is inside the projection
+            assert gap.max() <= gap_bound * shape.semi_axes.max()
+            assert beyond.max() <= gap.max() + 1e-12
+
+
+def _todays_workspace_axes(world: SphereWorld, plane) -> Figure:
+    """The axes draw_workspace and set_workspace_limits drew for a
+    SphereWorld before shapes (a copy of that code), with reference points."""
+    fig = Figure()
+    ax = fig.add_subplot()
+    ax.set_facecolor("0.85")
+    ax.add_patch(
+        CirclePatch(
+            world.boundary_center[list(plane)],
+            world.boundary_radius,
+            facecolor="white",
+            edgecolor="0.2",
+            linewidth=1.5,
+            zorder=0,
+        )
+    )
+    for i, (center, radius) in enumerate(
+        zip(world.obstacle_centers, world.obstacle_radii, strict=True)
+    ):
+        center = center[list(plane)]
+        ax.add_patch(
+            CirclePatch(
+                center,
+                radius,
+                facecolor="0.6",
+                edgecolor="0.2",
+                linewidth=1.0,
+                zorder=1,
+            )
+        )
+        ax.annotate(
+            f"$O_{i + 2}$",
+            center + radius * np.sqrt(0.5),
+            xytext=(2, 2),
+            textcoords="offset points",
+            fontsize=9,
+            zorder=5,
+        )
+    points = reference_points(world.boundary_center.size)
+    closed = np.vstack([points, points[:1]])
+    ax.plot(
+        closed[:, plane[0]],
+        closed[:, plane[1]],
+        color="0.4",
+        linestyle=":",
+        linewidth=1.2,
+        label="reference path",
+        zorder=2,
+    )
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"{'XYZ'[plane[0]]} [m]")
+    ax.set_ylabel(f"{'XYZ'[plane[1]]} [m]")
+    c = np.asarray(world.boundary_center)[list(plane)]
+    half = world.boundary_radius * 1.1
+    ax.set_xlim(c[0] - half, c[0] + half)
+    ax.set_ylim(c[1] - half, c[1] + half)
+    return fig
+
+
+@pytest.mark.parametrize(
+    "world, plane", [(WORLD_2D, (0, 1)), (WORLD_3D, (0, 1)), (WORLD_3D, (2, 0))]
+)
+def test_a_sphere_world_is_drawn_pixel_for_pixel_as_before(world, plane):
+    fig = Figure()
+    ax = fig.add_subplot()
+    dut.draw_workspace(
+        ax, world, reference_points(world.boundary_center.size), plane=plane
+    )
+    dut.set_workspace_limits(ax, world, plane)
+    assert dut.figure_png(fig) == dut.figure_png(_todays_workspace_axes(world, plane))
+    # The same world as a ShapeWorld of spheres is the same figure.
+    shapes = ShapeWorld(
+        boundary=Sphere.make(world.boundary_center, world.boundary_radius),
+        obstacles=tuple(
+            Sphere.make(c, r)
+            for c, r in zip(world.obstacle_centers, world.obstacle_radii, strict=True)
+        ),
+    )
+    trajectory, summary = made_up_run(world.boundary_center.size, 2, collided=True)
+    arguments = dict(
+        trajectory=trajectory,
+        summary=summary,
+        reference_points=reference_points(world.boundary_center.size),
+        v_d=0.5,
+        speed_law="task",
+        k=K,
+        gamma4=GAMMA4,
+    )
+    assert dut.figure_png(
+        dut.standard_figures(world=world, **arguments)["workspace"]
+    ) == dut.figure_png(dut.standard_figures(world=shapes, **arguments)["workspace"])
+
+
+# --- collision spheres ---------------------------------------------------------
+
+SPHERES = (
+    CollisionSphere("a", np.zeros(3), 0.03, inside_boundary=True),
+    CollisionSphere("b", np.zeros(3), 0.02),
+)
+
+
+def sphere_run(dimension: int):
+    """A made-up run and its two collision spheres' centres: one trailing the
+    end effector (shrunk towards the centre), one ahead of it."""
+    trajectory, summary = made_up_run(dimension, dimension, collided=False)
+    center = trajectory.p_WE.mean(axis=0)
+    first = center + 0.85 * (trajectory.p_WE - center)
+    second = np.roll(trajectory.p_WE, -15, axis=0) + 0.02
+    return trajectory, summary, np.stack([first, second], axis=1)
+
+
+def brute_force_least(points, world: ShapeWorld) -> tuple[int, float]:
+    """(sample, clearance) of the least collision-sphere clearance, from
+    navigation_function.sphere_clearances over every sample."""
+    with_end_effector = np.concatenate([points[:, :1] * 0.0, points], axis=1)
+    least = []
+    for entry in sphere_clearances(with_end_effector, world):
+        if entry["boundary"] is not None:
+            least.append((entry["boundary"], entry["boundary_index"]))
+        least += list(zip(entry["obstacles"], entry["obstacle_indices"], strict=True))
+    value, index = min(least)
+    return index, value
+
+
+@pytest.mark.parametrize("world", [SHAPES_2D, SHAPES_3D])
+def test_least_sphere_clearance_is_the_brute_force_least(world):
+    world = ShapeWorld(world.boundary, world.obstacles, SPHERES)
+    _, _, points = sphere_run(world.dimension)
+    index, value = dut.least_sphere_clearance(points, SPHERES, world)
+    expected_index, expected = brute_force_least(points, world)
+    assert index == expected_index
+    # signed_distance is accurate to about 1e-12 times the shapes' size, and
+    # a point's result may differ by that much with the batch it comes in.
+    assert value == pytest.approx(expected, abs=1e-11)
+    # Deep inside an obstacle and near the wall too (negative clearances).
+    shifted = points.copy()
+    shifted[200, 1] = world.obstacles[1].center
+    index, value = dut.least_sphere_clearance(shifted, SPHERES, world)
+    assert (index, value) == pytest.approx(brute_force_least(shifted, world), abs=1e-11)
+    assert value < 0.0 and index == 200
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_workspace_figure_draws_the_collision_spheres_at_three_instants(dimension):
+    world = SHAPES_2D if dimension == 2 else SHAPES_3D
+    world = ShapeWorld(world.boundary, world.obstacles, SPHERES)
+    trajectory, summary, points = sphere_run(dimension)
+    least, clearance = brute_force_least(points, world)
+    assert 0 < least < len(trajectory.t) - 1  # three distinct instants
+    fig = dut.standard_figures(
+        world=world,
+        trajectory=trajectory,
+        summary=summary,
+        reference_points=None,
+        v_d=0.5,
+        speed_law="task",
+        k=K,
+        gamma4=GAMMA4,
+        sphere_points=points,
+    )["workspace"]
+    instants = [0, least, len(trajectory.t) - 1]
+    labels = [
+        "collision spheres at t = 0 s",
+        f"collision spheres at t = {trajectory.t[least]:.3g} s (least clearance "
+        f"{1e3 * clearance:.1f} mm)",
+        "collision spheres at t = 4 s (end)",
+    ]
+    for ax, plane in zip(fig.axes, dut.projection_planes(dimension), strict=True):
+        drawn = [p for p in ax.patches if isinstance(p, CirclePatch) and not p.fill]
+        assert len(drawn) == 3 * len(SPHERES)
+        for k, (index, label) in enumerate(zip(instants, labels, strict=True)):
+            circles = drawn[k * len(SPHERES) : (k + 1) * len(SPHERES)]
+            assert circles[0].get_label() == label
+            np.testing.assert_array_equal(
+                [c.center for c in circles], points[index][:, list(plane)]
+            )
+            assert [c.radius for c in circles] == [s.radius for s in SPHERES]
+    handles, texts = (
+        fig.legends[0].legend_handles,
+        [t.get_text() for t in fig.legends[0].get_texts()],
+    )
+    assert all(label in texts for label in labels), texts
+    assert len(handles) == len(texts)
+
+
+def test_collision_spheres_with_a_sphere_world_take_their_radii_from_spheres():
+    trajectory, summary, points = sphere_run(2)
+    run = dut.PlottedRun(trajectory, summary, label="a", name="a")
+    fig = dut.figure_workspace(WORLD_2D, [run], sphere_points=points, spheres=SPHERES)
+    drawn = [
+        p for p in fig.axes[0].patches if isinstance(p, CirclePatch) and not p.fill
+    ]
+    # Two or three instants (the least clearance may be at either end).
+    assert len(drawn) in (4, 6)
+    assert [c.radius for c in drawn] == [0.03, 0.02] * (len(drawn) // 2)
+    assert drawn[0].get_label().startswith("collision spheres at t = 0 s")
+    with pytest.raises(ValueError, match="pass spheres"):
+        dut.figure_workspace(WORLD_2D, [run], sphere_points=points)
+    with pytest.raises(
+        ValueError, match=r"sphere_points must have shape .* = \(400, 2, 2\)"
+    ):
+        dut.figure_workspace(WORLD_2D, [run], sphere_points=points[1:], spheres=SPHERES)
+
+
+@pytest.mark.parametrize("name", ["mobile_base_room", "paper_arm_shapes"])
+def test_shipped_shape_scenarios_draw_their_shapes(name):
+    from diagrams.scenario import load_scenario
+    from models import MODELS_DIR
+
+    path = MODELS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        pytest.skip(f"no models/{name}.yaml")
+    scenario = load_scenario(path, check_navigation_function=False)
+    ax = Figure().add_subplot()
+    dut.draw_workspace(ax, scenario)
+    world = scenario.world()
+    dut.set_workspace_limits(ax, world)
+    shapes = [scenario.workspace.boundary, *scenario.workspace.obstacles]
+    assert len(ax.patches) == len(shapes)
+    for patch, config in zip(ax.patches, shapes, strict=True):
+        if config.is_sphere:
+            assert isinstance(patch, CirclePatch) and patch.radius == config.radius
+        else:
+            assert isinstance(patch, PolygonPatch)
+            assert_on_surface(config.shape(), patch.get_xy())

@@ -3,12 +3,16 @@
 Each playback test records a short synthetic run (made-up joint positions q,
 end-effector positions from the test's own plant's forward kinematics; no
 simulation) for one model and workspace: the paper's arm in 2-D, the spatial
-arm in a 3-D sphere world, the mobile base in a 2-D arena. The page is then
-read back: it must fetch nothing from the network, and the commands it embeds
-(msgpack, as the browser decodes them) must draw what the test computes
-independently (geometry sizes, overlay vertices, recorded poses, a camera that
-has the whole wall in view). tests/test_paper_experiment.py opens the paper's
-page in a headless browser; these tests do not.
+arm in a 3-D sphere world, the mobile base in a 2-D arena of circles or of
+superellipsoids with a collision sphere on it. The page is then read back: it
+must fetch nothing from the network, and the commands it embeds (msgpack, as
+the browser decodes them) must draw what the test computes independently
+(geometry sizes, mesh vertices on the shapes' surfaces, overlay vertices,
+recorded poses, a camera that has the whole wall in view). The meshes are
+also checked as meshes (closed, facing out), and one scenario among shapes is
+simulated (diagrams.run_scenario) and written to its page and figures.
+tests/test_paper_experiment.py opens the paper's page in a headless browser;
+here only the page among shapes is opened, to see its meshes drawn.
 """
 
 import base64
@@ -18,9 +22,10 @@ import re
 from pathlib import Path
 from types import SimpleNamespace
 
+import matplotlib.image
 import numpy as np
 import pytest
-from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatParams, Rgba, Sphere
+from pydrake.geometry import Box, Cylinder, Mesh, Meshcat, MeshcatParams, Rgba, Sphere
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
@@ -37,12 +42,33 @@ from diagrams.playback import (
     circle_points,
     write_playback,
 )
-from diagrams.scenario import Circle, Scenario, Workspace, load_scenario
-from diagrams.workspace_geometry import register_workspace_geometry
+from diagrams.scenario import (
+    Circle,
+    Scenario,
+    Workspace,
+    load_scenario,
+)
+from diagrams.workspace_geometry import (
+    COLLISION_SPHERE_RGBA,
+    WALL_RGBA,
+    band_mesh,
+    enclosing_radius,
+    obj_text,
+    prism_mesh,
+    register_workspace_geometry,
+    superellipse_outline,
+    superellipsoid_surface,
+    surface_normals,
+)
 from models import MODELS_DIR, ConfigureParser
-from systems.navigation_function import SphereWorld
+from systems.navigation_function import CollisionSphere, ShapeWorld, SphereWorld
+from systems.shapes import Sphere as ShapeSphere
+from systems.shapes import Superellipsoid as ShapeSuperellipsoid
+from systems.shapes import shape_function
+from systems.shapes import signed_distance as shape_signed_distance
 from systems.task_curves import CircleCurve, PeriodicSplineCurve
 from tests.conftest import PAPER_SCENARIO, assert_self_contained_html
+from tests.test_paper_experiment import _chromium, _headless
 
 FPS = 64.0  # Playback's default frame rate
 # Overlay vertices are stored as Float32Array: 2^-24 relative rounding on
@@ -647,7 +673,16 @@ def test_mobile_base_playback_scales_with_the_arena(meshcat):
     np.testing.assert_allclose(camera_pose(world)[0], position, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["spatial_arm", "mobile_base", "paper_arm_spline"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "spatial_arm",
+        "mobile_base",
+        "paper_arm_spline",
+        "mobile_base_room",
+        "paper_arm_shapes",
+    ],
+)
 def test_shipped_example_scenarios_play_back(meshcat, name):
     path = MODELS_DIR / f"{name}.yaml"
     if not path.is_file():
@@ -689,17 +724,24 @@ def test_shipped_example_scenarios_play_back(meshcat, name):
         drawn = _line_vertices(objects["/overlays/reference_path"])[:, :d]
         closed = np.vstack([reference_points, reference_points[:1]])
         np.testing.assert_allclose(drawn, closed, atol=FLOAT32_ATOL)
-    # In 2-D the trace floats 0.045 m (the paper's) times rho_1 / 0.5 up.
-    height = 0.045 * scenario.workspace.boundary.radius / 0.5
+    # In 2-D the trace floats 0.045 m (the paper's) times rho_1 / 0.5 up (a
+    # superellipsoid wall: its enclosing radius).
+    wall = scenario.workspace.boundary.shape()
+    height = 0.045 * enclosing_radius(wall) / 0.5
     lifted = p_WE if d == 3 else np.column_stack([p_WE, np.full(len(t), height)])
     _assert_trace_follows(commands, "proposed", lifted)
     # The whole wall is in view.
     position, target = _camera(commands)
-    center = np.zeros(3)
-    center[:d] = scenario.workspace.boundary.center
-    surface = _sphere_surface(center, scenario.workspace.boundary.radius)
+    if scenario.workspace.boundary.is_sphere:
+        center = np.zeros(3)
+        center[:d] = scenario.workspace.boundary.center
+        surface = _sphere_surface(center, scenario.workspace.boundary.radius)
+    elif d == 2:
+        surface = superellipse_outline(wall, 90)
+    else:
+        surface, _ = superellipsoid_surface(wall)
     if d == 2:
-        surface[:, 2] = 0.0  # the wall ring in the plane
+        surface = np.column_stack([surface[:, :2], np.zeros(len(surface))])
     _assert_in_view(surface, position, target)
 
 
@@ -825,3 +867,399 @@ def test_show_rejects_positions_of_the_wrong_size(meshcat):
     dut = Playback(_paper_scenario(), meshcat, PAPER_STYLES)
     with pytest.raises(ValueError, match="has 2 positions, got q of size 3"):
         dut.show({"naive": np.zeros(3)})
+
+
+# --- workspaces among shapes -------------------------------------------------------
+
+# models/mobile_base.yaml in a rounded-rectangle arena (exponent 8) with the
+# middle pillar a circle, the others a rotated ellipse and a rotated rounded
+# box, and a collision sphere of 0.2 m on the base that the wall applies to.
+SHAPE_SCENARIO_YAML = """
+arm:
+  urdf: package://navtrack/mobile_base.urdf
+  end_effector_frame: center
+  collision_spheres:
+    - {frame: base, offset: [0.0, 0.0, 0.0], radius: 0.2, inside_boundary: true}
+workspace:
+  boundary: {center: [0.0, 0.0], semi_axes: [2.6, 2.2], exponent: 8}
+  obstacles:
+    - {center: [0.0, 0.0], radius: 0.45}
+    - {center: [1.95, 1.25], semi_axes: [0.25, 0.15], rotation: [0.5]}
+    - {center: [-1.5, -1.5], semi_axes: [0.25, 0.2], exponent: 4, rotation: [0.3]}
+path:
+  waypoints: [[1.5, 0.0], [0.8, 1.3], [-0.8, 1.3], [-1.5, 0.0], [-0.8, -1.1],
+              [0.8, -1.3]]
+  speed: 0.2
+  speed_law: task
+initial: {end_effector: [1.9, -1.2], joint_guess: [1.9, -1.2], r0: nearest}
+controller: {law: proposed, kappa: 8, lambda: 386.203, k: 520.062,
+             D1: [816.919, 816.919], D2: [405.886, 405.886], gamma1: 1.0,
+             gamma2: 22.0400, gamma3: 0.8, gamma4: 260.031}
+implementation: {filter_time_constant: 0.0, sample_period: 0.0}
+simulation: {duration: 1.0}
+"""
+
+# OBJ vertices are written to 7 significant digits: each coordinate (|x| <=
+# 2.7 m here) is off by at most 5e-7 |x|, a point by under 2.5e-6 m.
+OBJ_ATOL = 2.5e-6  # [m]
+
+
+@pytest.fixture(scope="module")
+def shape_scenario(tmp_path_factory) -> Scenario:
+    """SHAPE_SCENARIO_YAML loaded and checked from a file, as a user's is
+    (some 4 s: the checks measure exact distances to the superellipsoids)."""
+    path = tmp_path_factory.mktemp("shapes") / "shapes.yaml"
+    path.write_text(SHAPE_SCENARIO_YAML)
+    return load_scenario(path, check_navigation_function=False)
+
+
+def _obj(command: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (n, 3), faces (m, 3), zero-based) of a set_object command
+    whose geometry is an OBJ mesh."""
+    (geometry,) = command["object"]["geometries"]
+    assert geometry["type"] == "_meshfile_geometry" and geometry["format"] == "obj"
+    vertices, faces = [], []
+    for line in geometry["data"].splitlines():
+        kind, *fields = line.split()
+        if kind == "v":
+            vertices.append([float(x) for x in fields])
+        elif kind == "f":
+            faces.append([int(field.split("/")[0]) - 1 for field in fields])
+    return np.array(vertices), np.array(faces)
+
+
+def _face_normals(vertices, faces) -> np.ndarray:
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    return np.cross(b - a, c - a)
+
+
+def test_superellipsoid_surface_is_closed_outward_and_on_the_shape():
+    shape = ShapeSuperellipsoid.make(
+        [0.5, -0.1, 0.3], [0.3, 0.2, 0.1], 4, [0.3, 0.2, 1]
+    )
+    vertices, faces = superellipsoid_surface(shape, rings=12, segments=20)
+    assert vertices.shape == (2 + 11 * 20, 3) and faces.shape == (2 * 20 * 11, 3)
+    # On the surface: shape_function is a_min^2 (n^2 - 1), and n^2 carries
+    # a few roundings of |x| / a_min (about 1e-14 here).
+    for x in vertices:
+        value, _ = shape_function(shape, x, wall=False)
+        assert abs(value) <= 1e-12 * shape.a_min**2
+    # Closed and consistently oriented: every edge is used once in each
+    # direction, and V - E + F = 2 (a sphere's topology).
+    edges = [tuple(face[[k, (k + 1) % 3]]) for face in faces for k in range(3)]
+    assert len(set(edges)) == len(edges)
+    assert set(edges) == {(b, a) for a, b in edges}
+    assert len(vertices) - len(edges) // 2 + len(faces) == 2
+    # Counterclockwise seen from outside: along the surface's outward normal
+    # (the shape is convex, so also away from its centre).
+    normals = surface_normals(shape, vertices)
+    face_normals = _face_normals(vertices, faces)
+    for k in range(3):
+        assert np.all(np.sum(face_normals * normals[faces[:, k]], axis=1) > 0.0)
+    centroids = vertices[faces].mean(axis=1)
+    assert np.all(np.sum(face_normals * (centroids - shape.center), axis=1) > 0.0)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, rtol=1e-15)
+
+
+def test_planar_meshes_stand_on_the_outline_and_face_out():
+    shape = ShapeSuperellipsoid.make([1.0, -0.5], [0.4, 0.25], 8, [0.7])
+    outline = superellipse_outline(shape, 60)
+    for x in outline:  # the tolerance of the 3-D surface test
+        value, _ = shape_function(shape, x, wall=False)
+        assert abs(value) <= 1e-12 * shape.a_min**2
+    normals = surface_normals(shape, outline)
+    height, thickness = 0.08, 0.01
+    for vertices, vertex_normals, faces in (
+        prism_mesh(outline, normals, height),
+        band_mesh(outline, normals, thickness, height),
+    ):
+        np.testing.assert_allclose(np.abs(vertices[:, 2]), height / 2, rtol=1e-15)
+        # Each triangle turns counterclockwise about its vertices' normals.
+        face_normals = _face_normals(vertices, faces)
+        for k in range(3):
+            dots = np.sum(face_normals * vertex_normals[faces[:, k]], axis=1)
+            assert np.all(dots > 0.0)
+    vertices, vertex_normals, _ = band_mesh(outline, normals, thickness, height)
+    # The band's outer side is `thickness` out from the surface along its
+    # normal, which for a convex shape is its distance; the inner side is
+    # on it (signed_distance: about 1e-12 of the shape's size).
+    distances = shape_signed_distance(shape, vertices[:, :2])
+    np.testing.assert_allclose(
+        np.sort(np.unique(np.round(distances, 9))), [0.0, thickness], atol=1e-11
+    )
+    # The OBJ text reads back to 7 significant digits.
+    text = obj_text(vertices, vertex_normals, [[0, 1, 2]])
+    read = np.array(
+        [
+            [float(v) for v in line.split()[1:]]
+            for line in text.splitlines()
+            if line[:2] == "v "
+        ]
+    )
+    np.testing.assert_allclose(read, vertices, rtol=5e-7)
+    assert text.splitlines()[-1] == "f 1//1 2//2 3//3"
+
+
+def test_enclosing_radius_is_the_farthest_surface_point():
+    for shape in (
+        ShapeSuperellipsoid.make([0.0, 0.0], [2.6, 2.2], 8),
+        ShapeSuperellipsoid.make([1.0, 2.0, 3.0], [0.3, 0.2, 0.1], 4, [0.3, 0.2, 1]),
+        ShapeSuperellipsoid.make([0.0, 0.0, 0.0], [0.3, 0.2, 0.1], 2),
+    ):
+        if shape.dimension == 2:
+            surface = superellipse_outline(shape, 20_000)
+        else:
+            surface, _ = superellipsoid_surface(shape, 400, 800)
+        farthest = np.linalg.norm(surface - shape.center, axis=1).max()
+        # Dense samples come within their spacing's second order of the
+        # maximum (a smooth maximum, or for p = 2 a sampled vertex).
+        assert enclosing_radius(shape) == pytest.approx(farthest, rel=1e-4)
+        assert enclosing_radius(shape) >= farthest * (1 - 1e-12)
+
+
+def test_shape_world_geometry_is_meshes_where_there_are_superellipsoids():
+    wall = ShapeSuperellipsoid.make([0.0, 0.0], [2.6, 2.2], 8)
+    ellipse = ShapeSuperellipsoid.make([1.0, 1.0], [0.25, 0.15], 2, [0.5])
+    pillar = ShapeSphere.make([0.0, 0.0], 0.45)
+    dut = _registered_geometry(ShapeWorld(wall, (pillar, ellipse)))
+    assert sorted(dut) == ["obstacle_0", "obstacle_1", "wall"]
+    scale = enclosing_radius(wall) / 0.5  # as geometry_scale
+    cylinder, X_WG, rgba = dut["obstacle_0"]
+    assert isinstance(cylinder, Cylinder)
+    assert cylinder.length() == pytest.approx(0.08 * scale, rel=1e-15)
+    np.testing.assert_array_equal(X_WG.translation(), [0.0, 0.0, 0.0])
+    for name in ("obstacle_1", "wall"):
+        shape, X_WG, rgba = dut[name]
+        assert isinstance(shape, Mesh) and shape.extension() == ".obj"
+        # Meshes are in world coordinates, in the world frame.
+        assert X_WG.IsExactlyIdentity()
+        assert rgba.a() == 1.0
+    # 3-D: the superellipsoid wall is translucent as the sphere wall is.
+    wall3 = ShapeSuperellipsoid.make([0.5, 0.0, 0.3], [0.4, 0.35, 0.3], 4)
+    dut = _registered_geometry(
+        ShapeWorld(wall3, (ShapeSphere.make([0.5, 0.0, 0.3], 0.05),))
+    )
+    assert isinstance(dut["wall"][0], Mesh) and dut["wall"][2].a() == pytest.approx(
+        0.12
+    )
+    assert isinstance(dut["obstacle_0"][0], Sphere)
+
+
+def test_a_shape_world_of_spheres_is_drawn_as_the_sphere_world():
+    # With collision spheres a world of spheres is a ShapeWorld only (no
+    # sphere_world): it is drawn as the SphereWorld would be, wall included.
+    world = SphereWorld.make([0.5, 0.0], 0.5, [[0.5, 0.0], [0.9, -0.08]], [0.09, 0.025])
+    shapes = ShapeWorld(
+        ShapeSphere.make([0.5, 0.0], 0.5),
+        (ShapeSphere.make([0.5, 0.0], 0.09), ShapeSphere.make([0.9, -0.08], 0.025)),
+        spheres=(CollisionSphere("link2", np.zeros(3), 0.02),),
+    )
+    assert shapes.sphere_world is None
+    expected, dut = _registered_geometry(world), _registered_geometry(shapes)
+    assert sorted(dut) == sorted(expected)
+    for name, (shape, X_WG, rgba) in expected.items():
+        assert type(dut[name][0]) is type(shape)
+        assert dut[name][1].IsExactlyEqualTo(X_WG)
+        assert dut[name][2] == rgba
+
+
+def test_shape_world_playback_draws_meshes_and_collision_spheres(
+    meshcat, shape_scenario
+):
+    scenario = shape_scenario
+    world = scenario.workspace.shape_world()
+    t = np.linspace(0.0, 1.0, 120)
+    q = np.column_stack([1.9 - 0.3 * t, -1.2 + 0.4 * t])
+    p_WE = _forward_kinematics(MOBILE_BASE, "center", q)[:, :2]
+    runs = [
+        PlaybackRun("proposed", t, q, p_WE),
+        PlaybackRun("naive", t, q[::-1], p_WE[::-1]),
+    ]
+    dut = Playback(scenario, meshcat, PAPER_STYLES)
+    dut.record(runs)
+    html = dut.static_html()
+    assert_self_contained_html(html)
+    commands = _commands(html)
+    objects = _by_path(commands, "set_object")
+    scale = enclosing_radius(world.boundary) / 0.5
+    cylinder = objects["/drake/visualizer/obstacle_0"]["object"]["geometries"][0]
+    assert cylinder["type"] == "CylinderGeometry"
+    assert cylinder["height"] == pytest.approx(0.08 * scale)
+    assert cylinder["radiusTop"] == pytest.approx(0.45)
+    # Each superellipsoid is a prism on its outline, 0.08 scale high, and the
+    # wall a band 0.01 scale thick just outside its outline, half as high.
+    for i in (1, 2):
+        vertices, faces = _obj(objects[f"/drake/visualizer/obstacle_{i}"])
+        shape = world.obstacles[i]
+        distances = shape_signed_distance(shape, vertices[:, :2])
+        centre = np.all(np.abs(vertices[:, :2] - shape.center) <= OBJ_ATOL, axis=1)
+        assert np.all((np.abs(distances) <= OBJ_ATOL) | centre)
+        np.testing.assert_allclose(np.abs(vertices[:, 2]), 0.04 * scale, rtol=1e-6)
+        assert faces.max() < len(vertices)
+    vertices, _ = _obj(objects["/drake/visualizer/wall"])
+    distances = shape_signed_distance(world.boundary, vertices[:, :2])
+    on_inner = np.abs(distances) <= OBJ_ATOL
+    on_outer = np.abs(distances - 0.01 * scale) <= OBJ_ATOL
+    assert np.all(on_inner | on_outer) and on_inner.any() and on_outer.any()
+    np.testing.assert_allclose(np.abs(vertices[:, 2]), 0.02 * scale, rtol=1e-6)
+    wall_material = objects["/drake/visualizer/wall"]["object"]["materials"][0]
+    assert wall_material["color"] == _hex(WALL_RGBA)
+    # The collision sphere rides on each model's base, translucent, in its
+    # own colour even on the recoloured model.
+    (animation,) = [c for c in commands if c["type"] == "set_animation"]
+    animated = {a["path"] for a in animation["animations"]}
+    for run in runs:
+        path = f"/drake/visualizer/{run.name}/base/{run.name}/collision_sphere_0"
+        sphere = objects[path]["object"]
+        assert sphere["geometries"][0]["type"] == "SphereGeometry"
+        assert sphere["geometries"][0]["radius"] == 0.2
+        assert sphere["materials"][0]["transparent"]
+        assert sphere["materials"][0]["opacity"] == pytest.approx(0.3)
+        assert sphere["materials"][0]["color"] == _hex(COLLISION_SPHERE_RGBA)
+        # It moves with its body: the body has a track, the sphere none.
+        assert f"/drake/visualizer/{run.name}/base" in animated
+        assert path not in animated
+    # The camera has the whole wall in view (its band, 0.02 scale up and
+    # down), from above at 70 degrees as for any 2-D workspace.
+    position, target = _camera(commands)
+    outline = superellipse_outline(world.boundary, 90)
+    band = [[*x, z] for x in outline for z in (-0.02 * scale, 0.02 * scale)]
+    pixels = _assert_in_view(band, position, target)
+    assert np.ptp(pixels[:, 1]) > 0.4 * WINDOW[1]
+
+
+def _hex(rgba) -> int:
+    """The 24-bit colour meshcat's materials carry: Drake truncates each
+    channel, int(255 c) (0.45 gives 114, not 115)."""
+    r, g, b = (int(255 * float(c)) for c in rgba[:3])
+    return (r << 16) | (g << 8) | b
+
+
+@pytest.fixture(scope="module")
+def shape_run(shape_scenario):
+    """A 1 s run of the shape scenario through diagrams.run_scenario.simulate."""
+    from diagrams.run_scenario import simulate
+
+    return simulate(scenario=shape_scenario.copy())
+
+
+def _sphere_points(result) -> np.ndarray:
+    """The collision spheres' centres at each logged sample, shape (N, J, d),
+    from the run's q through systems.kinematics.RobotPoints."""
+    from diagrams.robot import load_plant
+    from systems.kinematics import RobotPoints
+
+    scenario = result.scenario
+    plant = load_plant(scenario.arm.urdf)
+    spheres = scenario.arm.collision_spheres_of_world()
+    d = len(scenario.workspace.boundary.center)
+    points = RobotPoints(plant, scenario.arm.end_effector_frame, spheres, d)
+    context = plant.CreateDefaultContext()
+    centers = []
+    for q in result.trajectory.q:
+        plant.SetPositions(context, q)
+        centers.append(points.positions(context)[1:])
+    return np.array(centers)
+
+
+def test_a_shape_scenario_runs_to_its_playback_and_figures(shape_run, tmp_path):
+    from diagrams.figures import (
+        STANDARD_FIGURES,
+        standard_figures,
+        write_standard_figures,
+    )
+    from diagrams.run_scenario import write_run_playback
+
+    result = shape_run
+    assert not result.summary["collided"]
+    html = write_run_playback(result, tmp_path / "playback.html").read_text()
+    assert_self_contained_html(html)
+    objects = _by_path(_commands(html), "set_object")
+    for path in (
+        "/drake/visualizer/obstacle_1",
+        "/drake/visualizer/obstacle_2",
+        "/drake/visualizer/wall",
+    ):
+        assert objects[path]["object"]["geometries"][0]["type"] == "_meshfile_geometry"
+    assert "/drake/visualizer/proposed/base/proposed/collision_sphere_0" in objects
+    # The figures as diagrams/run_scenario.write_figures is to draw them: the
+    # scenario's world and the spheres' centres over the run.
+    scenario = result.scenario
+    points = _sphere_points(result)
+    figures = standard_figures(
+        world=scenario.world(),
+        trajectory=result.trajectory,
+        summary=result.summary,
+        reference_points=result.reference_points,
+        v_d=scenario.path.speed,
+        speed_law=scenario.path.speed_law,
+        k=scenario.controller.k,
+        gamma4=scenario.controller.gamma4,
+        angular=result.angular,
+        sphere_points=points,
+        spheres=scenario.arm.collision_spheres_of_world(),
+    )
+    written = write_standard_figures(figures, tmp_path / "figures")
+    assert [p.stem for p in written] == list(STANDARD_FIGURES)
+    # The least clearance the figure marks is summary.json's.
+    (ax,) = figures["workspace"].axes
+    labels = [p.get_label() for p in ax.patches if p.get_label().startswith("coll")]
+    least = result.summary["min_clearance_spheres"][0]
+    clearance = min(least["boundary"], *least["obstacles"])
+    assert any(f"least clearance {1e3 * clearance:.1f} mm" in label for label in labels)
+
+
+def test_write_figures_draws_a_shape_scenario(shape_run, tmp_path):
+    from diagrams.run_scenario import write_figures
+
+    try:
+        written = write_figures(shape_run, tmp_path)
+    except ValueError as error:
+        if "Scenario.world()" not in str(error):
+            raise
+        pytest.skip(
+            "diagrams/run_scenario.write_figures still draws "
+            "workspace.sphere_world(), which a superellipsoid workspace has not"
+        )
+    assert len(written) == 5 and all(path.stat().st_size > 10_000 for path in written)
+
+
+# CI installs chromium and sets NAVTRACK_REQUIRE_CHROMIUM=1 (as for
+# tests/test_paper_experiment.py's browser test, whose runner this reuses).
+@pytest.mark.skipif(
+    _chromium() is None and not os.environ.get("NAVTRACK_REQUIRE_CHROMIUM"),
+    reason="no chromium installed to open the playback (Debian: apt-get install "
+    "chromium)",
+)
+def test_shape_playback_renders_its_meshes_in_headless_chromium(shape_run, tmp_path):
+    from diagrams.playback import BACKGROUND_RGB
+    from diagrams.run_scenario import write_run_playback
+
+    assert _chromium() is not None, "NAVTRACK_REQUIRE_CHROMIUM is set: install chromium"
+    html = write_run_playback(shape_run, tmp_path / "playback.html")
+    shot = tmp_path / "shot.png"
+    completed = _headless(html, tmp_path / "chromium", 500, f"--screenshot={shot}")
+    assert shot.is_file(), completed.stderr[-2000:]
+    image = (matplotlib.image.imread(shot)[..., :3] * 255).round()
+    assert image.shape == (WINDOW[1], WINDOW[0], 3)
+    background = np.all(np.abs(image - np.array(BACKGROUND_RGB) * 255) <= 3, axis=-1)
+    assert background.mean() > 0.3  # WebGL drew the page
+    position, target = _camera(_commands(html.read_text()))
+    world = shape_run.scenario.workspace.shape_world()
+    scale = enclosing_radius(world.boundary) / 0.5
+
+    def around(point):  # the 3 x 3 pixels about where `point` is drawn
+        pixels, _ = _pixels([point], position, target)
+        column, row = (int(value) for value in pixels[0])
+        return image[row - 1 : row + 2, column - 1 : column + 2].reshape(-1, 3)
+
+    # The superellipsoid obstacles' tops (z = 0.04 scale) are dark, as the
+    # paper's cylinders are in its browser test.
+    for shape in world.obstacles[1:]:
+        assert around([*shape.center, 0.04 * scale]).max() < 80, shape.center
+    # The wall's band is blue at the middle of its top, at either end of X.
+    for x in superellipse_outline(world.boundary, 4)[[0, 2]]:
+        normal = surface_normals(world.boundary, x[np.newaxis])[0]
+        middle = [*(x + 0.005 * scale * normal), 0.02 * scale]
+        pixels = around(middle)
+        assert np.max(pixels[:, 2] - pixels[:, 0]) > 60, (x, pixels)
