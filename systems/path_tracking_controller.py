@@ -774,19 +774,7 @@ def PathTrackingController_(T):
                 p_WE, J_WE = self._no_kinematics
             else:
                 p_WE, J_WE = self._task_kinematics(q)
-            (
-                ok,
-                W,
-                rdot,
-                gdot,
-                rddot,
-                qbar,
-                dW_dqbar,
-                dW_dphi,
-                qbar_dot,
-                phi_dot,
-                phi_ddot,
-            ) = float_kernel.rate_and_acceleration(
+            results = float_kernel.rate_and_acceleration(
                 t,
                 q,
                 v,
@@ -800,22 +788,7 @@ def PathTrackingController_(T):
                 J_WE,
                 *self._kernel_arguments,
             )
-            if not ok:
-                return None
-            return ControlTerms(
-                W=W,
-                dW_dqbar=dW_dqbar,
-                dW_dphi=dW_dphi,
-                qbar=qbar,
-                qbar_dot=qbar_dot,
-                rdot=rdot,
-                rddot=rddot,
-                gdot=gdot,
-                phi=point.phi,
-                phi_dot=phi_dot,
-                phi_ddot=phi_ddot,
-                point=point,
-            )
+            return _terms_from_kernel(results, point)
 
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.
