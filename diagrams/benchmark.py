@@ -442,9 +442,9 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
     "today" is the compiled kernel of the paper's world (the end effector
     against the wall and two obstacles, 3 factors, float_kernel.
     navigation_interior); each count is the pair kernel (float_kernel.
-    pairs_interior) of the spatial arm's end effector and count - 1 collision
-    spheres against one obstacle inside a spherical wall, half the obstacles'
-    being superellipsoids. numba is required (None without it).
+    pairs_interior) of an end effector and count - 1 collision spheres
+    against one superellipsoid (exponent 4, rotated) inside a spherical wall
+    (count 1: the wall alone). numba is required (empty without it).
     """
     from systems.navigation_function import CollisionSphere, ShapeWorld
     from systems.shapes import Sphere, Superellipsoid
@@ -473,12 +473,8 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
         spheres = tuple(
             CollisionSphere("forearm", np.zeros(3), 0.01) for _ in range(count - 1)
         )
-        obstacle = (
-            Superellipsoid.make(
-                [0.55, 0.0, 0.3], [0.05, 0.03, 0.04], 4, [0.1, 0.2, 0.3]
-            )
-            if count % 2
-            else Sphere.make([0.55, 0.0, 0.3], 0.05)
+        obstacle = Superellipsoid.make(
+            [0.55, 0.0, 0.3], [0.05, 0.03, 0.04], 4, [0.1, 0.2, 0.3]
         )
         world = ShapeWorld(
             boundary=Sphere.make([0.55, 0.0, 0.3], 0.6),

@@ -34,6 +34,7 @@ from diagrams.atomic_files import (
     OutputFolderError,
     prepare_output_folder,
     write_json_atomically,
+    write_text_atomically,
 )
 from diagrams.monte_carlo import add_pool_options, check_pool_options, run_tasks
 from diagrams.monte_carlo import time_to_converge as converge_time
@@ -49,7 +50,7 @@ STUDY_SCENARIO = (
     Path(__file__).resolve().parents[1] / "models" / "spatial_arm_links.yaml"
 )
 SPHERE_COUNTS = (0, 3, 7, 21)
-WIDTHS = (0.5, 0.6541, 1.0, 1.5)
+WIDTHS = (0.5, 0.6541, 1.0)
 INFLUENCE = (None, 0.05)
 
 
@@ -86,6 +87,10 @@ def variant(
 
 def run_case(scenario: Scenario, case: dict) -> dict:
     """One study run; the study.json entry."""
+    import warnings
+
+    # a case on the plateau warns (PlateauWarning); the table says so
+    warnings.simplefilter("ignore")
     entry = dict(case)
     try:
         trial = variant(
@@ -281,7 +286,7 @@ def main(argv=None) -> int:
         return 130
     write_json_atomically(result, output / "lambda_study.json")
     table = format_table(result)
-    (output / "lambda_study.md").write_text(table + "\n")
+    write_text_atomically(table + "\n", output / "lambda_study.md")
     print(table)
     print(f"wrote {output / 'lambda_study.json'} and {output / 'lambda_study.md'}")
     return 0

@@ -362,6 +362,15 @@ def _check_sphere_workspace(ws) -> None:
     )
     d = len(ws.boundary.center)
     wall_center = np.asarray(ws.boundary.center, dtype=float)
+    for key, shape in [("workspace.boundary", ws.boundary)] + [
+        (f"workspace.obstacles[{i}]", o) for i, o in enumerate(ws.obstacles)
+    ]:
+        for name in ("exponent", "rotation"):
+            _check(
+                getattr(shape, name) is None,
+                f"{key}.{name}",
+                "applies to semi_axes only (a radius gives a sphere)",
+            )
     for i, obstacle in enumerate(ws.obstacles):
         key = f"workspace.obstacles[{i}]"
         _check_point(obstacle.center, f"{key}.center", d)
@@ -1178,7 +1187,9 @@ def resolve_start_potential(scenario, model) -> float | None:
     evaluate = factor_product_evaluator(scenario, model.plant)
     q0, path = model.q0, model.path
     log_p0 = evaluate(q0)
-    tail = math.log(math.expm1(c.kappa * math.log(c.k / c.start_potential)))
+    # log((k / W0)^kappa - 1), without overflow for a tiny W0
+    x = c.kappa * math.log(c.k / c.start_potential)
+    tail = x + math.log(-math.expm1(-x)) if x > 1.0 else math.log(math.expm1(x))
 
     def solve(r0):
         s0 = float(np.sum((q0 - path.phi(float(r0))) ** 2))
@@ -1186,7 +1197,7 @@ def resolve_start_potential(scenario, model) -> float | None:
             raise ValueError(
                 "the start lies on the path at r(0), where kU(0) = 0 for any lambda"
             )
-        return math.exp(c.kappa * math.log(s0) + tail - log_p0)
+        return _finite_lambda(c.kappa * math.log(s0) + tail - log_p0)
 
     r0 = scenario.initial.r0
     if r0 != "nearest":
@@ -1229,7 +1240,17 @@ def resolve_potential_width(scenario, model) -> float | None:
     else:
         r = np.linspace(*path.curve.domain, 720)
     mean_log = float(np.mean([evaluate(path.phi(float(x))) for x in r]))
-    return float(math.exp(2.0 * c.kappa * math.log(c.potential_width) - mean_log))
+    return _finite_lambda(2.0 * c.kappa * math.log(c.potential_width) - mean_log)
+
+
+def _finite_lambda(log_lambda: float) -> float:
+    """exp(log_lambda), or ValueError when it is not a positive finite double."""
+    if not -700.0 < log_lambda < 700.0:
+        raise ValueError(
+            f"gives lambda = exp({log_lambda:.4g}), outside the range of a double "
+            "(1e-304 to 1e304); choose a value nearer the path's scale"
+        )
+    return math.exp(log_lambda)
 
 
 def plateau_risks(scenario, model) -> list[str]:

@@ -196,6 +196,8 @@ def test_the_default_context_is_the_scenarios_start(name):
     diagram, handles = make_path_tracking_diagram(scenario)
     default = diagram.CreateDefaultContext()
     expected = diagram.CreateDefaultContext()
+    # every entry must come from set_initial_conditions, not the default
+    expected.SetContinuousState(np.full(expected.num_continuous_states(), np.nan))
     q0, r0 = initial_configuration(scenario, handles)
     set_initial_conditions(diagram, handles, expected, q0, r0)
     np.testing.assert_array_equal(

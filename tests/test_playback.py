@@ -1212,15 +1212,7 @@ def test_a_shape_scenario_runs_to_its_playback_and_figures(shape_run, tmp_path):
 def test_write_figures_draws_a_shape_scenario(shape_run, tmp_path):
     from diagrams.run_scenario import write_figures
 
-    try:
-        written = write_figures(shape_run, tmp_path)
-    except ValueError as error:
-        if "Scenario.world()" not in str(error):
-            raise
-        pytest.skip(
-            "diagrams/run_scenario.write_figures still draws "
-            "workspace.sphere_world(), which a superellipsoid workspace has not"
-        )
+    written = write_figures(shape_run, tmp_path)
     assert len(written) == 5 and all(path.stat().st_size > 10_000 for path in written)
 
 

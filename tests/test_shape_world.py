@@ -284,7 +284,9 @@ def test_the_compiled_witness_is_the_least_factor_level(arm):
         np.testing.assert_allclose(least, levels.min(), rtol=1e-13, atol=1e-17)
 
 
-INFLUENCE = ShapeWorld(boundary=WALL, obstacles=OBSTACLES, spheres=SPHERES, influence=0.08)
+INFLUENCE = ShapeWorld(
+    boundary=WALL, obstacles=OBSTACLES, spheres=SPHERES, influence=0.08
+)
 
 
 def test_saturated_factors_keep_sign_and_zero_set_and_join_smoothly():
@@ -294,9 +296,18 @@ def test_saturated_factors_keep_sign_and_zero_set_and_join_smoothly():
     for value in (-1e-3, 0.0, 1e-9, 5e-3, 0.0199999, 0.02, 0.5):
         h, g = saturated_factor(value, np.array([1.0]), saturation)
         assert np.sign(h) == np.sign(value) or (value >= saturation and h == 1.0)
-    # C^1 at O_d: h -> 1 and h' -> 0 from below (h'(O) = 3 (1 - O/O_d)^2 / O_d)
-    h, g = saturated_factor(saturation * (1 - 1e-6), np.array([1.0]), saturation)
-    assert abs(h - 1.0) <= 1e-17 and abs(g[0]) <= 3.001e-12 / saturation
+    # C^2 at O_d: below it h' = 3 u^2 / O_d with u = 1 - O / O_d, so h' falls
+    # as u^2 (h'' = -6 u / O_d^2 -> 0) and 1 - h = u^3: a tenth of the
+    # distance to O_d gives a hundredth of the slope and a thousandth of 1 - h
+    # (to rounding, 1e-9 relative at these u).
+    slopes, gaps = [], []
+    for u in (1e-2, 1e-3):
+        h, g = saturated_factor(saturation * (1 - u), np.array([1.0]), saturation)
+        slopes.append(g[0])
+        gaps.append(1.0 - h)
+    assert slopes[1] / slopes[0] == pytest.approx(1e-2, rel=1e-9)
+    assert gaps[0] == pytest.approx(1e-6, rel=1e-9)
+    assert saturated_factor(saturation, np.array([1.0]), saturation)[1][0] == 0.0
     # slope at the surface: 3 / O_d
     _, g = saturated_factor(0.0, np.array([1.0]), saturation)
     assert g[0] == pytest.approx(3.0 / saturation, rel=1e-15)

@@ -48,11 +48,25 @@ def test_the_examples_run(name):
     json.dumps(summary)  # the contract is JSON
 
 
-def test_a_sphere_only_scenario_keeps_the_papers_world():
-    scenario = load_scenario(MODELS / "spatial_arm.yaml")
-    assert isinstance(scenario.world(), SphereWorld)
-    scenario.arm.guard_collision_spheres = False  # no spheres: nothing changes
-    assert isinstance(scenario.world(), SphereWorld)
+def test_unguarded_spheres_change_no_number(tmp_path):
+    # The paper scenario with collision spheres that are only measured
+    # (guard_collision_spheres: false) keeps the paper's SphereWorld, so its
+    # run is bit for bit the plain scenario's; the spheres are measured.
+    plain = load_scenario(MODELS / "paper_experiment.yaml")
+    assert isinstance(plain.world(), SphereWorld)
+    data = load_data("paper_experiment.yaml")
+    data["arm"]["collision_spheres"] = [
+        {"frame": "link2", "offset": [0.48, 0.0, 0.0], "radius": 0.005}
+    ]
+    data["arm"]["guard_collision_spheres"] = False
+    measured = load_scenario(write(tmp_path, data))
+    assert isinstance(measured.world(), SphereWorld)
+    a = simulate(scenario=plain, duration=0.5).summary
+    b = simulate(scenario=measured, duration=0.5).summary
+    for key in a:
+        if key not in ("wall_time_s", "min_clearance_spheres"):
+            assert a[key] == b[key], key
+    assert a["min_clearance_spheres"] == [] and len(b["min_clearance_spheres"]) == 1
 
 
 def test_radius_and_semi_axes_with_exponent_2_give_the_same_run(tmp_path):
@@ -223,6 +237,27 @@ BAD = [
         "controller.start_potential: must be in (0, k)",
     ),
     (
+        "a start potential whose lambda overflows",
+        lambda d: (
+            d["controller"].pop("potential_width"),
+            d["controller"].update(start_potential=1e-40),
+        ),
+        "controller.start_potential: gives lambda = exp(",
+    ),
+    (
+        "a potential width whose lambda underflows",
+        lambda d: d["controller"].update(potential_width=1e-30),
+        "controller.potential_width: gives lambda = exp(",
+    ),
+    (
+        "an exponent with a radius where every shape is a sphere",
+        lambda d: d["workspace"].update(
+            boundary={"center": [0.0, 0.0], "radius": 2.5},
+            obstacles=[{"center": [1.0, 0.5], "radius": 0.2, "rotation": [0.3]}],
+        ),
+        "workspace.obstacles[0].rotation: applies to semi_axes only",
+    ),
+    (
         "a negative influence distance",
         lambda d: d["controller"].update(influence_distance=-0.1),
         "controller.influence_distance: must be > 0",
@@ -262,7 +297,8 @@ def test_start_potential_gives_the_asked_ku0(tmp_path):
     scenario = load_scenario(write(tmp_path, data), check_navigation_function=False)
     result = simulate(scenario=scenario, duration=0.01)
     # W(0) is computed from the resolved lambda by the controller: the
-    # closed-form inversion holds to rounding (1e-12 relative).
+    # closed-form inversion holds to rounding through exp and log of numbers
+    # of size ~100 (a few hundred eps: 1e-10 relative).
     assert result.trajectory.W[0] == pytest.approx(100.0, rel=1e-10)
 
 
