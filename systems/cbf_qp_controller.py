@@ -359,58 +359,6 @@ def pair_barrier_rows(
     return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
 
 
-class PointBiasAccelerations:
-    """Jdot_j(q, qdot) qdot of the points of RobotPoints (systems.kinematics):
-    the end effector's origin, then each collision sphere's centre.
-
-    Points fixed in one frame are evaluated by one call of
-    MultibodyPlant.CalcBiasTranslationalAcceleration (with respect to v,
-    which is qdot for the joints navtrack supports), as RobotPoints groups
-    its positions and Jacobians.
-    """
-
-    def __init__(self, plant, end_effector_frame: str, spheres, dimension: int):
-        """
-        Args:
-            plant: a finalized MultibodyPlant; the contexts passed later
-                belong to it.
-            end_effector_frame: the name of E.
-            spheres: the collision spheres (CollisionSphere).
-            dimension: d.
-        """
-        self._plant = plant
-        self._world = plant.world_frame()
-        self._dimension = int(dimension)
-        self._count = 1 + len(spheres)
-        groups: dict[str, list] = {end_effector_frame: [(0, np.zeros(3))]}
-        for j, sphere in enumerate(spheres):
-            offset = np.asarray(sphere.offset, dtype=float).reshape(3)
-            groups.setdefault(sphere.frame, []).append((j + 1, offset))
-        self._groups = [
-            (
-                plant.GetFrameByName(name),
-                np.array([offset for _, offset in members]).T.copy(),
-                [index for index, _ in members],
-            )
-            for name, members in groups.items()
-        ]
-
-    def __call__(self, context) -> np.ndarray:
-        """Every point's Jdot qdot, shape (count, d), at the context's (q, v)."""
-        out = np.empty((self._count, self._dimension))
-        for frame, offsets, indices in self._groups:
-            bias = self._plant.CalcBiasTranslationalAcceleration(
-                context,
-                JacobianWrtVariable.kV,
-                frame,
-                offsets,
-                self._world,
-                self._world,
-            )
-            out[indices] = bias[: self._dimension].T
-        return out
-
-
 class QpSolution(NamedTuple):
     """One solve of the safety filter.
 
@@ -818,12 +766,9 @@ class CbfQpController(PathTrackingController_[float]):
         self._model_gravity = has_gravity_forces(plant)
         # The base has replaced a ShapeWorld that is a SphereWorld by it.
         world = self.world
-        self._model_points = self._model_biases = None
+        self._model_points = None
         if isinstance(world, ShapeWorld):
             self._model_points = RobotPoints(
-                self._model, end_effector_frame, world.spheres, world.dimension
-            )
-            self._model_biases = PointBiasAccelerations(
                 self._model, end_effector_frame, world.spheres, world.dimension
             )
             num_rows = len(world.pairs)
@@ -890,7 +835,7 @@ class CbfQpController(PathTrackingController_[float]):
             return pair_barrier_rows(
                 points=points,
                 jacobians=jacobians,
-                bias_accelerations=self._model_biases(context),
+                bias_accelerations=self._model_points.bias_accelerations(context),
                 v=v,
                 M=model.CalcMassMatrix(context),
                 drift=self._drift(v),

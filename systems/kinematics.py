@@ -406,6 +406,25 @@ class RobotPoints:
             out[indices] = p[:d].T
         return out
 
+    def bias_accelerations(self, context) -> np.ndarray:
+        """Every point's Jdot qdot, shape (count, d), at the context's (q, v):
+        its acceleration at vdot = 0 (kV; v = qdot for the supported joints)."""
+        d = self._dimension
+        out = None
+        for frame, offsets, indices in self._groups:
+            bias = self._plant.CalcBiasTranslationalAcceleration(
+                context,
+                JacobianWrtVariable.kV,
+                frame,
+                offsets,
+                self._world,
+                self._world,
+            )
+            if out is None:
+                out = np.empty((self._count, d), dtype=bias.dtype)
+            out[indices] = bias[:d].T
+        return out
+
     def positions_and_jacobians(self, context) -> tuple[np.ndarray, np.ndarray]:
         """(positions, shape (count, d); Jacobians, shape (count, d, nv))."""
         d, nv = self._dimension, self._plant.num_velocities()

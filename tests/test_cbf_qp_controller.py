@@ -23,7 +23,6 @@ from systems.cbf_qp_controller import (
     NO_AUTODIFF,
     CbfParameters,
     CbfQpController,
-    PointBiasAccelerations,
     SafetyFilterQp,
     shape_hessian,
 )
@@ -882,13 +881,12 @@ def test_point_bias_accelerations_are_the_derivative_of_the_jacobians(shape_dut)
     world = handles.world
     plant = load_plant("package://navtrack/spatial_arm.urdf")
     context = plant.CreateDefaultContext()
-    dut = PointBiasAccelerations(plant, "end_effector", world.spheres, 3)
     points = RobotPoints(plant, "end_effector", world.spheres, 3)
     step = 1e-6
     for q, v in shape_states(handles, 5, seed=6):
         plant.SetPositions(context, q)
         plant.SetVelocities(context, v)
-        biases = dut(context)
+        biases = points.bias_accelerations(context)
         assert biases.shape == (3, 3)
         jacobians = []
         for sign in (1.0, -1.0):
