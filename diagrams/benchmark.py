@@ -482,14 +482,26 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
             spheres=spheres,
         )
         arrays = float_kernel.pair_arrays(world)
+        no_limits = float_kernel.limit_arrays(world)
         points = np.array([0.55, 0.25, 0.3]) + rng.uniform(-0.02, 0.02, (count, 3))
         jacobians = rng.normal(0.0, 0.5, (count, 3, 3))
 
-        def loop(points=points, jacobians=jacobians, arrays=arrays):
+        def loop(
+            points=points, jacobians=jacobians, arrays=arrays, no_limits=no_limits
+        ):
             qbar3 = np.array([0.2, -0.1, 0.15])
+            q3 = np.zeros(3)
             for _ in range(samples):
                 float_kernel.pairs_interior(
-                    qbar3, points, jacobians, *arrays, 8.0, 256.0, 10.0
+                    qbar3,
+                    points,
+                    jacobians,
+                    *arrays,
+                    q3,
+                    *no_limits,
+                    8.0,
+                    256.0,
+                    10.0,
                 )
 
         # the wall (for the end effector) plus one obstacle per point

@@ -11,7 +11,10 @@ Which inverse kinematics:
         (systems.reference_path.CirclePath), the paper's results unchanged;
     anything else: Newton's method on the plant (systems.kinematics), started
         from ``initial.joint_guess`` (or, with ``initial.elbow``, from the
-        closed form at the path's start) and continued along r.
+        closed form at the path's start) and continued along r;
+    more joints than task coordinates: the posture rule (systems.posture),
+        started from ``initial.joint_guess``, else ``path.rest_posture``,
+        else ``initial.joints``, and continued along r.
 """
 
 import dataclasses
@@ -25,9 +28,11 @@ from systems.cbf_qp_controller import CBF_QP, CbfQpController
 from systems.kinematics import PlantKinematics
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import PathTrackingController
+from systems.posture import PostureRule, PostureSolver
 from systems.reference_path import (
     CirclePath,
     JointSpacePath,
+    PostureTaskPath,
     ReferencePath,
     TaskSpacePath,
     TwoLinkKinematics,
@@ -141,6 +146,15 @@ def reference_path(
             speed_law=p.speed_law,
         )
     curve = task_curve(p)
+    if is_redundant(scenario, kinematics):
+        return PostureTaskPath(
+            curve=curve,
+            kinematics=kinematics,
+            guess=posture_seed(scenario),
+            rule=posture_rule(scenario),
+            speed=p.speed,
+            speed_law=p.speed_law,
+        )
     if two_link is not None:
         guess = two_link.inverse(curve.evaluate(curve.domain[0])[0])
     else:
@@ -154,27 +168,64 @@ def reference_path(
     )
 
 
+def is_redundant(scenario, kinematics: PlantKinematics) -> bool:
+    """Whether the model has more joints than task coordinates (nq > d)."""
+    return kinematics.num_positions > task_dimension(scenario)
+
+
+def posture_rule(scenario) -> PostureRule:
+    """The posture rule of ``path.rest_posture`` and ``path.posture_weights``.
+
+    The rest posture defaults to ``initial.joint_guess``, else
+    ``initial.joints``; the weights to all 1.
+    """
+    p, init = scenario.path, scenario.initial
+    rest = next(
+        v for v in (p.rest_posture, init.joint_guess, init.joints) if v is not None
+    )
+    return PostureRule.make(rest, p.posture_weights)
+
+
+def posture_seed(scenario) -> np.ndarray:
+    """Where the posture rule's branch starts at r = 0: ``initial.joint_guess``,
+    else ``path.rest_posture``, else ``initial.joints``."""
+    p, init = scenario.path, scenario.initial
+    seed = next(
+        v for v in (init.joint_guess, p.rest_posture, init.joints) if v is not None
+    )
+    return np.asarray(seed, dtype=float)
+
+
 def initial_joint_positions(
     scenario,
     kinematics: PlantKinematics,
     two_link: TwoLinkKinematics | None,
     end_effector=None,
 ) -> np.ndarray:
-    """q(0) for ``initial.end_effector`` (or `end_effector`).
-
-    The closed form on the elbow branch, or Newton's method from
+    """q(0): ``initial.joints``, or for ``initial.end_effector`` (or
+    `end_effector`) the closed form on the elbow branch, or Newton's method
+    from ``initial.joint_guess``; with nq > d, the posture rule's solution
+    at x(0) (the path's rest posture and weights) by Newton's method from
     ``initial.joint_guess``.
 
     Raises:
         ValueError: out of reach (closed form) or systems.kinematics.IKError.
     """
+    if end_effector is None and scenario.initial.joints is not None:
+        return np.array(scenario.initial.joints, dtype=float)
     x0 = np.asarray(
         scenario.initial.end_effector if end_effector is None else end_effector,
         dtype=float,
     )
     if two_link is not None:
         return two_link.inverse(x0)
-    return kinematics.inverse(x0, np.asarray(scenario.initial.joint_guess, float))
+    init = scenario.initial
+    guess = np.asarray(
+        init.joint_guess if init.joint_guess is not None else init.joints, float
+    )
+    if is_redundant(scenario, kinematics):
+        return PostureSolver(kinematics, posture_rule(scenario)).solve(x0, guess)[0]
+    return kinematics.inverse(x0, guess)
 
 
 def reference_task_points(

@@ -166,15 +166,24 @@ class ScenarioSimulation:
         self._default_context = self.diagram.CreateDefaultContext()
         self._scene_distance = None  # diagrams.scene_distance, made when needed
 
-    def prepare(self, *, end_effector=None, r0=None) -> tuple[np.ndarray, float]:
-        """Resets the context to t = 0 with the given (or the scenario's) start.
+    def prepare(
+        self, *, end_effector=None, r0=None, joints=None
+    ) -> tuple[np.ndarray, float]:
+        """Resets the context to t = 0 with the given (or the scenario's) start:
+        the end effector's x(0), or q(0) itself (`joints`).
 
         Returns:
             (q0, r0).
         """
         initial = self.scenario.copy()
+        if end_effector is not None and joints is not None:
+            raise ValueError("give at most one of end_effector and joints")
         if end_effector is not None:
             initial.initial.end_effector = [float(x) for x in end_effector]
+            initial.initial.joints = None
+        if joints is not None:
+            initial.initial.joints = [float(x) for x in joints]
+            initial.initial.end_effector = None
         if r0 is not None:
             initial.initial.r0 = r0
         # A fresh integrator too: its step-size history would otherwise carry
@@ -216,13 +225,13 @@ class ScenarioSimulation:
             ) from None
         return time.perf_counter() - start
 
-    def run(self, *, end_effector=None, r0=None, duration=None) -> Result:
+    def run(self, *, end_effector=None, r0=None, duration=None, joints=None) -> Result:
         """Simulates from the given (or the scenario's) start and summarises.
 
         Returns:
             The Result; ``result.summary`` has the summary.json keys.
         """
-        q0, r0 = self.prepare(end_effector=end_effector, r0=r0)
+        q0, r0 = self.prepare(end_effector=end_effector, r0=r0, joints=joints)
         duration = self.scenario.simulation.duration if duration is None else duration
         wall_time = self.advance(duration)
         # Taken before the dense-output fill-in below evaluates the force again.

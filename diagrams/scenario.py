@@ -8,6 +8,7 @@ dataclasses (no arbitrary object construction).
 
 import copy
 import dataclasses
+import functools
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,6 +71,12 @@ class Arm:
     # as an end-effector-only run of the same robot; Psi and the exit test
     # leave them out
     guard_collision_spheres: bool = True
+    # true: each joint with position limits adds the factor
+    # (q_i - qmin_i)(qmax_i - q_i) / h_i^2 to Psi (joint_limits.py), so g < k
+    # keeps every joint strictly inside its range
+    joint_limits: bool = False
+    # [rad or m]: q(0) and phi(r) must stay this far inside every limit
+    joint_limit_margin: float = 0.02
 
     def collision_spheres_of_world(self) -> tuple:
         """The collision spheres as the navigation function's CollisionSphere."""
@@ -82,6 +89,16 @@ class Arm:
             )
             for s in self.collision_spheres
         )
+
+
+@functools.lru_cache(maxsize=16)
+def arm_joint_limits(urdf: str) -> tuple:
+    """The model's joint position limits (systems.kinematics.
+    model_joint_limits), read once per model file."""
+    from diagrams.robot import load_plant
+    from systems.kinematics import model_joint_limits
+
+    return model_joint_limits(load_plant(urdf))
 
 
 @dataclass
@@ -175,6 +192,10 @@ class PathConfig:
     direction: str | None = None  # circles only; None is counterclockwise
     speed: float = field(default=0.5, metadata=REQUIRED)
     speed_law: str = "task"
+    # the posture rule of a task-space path when the model has more joints
+    # than task coordinates (systems/posture.py): q_rest and the weights w_i
+    rest_posture: list[float] | None = None
+    posture_weights: list[float] | None = None
     epsilon: float = 0.005  # (as2): the least clearance of phi_x to F's boundary [m]
 
     @property
@@ -186,11 +207,12 @@ class PathConfig:
 
 @dataclass
 class Initial:
-    end_effector: list[float] = field(
-        default_factory=lambda: [0.0, 0.0], metadata=REQUIRED
-    )
+    # q(0) from exactly one of: end_effector with elbow, end_effector with
+    # joint_guess, joints
+    end_effector: list[float] | None = None
     elbow: str | None = None  # two-joint planar arms: the closed-form branch
     joint_guess: list[float] | None = None  # any model: Newton's start for q(0)
+    joints: list[float] | None = None  # q(0) itself, one entry per joint
     r0: float | str = 0.0  # a number, or "nearest"
 
 
@@ -299,7 +321,8 @@ class Scenario:
         spheres: collision spheres on the links, or shapes other than spheres."""
         guarded = self.arm.guard_collision_spheres and bool(self.arm.collision_spheres)
         saturated = self.controller.influence_distance is not None
-        return guarded or saturated or not self.workspace.spheres_only
+        limited = self.arm.joint_limits
+        return guarded or saturated or limited or not self.workspace.spheres_only
 
     def world(self) -> SphereWorld | ShapeWorld:
         """The workspace F with what must stay in it: a SphereWorld (the end
@@ -310,9 +333,14 @@ class Scenario:
         spheres = ()
         if self.arm.guard_collision_spheres:
             spheres = self.arm.collision_spheres_of_world()
-        return self.workspace.shape_world(
+        world = self.workspace.shape_world(
             spheres, influence=self.controller.influence_distance
         )
+        if self.arm.joint_limits:
+            world = dataclasses.replace(
+                world, joint_limits=arm_joint_limits(self.arm.urdf)
+            )
+        return world
 
     def measured_world(self) -> ShapeWorld | None:
         """The ShapeWorld whose collision spheres summary.json measures

@@ -214,14 +214,28 @@ def check_values(scenario) -> None:
         _check_path_clearance(scenario)
 
     init = scenario.initial
-    _check_point(init.end_effector, "initial.end_effector", d)
     _check(
-        (init.elbow is None) != (init.joint_guess is None),
+        (init.end_effector is None) != (init.joints is None),
         "initial",
-        "needs exactly one of elbow (the closed-form branch of a two-joint planar "
-        "arm) and joint_guess (Newton's start for any model), got "
-        + ("both" if init.elbow is not None else "neither"),
+        "needs exactly one of end_effector (the start in task space) and joints "
+        "(the start in joint space), got "
+        + ("both" if init.joints is not None else "neither"),
     )
+    if init.joints is not None:
+        _check(
+            init.elbow is None,
+            "initial.elbow",
+            "cannot accompany initial.joints, which gives q(0) itself",
+        )
+    else:
+        _check_point(init.end_effector, "initial.end_effector", d)
+        _check(
+            (init.elbow is None) != (init.joint_guess is None),
+            "initial",
+            "needs exactly one of elbow (the closed-form branch of a two-joint "
+            "planar arm) and joint_guess (Newton's start for any model), got "
+            + ("both" if init.elbow is not None else "neither"),
+        )
     _check(
         init.elbow in (None, "positive", "negative"),
         "initial.elbow",
@@ -232,13 +246,15 @@ def check_values(scenario) -> None:
         "initial.r0",
         f"must be a number or 'nearest', got {init.r0!r}",
     )
-    x0 = np.asarray(init.end_effector, dtype=float)
-    c0 = _end_effector_clearances(x0, scenario)
-    worst = int(np.argmin(c0))
+    if init.end_effector is not None:
+        _check_start_in_free_space(
+            np.asarray(init.end_effector, dtype=float), scenario, "initial.end_effector"
+        )
+    arm = scenario.arm
     _check(
-        c0[worst] > 0,
-        "initial.end_effector",
-        f"{x0.tolist()} is outside F: {-c0[worst]:.6g} m inside {_circle_name(worst)}",
+        arm.joint_limit_margin >= 0,
+        "arm.joint_limit_margin",
+        f"must be >= 0 [rad or m], got {arm.joint_limit_margin}",
     )
 
     c = scenario.controller
@@ -345,6 +361,105 @@ def check_values(scenario) -> None:
         0 < config.accuracy < math.inf,
         "simulation.simulator_config.accuracy",
         f"must be a finite number > 0, got {config.accuracy}",
+    )
+
+
+def _check_joint_limits(scenario, plant, path, q0) -> None:
+    """With arm.joint_limits: the model has limits, and q(0) and phi(r) (at
+    PATH_SAMPLES points per lap) stay arm.joint_limit_margin inside each."""
+    if not scenario.arm.joint_limits:
+        return
+    from systems.kinematics import model_joint_limits
+    from systems.navigation_function import joint_limit_margins
+
+    limits = model_joint_limits(plant)
+    _check(
+        bool(limits),
+        "arm.joint_limits",
+        "is true but no joint of the model has position limits",
+    )
+    margin = scenario.arm.joint_limit_margin
+
+    def worst(q):
+        margins = joint_limit_margins(q, limits)
+        m = int(np.argmin(margins))
+        limit = limits[m]
+        side = (
+            "lower"
+            if q[limit.index] - limit.lower <= limit.upper - q[limit.index]
+            else "upper"
+        )
+        return margins[m], limit, side
+
+    least, limit, side = worst(q0)
+    key = "initial.joints" if scenario.initial.joints is not None else "initial"
+    _check(
+        least >= margin,
+        key,
+        f"q(0) is {least:.6g} from joint {limit.name!r}'s {side} limit, less than "
+        f"arm.joint_limit_margin = {margin}",
+    )
+    if path.period is not None:
+        r = np.linspace(0.0, path.period, PATH_SAMPLES, endpoint=False)
+    else:
+        r = np.linspace(*path.curve.domain, PATH_SAMPLES)
+    for s in r:
+        least, limit, side = worst(path.phi(float(s)))
+        _check(
+            least >= margin,
+            "path",
+            f"the reference path phi(r) comes {least:.6g} from joint "
+            f"{limit.name!r}'s {side} limit at r = {s:.4f}, less than "
+            f"arm.joint_limit_margin = {margin}",
+        )
+
+
+def _check_posture_keys(scenario, nq: int, d: int) -> None:
+    """path.rest_posture and path.posture_weights: only for a task-space path
+    of a model with nq > d, nq entries each, the weights positive."""
+    p = scenario.path
+    for name in ("rest_posture", "posture_weights"):
+        value = getattr(p, name)
+        if value is None:
+            continue
+        key = f"path.{name}"
+        _check(
+            nq > d,
+            key,
+            f"is only for a model with more joints than task coordinates; this "
+            f"one has {nq} joints for {d} coordinates, so the path fixes q",
+        )
+        _check(
+            p.joint_waypoints is None,
+            key,
+            "is only for a task-space path (circle or waypoints); "
+            "joint_waypoints give q itself",
+        )
+        _check_point(value, key, nq)
+    if p.posture_weights is not None:
+        worst = int(np.argmin(p.posture_weights))
+        _check(
+            p.posture_weights[worst] > 0,
+            "path.posture_weights",
+            f"must all be > 0, got {p.posture_weights[worst]} at joint {worst}",
+        )
+    redundant_task_path = nq > d and p.joint_waypoints is None
+    if redundant_task_path and scenario.initial.end_effector is not None:
+        _check(
+            scenario.initial.joint_guess is not None,
+            "initial.joint_guess",
+            "is required with initial.end_effector when the model has more joints "
+            "than task coordinates (Newton's start for the posture rule at x(0))",
+        )
+
+
+def _check_start_in_free_space(x0: np.ndarray, scenario, key: str) -> None:
+    c0 = _end_effector_clearances(x0, scenario)
+    worst = int(np.argmin(c0))
+    _check(
+        c0[worst] > 0,
+        key,
+        f"{x0.tolist()} is outside F: {-c0[worst]:.6g} m inside {_circle_name(worst)}",
     )
 
 
@@ -700,13 +815,12 @@ def check_arm(scenario):
     nq, nv, nu = plant.num_positions(), plant.num_velocities(), plant.num_actuators()
     d = robot.task_dimension(scenario)
     _check(
-        nq == nv == nu == d,
+        nq == nv == nu and nq >= d,
         "arm.urdf",
         f"the model has {nq} position(s), {nv} velocity(ies) and {nu} actuator(s), "
         f"but the task space has {d} coordinates (workspace.boundary.center): the "
-        "map f from joints to task coordinates must be a local diffeomorphism, "
-        "which needs exactly one actuated revolute or prismatic joint per task "
-        "coordinate",
+        "task point must be able to follow the path, which needs at least one "
+        "actuated revolute or prismatic joint per task coordinate",
     )
     frame = scenario.arm.end_effector_frame
     _check(
@@ -746,9 +860,12 @@ def check_arm(scenario):
     init = scenario.initial
     if init.joint_guess is not None:
         _check_point(init.joint_guess, "initial.joint_guess", nq)
+    if init.joints is not None:
+        _check_point(init.joints, "initial.joints", nq)
     if scenario.path.joint_waypoints is not None:
         for i, point in enumerate(scenario.path.joint_waypoints):
             _check_point(point, f"path.joint_waypoints[{i}]", nq)
+    _check_posture_keys(scenario, nq, d)
 
     two_link = None
     if init.elbow is not None:
@@ -788,10 +905,18 @@ def check_arm(scenario):
     try:
         q0 = robot.initial_joint_positions(scenario, kinematics, two_link)
     except ValueError as error:
+        what = (
+            "the posture rule"
+            if robot.is_redundant(scenario, kinematics)
+            else "the inverse kinematics"
+        )
         _fail(
             "initial.end_effector",
-            f"the inverse kinematics from initial.joint_guess fails: {error}",
+            f"{what} from initial.joint_guess fails: {error}",
         )
+    if init.joints is not None:
+        _check_start_in_free_space(kinematics.forward(q0), scenario, "initial.joints")
+    _check_joint_limits(scenario, plant, path, q0)
     if two_link is None:
         _check_conditioning(scenario, kinematics, path, q0)
     if scenario.path.joint_waypoints is not None:
@@ -1108,6 +1233,7 @@ def _potential(q, phi, world, kinematics, kappa, lam, k):
             kappa=kappa,
             lam=lam,
             k=k,
+            q=q,
         )
     return navigation_value_and_gradients(
         q - phi,
@@ -1137,7 +1263,11 @@ def log_factor_product(scenario, plant, q) -> float:
 def factor_product_evaluator(scenario, plant):
     """q -> log prod O of every factor of Psi at q (see log_factor_product)."""
     from systems.kinematics import RobotPoints
-    from systems.navigation_function import ShapeWorld, factor_values
+    from systems.navigation_function import (
+        ShapeWorld,
+        factor_values,
+        joint_limit_factors,
+    )
 
     world = scenario.world()
     spheres = world.spheres if isinstance(world, ShapeWorld) else ()
@@ -1151,6 +1281,9 @@ def factor_product_evaluator(scenario, plant):
         p = points.positions(context)
         if isinstance(world, ShapeWorld):
             values = factor_values(p, world)[0]
+            if world.joint_limits:
+                limits = joint_limit_factors(np.asarray(q, float), world.joint_limits)
+                values = np.concatenate([values, limits[0]])
         else:
             values = obstacle_functions(p[0], world)[0]
         if not np.all(values > 0.0):

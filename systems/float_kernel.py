@@ -384,13 +384,18 @@ def pairs_interior(
     sizes2,
     signs,
     saturations,
+    q,
+    limit_index,
+    limit_lower,
+    limit_upper,
     kappa,
     lam,
     k,
 ):
-    """W = k U of (26) with Psi over (point, shape) pairs, and its gradients,
-    where every factor is positive and qbar != 0 (navigation_function.
-    shape_navigation_value_and_gradients; the same formulas).
+    """W = k U of (26) with Psi over (point, shape) pairs and joint limits,
+    and its gradients, where every factor is positive and qbar != 0
+    (navigation_function.shape_navigation_value_and_gradients; the same
+    formulas).
 
     Returns:
         (ok, W, dW_dqbar, dW_dphi); ok is False where a factor is <= 0 or
@@ -433,6 +438,16 @@ def pairs_interior(
                 gradients[m, i] *= slope
         values[m] = value
         log_psi += math.log(value)
+    limits = limit_index.size
+    limit_values = np.empty(limits)
+    for m in range(limits):  # navigation_function.joint_limit_factors
+        qi = q[limit_index[m]]
+        h = 0.5 * (limit_upper[m] - limit_lower[m])
+        value = (qi - limit_lower[m]) * (limit_upper[m] - qi) / (h * h)
+        if not value > 0.0:
+            return False, 0.0, dW_dqbar, dW_dphi
+        limit_values[m] = value
+        log_psi += math.log(value)
     log_s_kappa = kappa * math.log(s)
     if log_s_kappa > log_psi:
         log_a = log_s_kappa + math.log(1.0 + math.exp(log_psi - log_s_kappa))
@@ -450,6 +465,11 @@ def pairs_interior(
             for i in range(d):
                 projection += gradients[m, i] * J[i, j]
             grad[j] += weight * projection
+    for m in range(limits):
+        weight = math.exp(log_psi - log_a - math.log(limit_values[m]))
+        i = limit_index[m]
+        h = 0.5 * (limit_upper[m] - limit_lower[m])
+        grad[i] += weight * (limit_upper[m] + limit_lower[m] - 2.0 * q[i]) / (h * h)
     scale = -k * u / kappa
     qbar_scale = 2.0 * k * inv_root * math.exp(log_psi - log_a)
     for j in range(n):
@@ -480,6 +500,9 @@ def pairs_rate_and_acceleration(
     sizes2,
     signs,
     saturations,
+    limit_index,
+    limit_lower,
+    limit_upper,
     law,
     kappa,
     lam,
@@ -507,6 +530,10 @@ def pairs_rate_and_acceleration(
         sizes2,
         signs,
         saturations,
+        q,
+        limit_index,
+        limit_lower,
+        limit_upper,
         kappa,
         lam,
         k,
@@ -572,7 +599,8 @@ def least_pair_level(
 def pair_arrays(world) -> tuple:
     """A ShapeWorld's pairs as the arrays pairs_interior takes: (pair_point,
     kinds, centers, rotations, inverse_axes, exponents, sizes2, signs,
-    saturations); least_pair_level takes all but the last."""
+    saturations); least_pair_level takes all but the last. The joint limits'
+    arrays are limit_arrays'."""
     pairs = world.pairs
     d = world.dimension
     count = len(pairs)
@@ -609,6 +637,17 @@ def pair_arrays(world) -> tuple:
         sizes2,
         signs,
         saturations,
+    )
+
+
+def limit_arrays(world) -> tuple:
+    """A ShapeWorld's joint limits as the arrays pairs_interior takes after q:
+    (limit_index, limit_lower, limit_upper)."""
+    limits = world.joint_limits
+    return (
+        np.array([j.index for j in limits], dtype=np.int64),
+        np.array([j.lower for j in limits], dtype=float),
+        np.array([j.upper for j in limits], dtype=float),
     )
 
 

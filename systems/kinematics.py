@@ -5,8 +5,9 @@ origin of a named frame E (the end effector) in the world frame W,
 
     x = f(q) = p_WE(q)[:d],    J(q) = df/dq,    Jdot(q, qdot) qdot,
 
-for a model with as many positions as task coordinates (nq = nv = d), whose
-joints all have qdot = v (revolute, prismatic, planar, universal, screw), so
+for a model with at least as many positions as task coordinates (nq = nv >=
+d; a redundant arm's path comes from a posture rule, systems/posture.py),
+whose joints all have qdot = v (revolute, prismatic, planar, universal, screw), so
 that the Jacobian with respect to v is df/dq. Section 5 of the paper needs
 exactly this: the obstacles live in task space and reach joint space through
 O_i(q) = O_xi(f(q)), and the joint-space path is phi = f^-1(phi_x) with
@@ -32,7 +33,7 @@ tolerance * max(1 m, ||x||) is converged.
 import numbers
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, ExtractValue
+from pydrake.autodiffutils import AutoDiffXd, ExtractValue, InitializeAutoDiff
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 
@@ -76,7 +77,7 @@ class PlantKinematics:
     def __init__(self, plant: MultibodyPlant, frame_name: str, dimension: int):
         """
         Args:
-            plant: a finalized float MultibodyPlant with nq = nv = dimension,
+            plant: a finalized float MultibodyPlant with nq = nv >= dimension,
                 whose joints are revolute, prismatic, planar, universal or
                 screw joints. It is cloned; later changes to it are not seen.
             frame_name: the name of the end-effector frame E (unique in the
@@ -87,7 +88,7 @@ class PlantKinematics:
         Raises:
             ValueError: dimension is not 2 or 3, the plant is not a finalized
                 float plant, no (or more than one) frame has the name,
-                nq != nv, nq != dimension, or a joint type is not supported.
+                nq != nv, nq < dimension, or a joint type is not supported.
         """
         if not isinstance(dimension, numbers.Integral) or dimension not in (2, 3):
             raise ValueError(f"dimension must be 2 or 3, got {dimension!r}")
@@ -111,10 +112,11 @@ class PlantKinematics:
                 f"the plant has {nq} positions but {nv} velocities; PlantKinematics "
                 "needs nq = nv (no quaternion floating bodies)"
             )
-        if nq != dimension:
+        if nq < dimension:
             raise ValueError(
                 f"the plant has {nq} positions but the task point has {dimension} "
-                "coordinates; the kinematics must be square (nq = dimension)"
+                "coordinates; the kinematics needs at least one joint per task "
+                "coordinate (nq >= dimension)"
             )
         angular = np.zeros(nq, dtype=bool)
         for index in plant.GetJointIndices():
@@ -150,7 +152,7 @@ class PlantKinematics:
 
     @property
     def num_positions(self) -> int:
-        """nq, the number of generalized positions (= dimension)."""
+        """nq, the number of generalized positions."""
         return self._plant.num_positions()
 
     @property
@@ -185,6 +187,27 @@ class PlantKinematics:
             context, JacobianWrtVariable.kV, frame, self._origin, world, world
         )
         return bias[: self._dimension, 0]
+
+    def hessians(self, q) -> np.ndarray:
+        """The second derivatives of f at a float q, shape (d, nq, nq):
+        [k, i, m] is d^2 f_k / dq_i dq_m, exact (AutoDiffXd of J)."""
+        q = _finite_vector(q, self.num_positions, "q")
+        jacobian = self.jacobian(InitializeAutoDiff(q).reshape(-1))
+        n = self.num_positions
+        return np.array(
+            [[entry.derivatives() for entry in row] for row in jacobian]
+        ).reshape(self._dimension, n, n)
+
+    def third_derivative_times(self, q, qdot) -> np.ndarray:
+        """d/dq (D^2 f(q)[qdot, qdot]) at float q, qdot, shape (d, nq): row k
+        is sum_ij d^3 f_k / dq_i dq_j dq_m qdot_i qdot_j, exact (AutoDiffXd
+        of Jdot(q, qdot) qdot with qdot held fixed)."""
+        q = _finite_vector(q, self.num_positions, "q")
+        qdot = _finite_vector(qdot, self.num_positions, "qdot")
+        bias = self.jacobian_dot_times(InitializeAutoDiff(q).reshape(-1), qdot)
+        return np.array([entry.derivatives() for entry in bias]).reshape(
+            self._dimension, self.num_positions
+        )
 
     def singular_values(self, q) -> np.ndarray:
         """The singular values of J(q) (float), in descending order."""
@@ -250,7 +273,8 @@ class PlantKinematics:
                     f"{s[-1]:.3g}, largest {s[0]:.3g}) with the residual "
                     f"{residual_norm:.3g} m"
                 )
-            step = vt.T @ ((u.T @ residual) / s)
+            # the least-norm step J^+ (x - f(q)); J^-1 (x - f(q)) for nq = d
+            step = vt[: s.size].T @ ((u.T @ residual) / s)
             for _ in range(_MAX_HALVINGS + 1):
                 trial = q + step
                 trial_residual = x - self.forward(trial)
@@ -445,3 +469,22 @@ class RobotPoints:
             points[indices] = p[:d].T
             jacobians[indices] = J.reshape(len(indices), 3, nv)[:, :d]
         return points, jacobians
+
+
+def model_joint_limits(plant: MultibodyPlant) -> tuple:
+    """The position limits of every one-coordinate joint that has both, as
+    systems.navigation_function.JointLimit, in the order of q."""
+    from systems.navigation_function import JointLimit
+
+    limits = []
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        if joint.num_positions() != 1:
+            continue
+        lower = float(joint.position_lower_limits()[0])
+        upper = float(joint.position_upper_limits()[0])
+        if np.isfinite(lower) and np.isfinite(upper) and lower < upper:
+            limits.append(
+                JointLimit(joint.position_start(), joint.name(), lower, upper)
+            )
+    return tuple(sorted(limits, key=lambda limit: limit.index))

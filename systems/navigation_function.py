@@ -398,6 +398,59 @@ class FactorPair(NamedTuple):
 
 
 @dataclass(frozen=True)
+class JointLimit:
+    """A joint's position range, kept by the factor
+
+        L(q) = (q_i - lower)(upper - q_i) / h^2,    h = (upper - lower) / 2,
+
+    which is 1 at mid-range, positive strictly inside the range and 0 on its
+    ends: a joint-space obstacle of the paper's Sections 2 to 4, so U < 1
+    keeps q_i strictly inside (PAPER_NOTES, "The whole robot").
+
+    Attributes:
+        index: i, the joint's position index in q.
+        name: the joint's name.
+        lower, upper: the limits, lower < upper [rad or m].
+    """
+
+    index: int
+    name: str
+    lower: float
+    upper: float
+
+    @property
+    def half_range(self) -> float:
+        """h = (upper - lower) / 2."""
+        return 0.5 * (self.upper - self.lower)
+
+
+def joint_limit_factors(q, limits) -> tuple[np.ndarray, np.ndarray]:
+    """Each limit's factor L(q) and its gradient in q (float or AutoDiffXd).
+
+    Returns:
+        (values, gradients_q): shape (L,) and (L, n).
+    """
+    n = len(q)
+    dtype = object if np.asarray(q).dtype == object else float
+    values = np.empty(len(limits), dtype=dtype)
+    gradients = np.zeros((len(limits), n), dtype=dtype)
+    for m, limit in enumerate(limits):
+        qi = q[limit.index]
+        h2 = limit.half_range**2
+        values[m] = (qi - limit.lower) * (limit.upper - qi) / h2
+        gradients[m, limit.index] = (limit.upper + limit.lower - 2.0 * qi) / h2
+    return values, gradients
+
+
+def joint_limit_margins(q, limits) -> np.ndarray:
+    """min(q_i - lower, upper - q_i) of each limit, negative outside [rad or m]."""
+    q = np.asarray(q, dtype=float)
+    return np.array(
+        [min(q[j.index] - j.lower, j.upper - q[j.index]) for j in limits], dtype=float
+    )
+
+
+@dataclass(frozen=True)
 class ShapeWorld:
     """The workspace F among shapes, and the points of the robot kept in it.
 
@@ -411,12 +464,15 @@ class ShapeWorld:
             factor is then h(O) = 1 - (1 - O / O_d)^3 for O < O_d and 1
             above, with O_d the value O takes at distance d from a sphere of
             the factor's size (saturated_factor).
+        joint_limits: JointLimit of each joint kept inside its range, whose
+            factors follow the pairs' in Psi (never saturated).
     """
 
     boundary: object
     obstacles: tuple
     spheres: tuple = ()
     influence: float | None = None
+    joint_limits: tuple = ()
 
     @property
     def boundary_center(self) -> np.ndarray:
@@ -475,6 +531,7 @@ class ShapeWorld:
 
         if (
             self.spheres
+            or self.joint_limits
             or self.influence is not None
             or not all(isinstance(s, Sphere) for s in self.shapes)
         ):
@@ -569,7 +626,15 @@ def factor_levels(points: np.ndarray, world: ShapeWorld) -> np.ndarray:
 
 
 def shape_navigation_value_and_gradients(
-    qbar, points, jacobians, world: ShapeWorld, *, kappa: int, lam: float, k: float
+    qbar,
+    points,
+    jacobians,
+    world: ShapeWorld,
+    *,
+    kappa: int,
+    lam: float,
+    k: float,
+    q=None,
 ):
     """W = k U of (26) with Psi over every (point, shape) pair, and its gradients.
 
@@ -580,6 +645,7 @@ def shape_navigation_value_and_gradients(
         jacobians: their translational Jacobians dp_j/dq, shape
             (world.num_points, d, n).
         world, kappa, lam, k: as navigation_value_and_gradients.
+        q: the joint positions, needed when the world has joint limits.
 
     Returns:
         (W, dW_dqbar, dW_dphi), each gradient of shape (n,).
@@ -600,6 +666,12 @@ def shape_navigation_value_and_gradients(
         [gradients[m].dot(jacobians[j]) for m, j in enumerate(point_index)],
         dtype=gradients.dtype,
     ).reshape(len(point_index), qbar.size)
+    if world.joint_limits:
+        if q is None:
+            raise ValueError("a world with joint limits needs q")
+        limit_values, limit_gradients = joint_limit_factors(q, world.joint_limits)
+        values = np.concatenate([values, limit_values])
+        gradients_q = np.concatenate([gradients_q, limit_gradients])
     return product_potential(qbar, values, gradients_q, kappa=kappa, lam=lam, k=k)
 
 

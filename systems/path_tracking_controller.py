@@ -618,6 +618,7 @@ def PathTrackingController_(T):
             elif kernel and params.law != "quadratic":
                 self._pair_kernel_arguments = (
                     *float_kernel.pair_arrays(world),
+                    *float_kernel.limit_arrays(world),
                     *_kernel_arguments(_NO_SPHERES, params)[4:],
                 )
             elif kernel:
@@ -715,6 +716,7 @@ def PathTrackingController_(T):
                         kappa=p.kappa,
                         lam=p.lam,
                         k=p.k,
+                        q=q,
                     )
                 p_WE, J_WE = self._task_kinematics(q)
                 return navigation_value_and_gradients(

@@ -553,11 +553,7 @@ class TaskSpacePath(_CurvePath):
         """
         if speed_law not in ("task", "joint"):
             raise ValueError(f"speed_law must be task or joint, got {speed_law!r}")
-        if curve.dimension != kinematics.num_positions:
-            raise ValueError(
-                f"the curve has {curve.dimension} coordinates but the model has "
-                f"{kinematics.num_positions} joints"
-            )
+        self._check_sizes(curve, kinematics)
         self.curve = curve
         self.kinematics = kinematics
         self.speed = float(speed)
@@ -567,16 +563,24 @@ class TaskSpacePath(_CurvePath):
         guess = np.asarray(guess, dtype=float)
         while True:
             self._tabulate(guess, samples)
-            self.max_task_deviation = self._largest_midpoint_deviation()
-            if self.max_task_deviation <= self.TABLE_DEVIATION:
+            deviation = self._largest_midpoint_deviation()
+            if deviation <= self.TABLE_DEVIATION:
                 break
             if samples >= 64 * 720:
                 raise IKError(
                     "the inverse-kinematics branch cannot be tabulated to "
                     f"{self.TABLE_DEVIATION:g} m: with {samples} points per lap "
-                    f"it deviates {self.max_task_deviation:.3g} m from the path"
+                    f"it deviates {deviation:.3g} from the path"
                 )
             samples *= 2
+
+    @staticmethod
+    def _check_sizes(curve, kinematics) -> None:
+        if curve.dimension != kinematics.num_positions:
+            raise ValueError(
+                f"the curve has {curve.dimension} coordinates but the model has "
+                f"{kinematics.num_positions} joints"
+            )
 
     @property
     def winding(self) -> np.ndarray:
@@ -688,7 +692,8 @@ class TaskSpacePath(_CurvePath):
             )
             for r in self._r[:-1] + 0.5 * self._step
         ]
-        return float(max(deviations))
+        self.max_task_deviation = float(max(deviations))
+        return self.max_task_deviation
 
     def evaluate(self, r) -> PathPoint:
         is_float = isinstance(r, float)
@@ -790,3 +795,89 @@ def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60, values=
     if value <= values[i]:
         return float(best), value
     return float(grid[i]), values[i]
+
+
+class PostureTaskPath(TaskSpacePath):
+    """A task-space curve phi_x(r) for an arm with nq > d joints: phi(r) is
+    the posture rule's solution (systems.posture), continued along r from
+    a seed at the curve's start.
+
+    The table, its quintic Hermite interpolation, the continuation and the
+    closing test are TaskSpacePath's; phi' and phi'' at the table points
+    come from the differentiated KKT system instead of J^-1, and every point
+    is checked to be a regular minimum of the rule (no saddle, J and the KKT
+    matrix regular). The table is refined until the interpolated phi at
+    every interval's midpoint is within TABLE_DEVIATION of the rule's
+    solution there (``max_joint_deviation``, max over the joints, in rad or
+    m), and ``max_task_deviation`` is measured as for TaskSpacePath.
+    """
+
+    TABLE_DEVIATION = 1e-7
+    """Largest deviation of the interpolated phi from the rule's solution at
+    the midpoints [rad or m], a tenth of the 1e-6 the paths' contract
+    allows."""
+
+    def __init__(self, *, curve, kinematics, guess, rule, **kwargs):
+        """
+        Args:
+            curve, kinematics, guess, speed, speed_law, samples: as
+                TaskSpacePath, with kinematics of nq >= d joints.
+            rule: the systems.posture.PostureRule (rest posture, weights).
+
+        Raises:
+            systems.kinematics.IKError: the rule fails somewhere on the
+                curve (no convergence, a singular J or KKT matrix, a saddle),
+                the branch jumps, or it does not close; the message says at
+                which r.
+        """
+        from systems.posture import PostureSolver
+
+        self.solver = PostureSolver(kinematics, rule)
+        super().__init__(curve=curve, kinematics=kinematics, guess=guess, **kwargs)
+
+    @staticmethod
+    def _check_sizes(curve, kinematics) -> None:
+        if curve.dimension != kinematics.dimension:
+            raise ValueError(
+                f"the curve has {curve.dimension} coordinates but the task point "
+                f"has {kinematics.dimension}"
+            )
+
+    def _solve_at(self, r: float, guess: np.ndarray) -> np.ndarray:
+        from systems.kinematics import IKError
+
+        x = self.curve.evaluate(r)[0]
+        try:
+            return self.solver.solve(x, guess)[0]
+        except IKError as error:
+            raise IKError(
+                f"the posture rule fails at r = {r:.4f} on the path: {error}"
+            ) from None
+
+    def _derivative(self, q, r: float) -> np.ndarray:
+        _, dx, _ = self.curve.evaluate(r)
+        return self.solver.derivatives(q, dx)[0]
+
+    def _second_derivative(self, q, dq, r: float) -> np.ndarray:
+        _, dx, ddx = self.curve.evaluate(r)
+        return self.solver.derivatives(q, dx, ddx)[2]
+
+    def _largest_midpoint_deviation(self) -> float:
+        """max_j max_i |phi_i(r_j + h/2) - q_i*(r_j + h/2)| over the table,
+        with q* the rule's solution, to second order in the deviation: the
+        Newton step -K^-1 F from the interpolated phi and its least-squares
+        multipliers [rad or m]."""
+        joint, task = 0.0, 0.0
+        solver = self.solver
+        n = self.num_positions
+        for r in self._r[:-1] + 0.5 * self._step:
+            phi = self.evaluate(float(r)).phi
+            x = self.curve.evaluate(r)[0]
+            mu = solver.multipliers(phi)
+            K = solver.kkt_matrix(phi, mu)[0]
+            step = np.linalg.solve(K, -solver.kkt_residual(phi, mu, x))
+            joint = max(joint, float(np.max(np.abs(step[:n]))))
+            task = max(task, float(np.linalg.norm(self.kinematics.forward(phi) - x)))
+        self.max_joint_deviation = joint
+        self.max_task_deviation = task
+        return joint

@@ -248,7 +248,15 @@ def test_the_compiled_pair_kernel_matches_the_numpy_code(arm):
         qbar = rng.uniform(-0.3, 0.3, 3)
         points, jacobians = points_at(arm, qbar + phi)
         ok, W, dW_dqbar, dW_dphi = float_kernel.pairs_interior(
-            qbar, points, jacobians, *arrays, float(KAPPA), 1e6, K
+            qbar,
+            points,
+            jacobians,
+            *arrays,
+            qbar + phi,
+            *float_kernel.limit_arrays(WORLD),
+            float(KAPPA),
+            1e6,
+            K,
         )
         values, _ = factor_values(points, WORLD)
         # it declines exactly where a factor is not positive
@@ -353,7 +361,15 @@ def test_the_compiled_kernel_saturates_as_the_numpy_code(arm):
         qbar = rng.uniform(-0.3, 0.3, 3)
         points, jacobians = points_at(arm, qbar + phi)
         ok, W, dW_dqbar, _ = float_kernel.pairs_interior(
-            qbar, points, jacobians, *arrays, float(KAPPA), 1.0, K
+            qbar,
+            points,
+            jacobians,
+            *arrays,
+            qbar + phi,
+            *float_kernel.limit_arrays(INFLUENCE),
+            float(KAPPA),
+            1.0,
+            K,
         )
         if not ok:
             continue

@@ -504,11 +504,11 @@ GENERIC_CASES = [
         "workspace.boundary.center: must have 2 or 3 entries",
     ),
     (
-        "joints against task coordinates",
-        yaml_load(filename=str(PAPER_SCENARIO)),
-        updater("arm", urdf="package://navtrack/spatial_arm.urdf"),
-        "arm.urdf: the model has 3 position(s), 3 velocity(ies) and 3 actuator(s), "
-        "but the task space has 2 coordinates",
+        "fewer joints than task coordinates",
+        SPATIAL,
+        updater("arm", urdf="package://navtrack/two_link_arm.urdf"),
+        "arm.urdf: the model has 2 position(s), 2 velocity(ies) and 2 actuator(s), "
+        "but the task space has 3 coordinates",
     ),
     (
         "obstacle centre entries",
