@@ -130,6 +130,8 @@ def obstacle_name(index) -> str:
     run_scenario reports "boundary" for the wall O_1 and i for the i-th entry
     of ``workspace.obstacles``, which the paper numbers from O_2.
     """
+    if index == "joint_limit":
+        return "a joint limit"
     return "wall O_1" if index == "boundary" else f"O_{int(index) + 2}"
 
 

@@ -269,6 +269,9 @@ class ScenarioSimulation:
             ),
             min_signed_distance_links=self.link_distance(trajectory.q),
             lam=self.scenario.controller.lambda_,
+            min_joint_limit_margin=joint_limit_summary(
+                self.handles.plant, trajectory.q
+            ),
         )
         kinematics = self.handles.kinematics
         return Result(
@@ -661,6 +664,7 @@ def summarize(
     min_clearance_spheres: list | None = None,
     min_signed_distance_links: float | None = None,
     lam: float | None = None,
+    min_joint_limit_margin: list | None = None,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
@@ -703,7 +707,23 @@ def summarize(
         "min_clearance_spheres": list(min_clearance_spheres or []),
         "min_signed_distance_links": min_signed_distance_links,
         "lambda": None if lam is None else float(lam),
+        "min_joint_limit_margin": list(min_joint_limit_margin or []),
     }
+
+
+def joint_limit_summary(plant, q: np.ndarray) -> list:
+    """summary.json ``min_joint_limit_margin``: per position of q, the least
+    min(q_i - lower_i, upper_i - q_i) over the logged positions q (shape
+    (m, nq)) [rad or m], None for a coordinate without both limits."""
+    from systems.kinematics import model_joint_limits
+
+    result = [None] * plant.num_positions()
+    q = np.asarray(q, dtype=float).reshape(-1, plant.num_positions())
+    for limit in model_joint_limits(plant):
+        column = q[:, limit.index]
+        margin = np.minimum(column - limit.lower, limit.upper - column)
+        result[limit.index] = float(margin.min())
+    return result
 
 
 def _obstacle_dict(obstacle) -> dict:
@@ -833,7 +853,14 @@ def main(argv=None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 1
     collision = result.summary["collision"]
-    if collision is not None:
+    if collision is not None and collision["obstacle"] == "joint_limit":
+        print(
+            f"note: joint {collision['joint']!r} reached its {collision['limit']} "
+            f"limit at t = {collision['time']:.6g} s; cause: {collision['cause']} "
+            f"({EXIT_CAUSES[collision['cause']]})",
+            file=sys.stderr,
+        )
+    elif collision is not None:
         obstacle = collision["obstacle"]
         into = (
             "the wall" if obstacle == "boundary" else f"workspace.obstacles[{obstacle}]"

@@ -929,6 +929,7 @@ def check_arm(scenario):
         )
     if scenario.arm.collision_spheres:
         _check_collision_spheres_clear(scenario, plant, path, q0)
+        _check_factors_positive(scenario, plant, path, q0)
     return robot.ScenarioRobot(
         plant=plant, kinematics=kinematics, two_link=two_link, path=path, q0=q0
     )
@@ -1013,6 +1014,67 @@ def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
         f"r = {r_min:.4f}; no law can track it there (every collision sphere "
         f"needs at least path.epsilon = {epsilon} m along the path)",
     )
+
+
+def _check_factors_positive(scenario, plant, path, q0) -> None:
+    """Every factor of Psi positive at q(0) and along phi(r) (PATH_SAMPLES
+    points per lap) for the guarded collision spheres: the inflated cover of
+    a superellipsoid (systems.shapes.inflated_for_sphere) is larger than the
+    shape grown by the sphere's radius, so a sphere clear of a shape in
+    Euclidean distance can still be inside its factor's zero set."""
+    from systems.kinematics import RobotPoints
+    from systems.navigation_function import ShapeWorld, factor_values
+
+    world = scenario.world()
+    if not isinstance(world, ShapeWorld) or not world.spheres:
+        return
+    robot_points = RobotPoints(
+        plant, scenario.arm.end_effector_frame, world.spheres, world.dimension
+    )
+    context = plant.CreateDefaultContext()
+
+    def least(q):
+        plant.SetPositions(context, q)
+        values = factor_values(robot_points.positions(context), world)[0]
+        m = int(np.argmin(values))
+        return values[m], world.pairs[m]
+
+    def describe(pair):
+        point = (
+            "the end effector"
+            if pair.point == 0
+            else f"arm.collision_spheres[{pair.point - 1}]"
+        )
+        shape = (
+            "the boundary"
+            if pair.shape == 0
+            else f"workspace.obstacles[{pair.shape - 1}]"
+        )
+        return point, shape
+
+    value, pair = least(q0)
+    point, shape = describe(pair)
+    _check(
+        value > 0,
+        "arm.collision_spheres",
+        f"{point} starts inside the cover of {shape} grown by its radius (the "
+        "factor's zero set, larger than the Euclidean offset for a "
+        "superellipsoid) at q(0); every factor of Psi must start positive",
+    )
+    if path.period is not None:
+        r = np.linspace(0.0, path.period, PATH_SAMPLES, endpoint=False)
+    else:
+        r = np.linspace(*path.curve.domain, PATH_SAMPLES)
+    for s in r:
+        value, pair = least(path.phi(float(s)))
+        point, shape = describe(pair)
+        _check(
+            value > 0,
+            "path",
+            f"the reference path drives {point} into the cover of {shape} grown "
+            f"by its radius (the factor's zero set) at r = {s:.4f}; every factor "
+            "of Psi must stay positive along the path",
+        )
 
 
 SINGULAR_VALUE_MARGIN = 0.01

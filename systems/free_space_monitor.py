@@ -20,6 +20,8 @@ set, so the run ends the moment any point of the robot (the end effector or
 a collision sphere) reaches any shape it must avoid.
 """
 
+import math
+
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import (
@@ -88,6 +90,13 @@ class FreeSpaceMonitor(LeafSystem):
                 float_kernel.pair_arrays(world) if float_kernel.ENABLED else None
             )
         self._world = world
+        # joint limits (ShapeWorld.joint_limits) as arrays: q_i - lower and
+        # upper - q_i are the witness's joint-space levels [rad or m]
+        limits = getattr(world, "joint_limits", ())
+        self._limits = limits
+        self._limit_index = np.array([j.index for j in limits], dtype=np.int64)
+        self._limit_lower = np.array([j.lower for j in limits], dtype=float)
+        self._limit_upper = np.array([j.upper for j in limits], dtype=float)
         self._circles = (
             None
             if self._points is not None
@@ -137,16 +146,48 @@ class FreeSpaceMonitor(LeafSystem):
         index = int(np.argmin(levels))
         return float(levels[index]), index
 
+    def least_limit_margin(self, q) -> tuple[float, int, str]:
+        """(min over the limits of min(q_i - lower, upper - q_i), the limit's
+        index in world.joint_limits, "lower" or "upper"); (inf, -1, "") for a
+        world without joint limits."""
+        if not self._limits:
+            return math.inf, -1, ""
+        positions = np.asarray(q)[self._limit_index]
+        below = positions - self._limit_lower
+        above = self._limit_upper - positions
+        margins = np.minimum(below, above)
+        m = int(np.argmin(margins))
+        return float(margins[m]), m, "lower" if below[m] <= above[m] else "upper"
+
     def _least_clearance(self, context) -> float:
         if self._points is not None:
-            return self.least_level(self.points(context))[0]
+            level = self.least_level(self.points(context))[0]
+            if self._limits:
+                q = self._state_port.Eval(context)[: self._nq]
+                level = min(level, self.least_limit_margin(q)[0])
+            return level
         return self.least_clearance(self.end_effector(context))[0]
 
     def _on_exit(self, context, event):
         t = context.get_time()
         if self._points is not None:
             points = self.points(context)
-            pair = self._world.pairs[self.least_level(points)[1]]
+            level, index = self.least_level(points)
+            q = self._state_port.Eval(context)[: self._nq]
+            margin, limit, side = self.least_limit_margin(q)
+            if margin < level:
+                name = self._limits[limit].name
+                self.exit = {
+                    "time": float(t),
+                    "obstacle": "joint_limit",
+                    "position": [float(x) for x in points[0]],
+                    "joint": name,
+                    "limit": side,
+                }
+                return EventStatus.ReachedTermination(
+                    self, f"joint {name!r} reached its {side} limit at t = {t:.6f} s"
+                )
+            pair = self._world.pairs[index]
             what = (
                 "the end effector"
                 if pair.point == 0

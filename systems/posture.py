@@ -189,6 +189,12 @@ class PostureSolver:
         """
         x = np.asarray(x, dtype=float)
         q = np.array(guess, dtype=float)
+        if np.linalg.norm(self.kinematics.forward(q) - x) > 1e-6 * max(
+            1.0, float(np.linalg.norm(x))
+        ):
+            # Far from f(q) = x, Newton on the KKT system can wander: start
+            # from the guess projected onto the constraint (least-norm Newton).
+            q = self.kinematics.inverse(x, q, tolerance=tolerance)
         mu = self.multipliers(q)
         n = q.size
         position_scale = tolerance * max(1.0, float(np.linalg.norm(x)))

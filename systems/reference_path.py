@@ -522,6 +522,9 @@ class TaskSpacePath(_CurvePath):
     joint once per lap).
     """
 
+    _BRANCH = "inverse-kinematics branch"
+    _UNIT = "m"
+
     TABLE_DEVIATION = 1e-7
     """Largest task-space deviation of the interpolated branch [m], a tenth
     of the 1e-6 m the paths' contract allows (midpoints sample the maximum
@@ -568,9 +571,9 @@ class TaskSpacePath(_CurvePath):
                 break
             if samples >= 64 * 720:
                 raise IKError(
-                    "the inverse-kinematics branch cannot be tabulated to "
-                    f"{self.TABLE_DEVIATION:g} m: with {samples} points per lap "
-                    f"it deviates {deviation:.3g} from the path"
+                    f"the {self._BRANCH} cannot be tabulated to "
+                    f"{self.TABLE_DEVIATION:g} {self._UNIT}: with {samples} points "
+                    f"per lap it deviates {deviation:.3g} {self._UNIT} from the path"
                 )
             samples *= 2
 
@@ -634,7 +637,7 @@ class TaskSpacePath(_CurvePath):
                 h *= 0.5
                 if h < 1e-7 * (r_b - r_a):
                     raise IKError(
-                        f"the inverse kinematics cannot be continued past r = "
+                        f"the {self._BRANCH} cannot be continued past r = "
                         f"{r:.4f} on the path (a singular configuration)"
                     )
                 continue
@@ -665,7 +668,7 @@ class TaskSpacePath(_CurvePath):
             winding = turns * 2.0 * np.pi
             if np.max(np.abs(offset - winding)) > 1e-6:
                 raise IKError(
-                    "the inverse-kinematics branch does not close: after one lap "
+                    f"the {self._BRANCH} does not close: after one lap "
                     f"phi changes by {np.round(offset, 6).tolist()}, which is not "
                     "a whole number of turns of the revolute joints (and zero on "
                     "the prismatic ones)"
@@ -812,6 +815,9 @@ class PostureTaskPath(TaskSpacePath):
     m), and ``max_task_deviation`` is measured as for TaskSpacePath.
     """
 
+    _BRANCH = "posture rule's branch"
+    _UNIT = "rad"
+
     TABLE_DEVIATION = 1e-7
     """Largest deviation of the interpolated phi from the rule's solution at
     the midpoints [rad or m], a tenth of the 1e-6 the paths' contract
@@ -834,6 +840,11 @@ class PostureTaskPath(TaskSpacePath):
 
         self.solver = PostureSolver(kinematics, rule)
         super().__init__(curve=curve, kinematics=kinematics, guess=guess, **kwargs)
+
+    @property
+    def num_positions(self) -> int:
+        """nq, the model's joints (more than the curve's d coordinates)."""
+        return self.kinematics.num_positions
 
     @staticmethod
     def _check_sizes(curve, kinematics) -> None:

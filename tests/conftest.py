@@ -38,6 +38,7 @@ SUMMARY_KEYS = {
     "min_clearance_spheres",
     "min_signed_distance_links",
     "lambda",
+    "min_joint_limit_margin",
 }
 
 
