@@ -26,6 +26,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 
 from diagrams import robot
 from diagrams.robot import task_curve
+from systems import float_kernel
 from systems.cbf_qp_controller import CBF_QP, CONTROLLER_LAWS
 from systems.kinematics import IKError
 from systems.navigation_function import (
@@ -949,14 +950,16 @@ def sphere_clearance_table(world, robot_points, plant, q) -> np.ndarray:
     for m, row in enumerate(rows):
         plant.SetPositions(context, row)
         points[m] = robot_points.positions(context)
-    table = np.empty((rows.shape[0], len(world.spheres), 1 + len(world.obstacles)))
-    for j, sphere in enumerate(world.spheres):
-        table[:, j] = (
-            shape_clearances(points[:, j + 1], world).reshape(rows.shape[0], -1)
-            - sphere.radius
-        )
-        if not sphere.inside_boundary:
-            table[:, j, 0] = np.inf
+    count = len(world.spheres)
+    # every sphere's centre at every q in one call per shape
+    centres = points[:, 1:].reshape(-1, world.dimension)
+    table = shape_clearances(centres, world).reshape(rows.shape[0], count, -1)
+    radii = np.array([sphere.radius for sphere in world.spheres])
+    table = table - radii[np.newaxis, :, np.newaxis]
+    outside = [
+        j for j, sphere in enumerate(world.spheres) if not sphere.inside_boundary
+    ]
+    table[:, outside, 0] = np.inf
     return table[0] if q.ndim == 1 else table
 
 
@@ -1032,10 +1035,15 @@ def _check_factors_positive(scenario, plant, path, q0) -> None:
         plant, scenario.arm.end_effector_frame, world.spheres, world.dimension
     )
     context = plant.CreateDefaultContext()
+    arrays = float_kernel.pair_arrays(world)[:-1] if float_kernel.ENABLED else None
 
     def least(q):
         plant.SetPositions(context, q)
-        values = factor_values(robot_points.positions(context), world)[0]
+        points = robot_points.positions(context)
+        if arrays is not None:  # the factor's level has the factor's sign
+            level, m = float_kernel.least_pair_level(points, *arrays)
+            return level, world.pairs[m]
+        values = factor_values(points, world)[0]
         m = int(np.argmin(values))
         return values[m], world.pairs[m]
 

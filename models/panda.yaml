@@ -48,7 +48,7 @@ arm:
     - {frame: panda_link7, offset: [0.0, 0.0, 0.01], radius: 0.05}
     - {frame: panda_link8, offset: [0.042, 0.042, -0.02], radius: 0.04}
 workspace:
-  boundary: {center: [0.5, 0.0, 0.4], radius: 0.5}
+  boundary: {center: [0.5, 0.0, 0.4], radius: 0.6}
   obstacles:
     - {center: [0.5, 0.0, 0.17], semi_axes: [0.2, 0.25, 0.1], exponent: 8}
     - {center: [0.349, -0.286, 0.55], radius: 0.04}
@@ -61,7 +61,7 @@ path:
   rest_posture: [0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785]
 initial: {joints: [-0.824, -0.06, -0.39, -2.215, 0.705, 1.643, 0.785], r0: nearest}
 controller: {law: proposed, kappa: 8, start_potential: 4.0, influence_distance: 0.05, k: 10.0,
-             D1: [40.0, 40.0, 20.0, 20.0, 6.0, 6.0, 6.0], D2: [20.0, 20.0, 10.0, 10.0, 3.0, 3.0, 3.0],
+             D1: [15.0, 15.0, 8.0, 8.0, 3.0, 3.0, 3.0], D2: [7.5, 7.5, 4.0, 4.0, 1.5, 1.5, 1.5],
              gamma1: 1.0, gamma2: 10.0, gamma3: 0.8, gamma4: 5.0}
 implementation: {filter_time_constant: 0.0, sample_period: 0.0}
-simulation: {duration: 10.0}
+simulation: {duration: 20.0}

@@ -621,6 +621,16 @@ def PathTrackingController_(T):
                     *float_kernel.limit_arrays(world),
                     *_kernel_arguments(_NO_SPHERES, params)[4:],
                 )
+            # potential() through the compiled pair kernel: for worlds with
+            # joint limits (a redundant arm's many factors make the numpy
+            # code's r(0) scan take seconds); the other worlds keep the numpy
+            # code, and so their r(0) and their numbers
+            self._potential_arguments = None
+            if kernel and self._points is not None and world.joint_limits:
+                self._potential_arguments = (
+                    float_kernel.pair_arrays(world),
+                    float_kernel.limit_arrays(world),
+                )
             elif kernel:
                 # the quadratic law reads no factor: an empty world serves
                 self._kernel_arguments = _kernel_arguments(_NO_SPHERES, params)
@@ -708,6 +718,21 @@ def PathTrackingController_(T):
                     points, jacobians = self._points.positions_and_jacobians(
                         self._plant_context
                     )
+                    if self._potential_arguments is not None:
+                        pairs, limits = self._potential_arguments
+                        ok, W, dW_dqbar, dW_dphi = float_kernel.pairs_interior(
+                            qbar,
+                            points,
+                            jacobians,
+                            *pairs,
+                            q,
+                            *limits,
+                            float(p.kappa),
+                            p.lam,
+                            p.k,
+                        )
+                        if ok:
+                            return W, dW_dqbar, dW_dphi
                     return shape_navigation_value_and_gradients(
                         qbar,
                         points,

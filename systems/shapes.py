@@ -524,9 +524,10 @@ def _outside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
             # logarithms loses |log kappa| eps, but cannot overflow.
             with np.errstate(over="ignore", invalid="ignore"):
                 direct = mu * (eta_rows * r) ** (p - 2) * r
-            return np.where(
-                np.isfinite(direct), direct, np.exp(log_kappa + (p - 1) * np.log(r))
-            )
+            finite = np.isfinite(direct)
+            if finite.all():  # the logarithms' form is needed only on overflow
+                return direct
+            return np.where(finite, direct, np.exp(log_kappa + (p - 1) * np.log(r)))
 
         # Both 1 and kappa^(-1/(p-1)) bound the root from above, and Newton's
         # method on the convex increasing r + kappa r^(p-1) - 1 started above
