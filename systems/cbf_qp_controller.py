@@ -296,6 +296,7 @@ def shape_hessian(shape: "Shape", x: np.ndarray, *, wall: bool) -> np.ndarray:
 
 def pair_barrier_rows(
     *,
+    q: np.ndarray | None = None,
     points: np.ndarray,
     jacobians: np.ndarray,
     bias_accelerations: np.ndarray,
@@ -320,7 +321,11 @@ def pair_barrier_rows(
     barriers guard the same set, and O_m keeps its gradient away from the
     shape, where h(O_m) = 1 would leave the row empty.
 
+    A joint limit of the world adds the row of h = L(q), its factor
+    (navigation_function.JointLimit), after the pairs' rows.
+
     Args:
+        q: the joint positions, needed when the world has joint limits.
         points: the points p_j(q), the end effector first, shape
             (world.num_points, d).
         jacobians: their translational Jacobians dp_j/dq, shape
@@ -338,7 +343,8 @@ def pair_barrier_rows(
     """
     from systems.shapes import shape_function
 
-    count = len(world.pairs)
+    pairs = len(world.pairs)
+    count = pairs + len(world.joint_limits)
     h, h_dot = np.empty(count), np.empty(count)
     grad_q = np.empty((count, v.size))  # grad_x O_m^T J_j
     motion = np.empty(count)  # xdot_j^T Hess_x O_m xdot_j + grad_x O_m . Jdot_j v
@@ -353,6 +359,15 @@ def pair_barrier_rows(
         motion[m] = xdot[j].dot(hessian.dot(xdot[j])) + gradient.dot(
             bias_accelerations[j]
         )
+    # a joint limit's factor L(q) = (q_i - lower)(upper - q_i) / h^2:
+    # grad L = e_i (upper + lower - 2 q_i) / h^2, Hess L = -2 e_i e_i^T / h^2
+    for m, limit in enumerate(world.joint_limits, start=pairs):
+        i, qi, h2 = limit.index, q[limit.index], limit.half_range**2
+        h[m] = (qi - limit.lower) * (limit.upper - qi) / h2
+        grad_q[m] = 0.0
+        grad_q[m, i] = (limit.upper + limit.lower - 2.0 * qi) / h2
+        h_dot[m] = grad_q[m, i] * v[i]
+        motion[m] = -2.0 * v[i] * v[i] / h2
     A = np.linalg.solve(M, grad_q.T).T  # grad^T J_j M^-1 (M is symmetric)
     h_ddot_free = motion + A.dot(drift)
     b = -(h_ddot_free + 2.0 * alpha * h_dot + alpha**2 * h)
@@ -771,7 +786,7 @@ class CbfQpController(PathTrackingController_[float]):
             self._model_points = RobotPoints(
                 self._model, end_effector_frame, world.spheres, world.dimension
             )
-            num_rows = len(world.pairs)
+            num_rows = len(world.pairs) + len(world.joint_limits)
         else:
             num_rows = 1 + world.obstacle_radii.size
         self._filter = SafetyFilterQp(
@@ -833,6 +848,7 @@ class CbfQpController(PathTrackingController_[float]):
         if self._model_points is not None:
             points, jacobians = self._model_points.positions_and_jacobians(context)
             return pair_barrier_rows(
+                q=q,
                 points=points,
                 jacobians=jacobians,
                 bias_accelerations=self._model_points.bias_accelerations(context),

@@ -621,6 +621,9 @@ def PathTrackingController_(T):
                     *float_kernel.limit_arrays(world),
                     *_kernel_arguments(_NO_SPHERES, params)[4:],
                 )
+            elif kernel:
+                # the quadratic law reads no factor: an empty world serves
+                self._kernel_arguments = _kernel_arguments(_NO_SPHERES, params)
             # potential() through the compiled pair kernel: for worlds with
             # joint limits (a redundant arm's many factors make the numpy
             # code's r(0) scan take seconds); the other worlds keep the numpy
@@ -631,9 +634,6 @@ def PathTrackingController_(T):
                     float_kernel.pair_arrays(world),
                     float_kernel.limit_arrays(world),
                 )
-            elif kernel:
-                # the quadratic law reads no factor: an empty world serves
-                self._kernel_arguments = _kernel_arguments(_NO_SPHERES, params)
 
             # the quadratic law has no use for f(q) and df/dq
             self._no_kinematics = (
