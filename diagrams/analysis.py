@@ -15,6 +15,7 @@ Example:
 """
 
 import argparse
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,8 +37,9 @@ from diagrams.path_tracking import (
 )
 from diagrams.run_scenario import simulate
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.validation import factor_product_evaluator
 from systems.cbf_qp_controller import CBF_QP, NO_AUTODIFF
-from systems.navigation_function import obstacle_functions
+from systems.navigation_function import ShapeWorld, obstacle_functions
 from systems.path_tracking_controller import joint_damping
 
 
@@ -207,10 +209,19 @@ def _sorted(values: np.ndarray) -> np.ndarray:
     return values[np.lexsort((values.imag, values.real))]
 
 
-def _psi(scenario: Scenario, handles: PathTrackingHandles, q) -> float:
-    """Psi(q) = lambda prod O_i(f(q))."""
-    values, _ = obstacle_functions(handles.kinematics.forward(q), handles.world)
-    return scenario.controller.lambda_ * float(np.prod(values))
+def _psi_function(scenario: Scenario, handles: PathTrackingHandles):
+    """q -> Psi(q) = lambda prod O_i(f(q)); for a ShapeWorld the product of
+    every factor (the pairs' and the joint limits')."""
+    lam = scenario.controller.lambda_
+    if isinstance(handles.world, ShapeWorld):
+        log_product = factor_product_evaluator(scenario, handles.plant)
+        return lambda q: lam * math.exp(log_product(q))
+
+    def psi(q):
+        values, _ = obstacle_functions(handles.kinematics.forward(q), handles.world)
+        return lam * float(np.prod(values))
+
+    return psi
 
 
 def _mass_and_coriolis(plant, context, q, qdot):
@@ -235,7 +246,8 @@ def _predicted_eigenvalues(scenario, handles, q_d) -> np.ndarray:
     n = q_d.size
     M, _ = _mass_and_coriolis(plant, context, q_d, np.zeros(n))
     c = scenario.controller
-    stiffness = c.k * 2.0 * _psi(scenario, handles, q_d) ** (-1.0 / c.kappa)
+    psi = _psi_function(scenario, handles)
+    stiffness = c.k * 2.0 * psi(q_d) ** (-1.0 / c.kappa)
     damping = joint_damping(plant) + np.diag(c.D1)
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-stiffness * Minv, -Minv @ damping]])
@@ -280,6 +292,7 @@ def error_system_rates(scenario: Scenario, *, steps: int = 4000) -> ErrorSystemR
     c = scenario.controller
     damping = joint_damping(plant) + np.diag(c.D1)
     n = path.num_positions
+    psi = _psi_function(scenario, handles)
 
     def rates(r):
         point = path.evaluate(r)
@@ -298,7 +311,7 @@ def error_system_rates(scenario: Scenario, *, steps: int = 4000) -> ErrorSystemR
         point, v = rates(r)
         phi_dot = point.dphi * v
         M, C = _mass_and_coriolis(plant, context, point.phi, phi_dot)
-        stiffness = c.k * 2.0 * _psi(scenario, handles, point.phi) ** (-1.0 / c.kappa)
+        stiffness = c.k * 2.0 * psi(point.phi) ** (-1.0 / c.kappa)
         Minv = np.linalg.inv(M)
         return np.block(
             [[np.zeros((n, n)), np.eye(n)], [-stiffness * Minv, -Minv @ (C + damping)]]

@@ -76,6 +76,7 @@ PAPER_SCENARIO = (
     Path(__file__).resolve().parents[1] / "models" / "paper_experiment.yaml"
 )
 SPATIAL_SCENARIO = PAPER_SCENARIO.parent / "spatial_arm.yaml"
+PANDA_SCENARIO = PAPER_SCENARIO.parent / "panda.yaml"
 SAMPLE_PERIOD_US = 1000.0  # the paper's 1 ms sampling period
 # The README's Monte Carlo study: --continuous --accuracy 1e-5 --max-step 0.01.
 MONTE_CARLO_ACCURACY, MONTE_CARLO_MAX_STEP = 1e-5, 0.01
@@ -626,6 +627,8 @@ def run(
         )
         for _ in range(repeats)
     )
+    say("Panda (7 joints, 44 collision spheres, joint limits), one evaluation")
+    panda = panda_evaluation(samples, batches, repeats, 0.05 if quick else 2.0)
     workers = len(os.sched_getaffinity(0))
     say(f"Monte Carlo, {workers * repeats} samples of both laws, {duration:g} s each")
     mc = monte_carlo(scenario, samples=workers * repeats, duration=duration)
@@ -648,9 +651,42 @@ def run(
             "experiment": experiment,
             "continuous": continuous,
             "spatial_arm": spatial,
+            "panda": panda,
             "monte_carlo": mc,
         },
     }
+
+
+def panda_evaluation(samples: int, batches: int, repeats: int, duration: float):
+    """One controller evaluation of models/panda.yaml (the whole arm among its
+    shapes, joint limits on), at the states of a continuous `duration` s run.
+
+    Returns:
+        {"factors", "controller_eval_us", "controller_derivatives_eval_us",
+        "wall_time_s" of the run, "duration_s"}.
+    """
+    scenario = continuous_configuration(
+        load_scenario(PANDA_SCENARIO, check_navigation_function=False)
+    )
+    diagram, handles = make_path_tracking_diagram(scenario)
+    run = time_path_tracking(diagram, handles, scenario, duration)
+    world = handles.controller.world
+    result = {
+        "factors": len(world.pairs) + len(world.joint_limits),
+        "duration_s": duration,
+        "wall_time_s": run.wall_time_s,
+    }
+    for key, with_force in (
+        ("controller_eval_us", True),
+        ("controller_derivatives_eval_us", False),
+    ):
+        result[key] = statistics.median(
+            controller_evaluation_us(
+                run, handles.controller, samples, batches, with_force=with_force
+            )
+            for _ in range(repeats)
+        )
+    return result
 
 
 def format_table(results: dict) -> str:
@@ -722,6 +758,7 @@ def format_table(results: dict) -> str:
             f"{sp['controller_derivatives_eval_us']:.1f} us",
             "",
         ),
+        *_panda_rows(d),
         (
             "navigation function, 1 / 4 / 16 / 64 obstacles",
             " / ".join(f"{nav[key]:.1f}" for key in nav) + " us",
@@ -753,6 +790,22 @@ def format_table(results: dict) -> str:
         f"kernel {'on' if d['float_kernel'] else 'off (numba not installed)'}."
     )
     return "\n".join(lines)
+
+
+def _panda_rows(details: dict) -> list:
+    """The Panda's row (absent from a benchmark.json of an older version)."""
+    panda = details.get("panda")
+    if panda is None:
+        return []
+    return [
+        (
+            f"Panda ({panda['factors']} factors): one evaluation / time "
+            "derivatives alone",
+            f"{panda['controller_eval_us']:.1f} / "
+            f"{panda['controller_derivatives_eval_us']:.1f} us",
+            "<= 200 us (one evaluation)",
+        )
+    ]
 
 
 def main(argv=None) -> int:
