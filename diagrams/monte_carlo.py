@@ -4,7 +4,17 @@ The paper proves avoidance and tracking "for almost every initial position"
 (Theorem 1). This samples initial end-effector positions uniformly in F (the
 elbow branch drawn at random among the branches that reach them), starts at
 rest with r(0) = nearest, and runs the proposed law and, on the same samples,
-the naive law.
+the naive law. A model with more joints than task coordinates (the Panda)
+is sampled in joint space instead: q(0) uniform within the joint limits,
+kept when every factor of Psi is positive (the end effector in F, every
+collision sphere clear, every joint inside its limits). With
+--end-effector-only, the proposed law also runs with the collision spheres
+measured but not avoided (arm.guard_collision_spheres: false).
+
+Far from the path U is flat, and most uniform starts of a many-joint arm sit
+on that plateau (kU(0) near k), where a count of exits says little: next to
+the exits, monte_carlo_convergence.png shows the time to converge against
+the start's distance from the path, ||q(0) - phi(r(0))||.
 
 Runs in parallel on the local cores (one process per core, each building its
 diagrams once and resetting the context per sample), or on a Dask cluster
@@ -35,6 +45,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -46,12 +57,14 @@ from diagrams.atomic_files import (
     write_text_atomically,
 )
 from diagrams.figures import draw_workspace, save_figure
+from diagrams.robot import is_redundant
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from diagrams.scenario import (
     Scenario,
     ScenarioError,
     load_scenario,
     scenario_from_yaml,
+    validate_scenario,
 )
 from diagrams.validation import (
     SINGULAR_MARGIN,
@@ -60,12 +73,27 @@ from diagrams.validation import (
     check_arm,
     sphere_clearance_table,
 )
+from systems import float_kernel
 from systems.kinematics import IKError, RobotPoints
-from systems.navigation_function import clearances, shape_clearances
+from systems.navigation_function import (
+    ShapeWorld,
+    clearances,
+    factor_levels,
+    shape_clearances,
+)
 
 CONVERGED_ERROR = 1e-3  # [rad], "converged": ||q - phi(r)|| below this for good
 LAWS = ("proposed", "naive")
+END_EFFECTOR_ONLY = "end_effector_only"
+"""The third law entry (--end-effector-only): the proposed law with
+arm.guard_collision_spheres false, the collision spheres measured, not
+avoided (the joint limits stay guarded where arm.joint_limits is true)."""
+ALL_LAWS = (*LAWS, END_EFFECTOR_ONLY)
 PARTIAL_NAME = "monte_carlo.partial.jsonl"
+START_MARGIN = 1e-3
+"""[m] A start is kept only when every point of the robot is more than this
+inside F (in level for each factor, and in Euclidean clearance for the end
+effector): q(0) must lie in the interior of F."""
 
 
 def sample_initial_positions(
@@ -93,8 +121,15 @@ def sample_initial_positions(
         a start is also rejected unless every sphere is more than 1 mm
         clear of every obstacle (and of the wall where it applies), counted
         as "spheres_not_clear".
+
+    A model with more joints than task coordinates is sampled in joint
+    space instead (sample_initial_joints), from the same seed.
     """
     model = check_arm(scenario)
+    if is_redundant(scenario, model.kinematics):
+        return sample_initial_joints(
+            scenario, samples, seed, rejected=rejected, model=model
+        )
     shapes = not scenario.workspace.spheres_only
     world = (
         scenario.workspace.shape_world()
@@ -163,6 +198,149 @@ def sample_initial_positions(
     return result
 
 
+def joint_position_box(plant) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper): the model's position limits, each entry finite.
+
+    Raises:
+        ScenarioError: a joint has no finite position limits (naming it).
+    """
+    lower = np.asarray(plant.GetPositionLowerLimits(), dtype=float)
+    upper = np.asarray(plant.GetPositionUpperLimits(), dtype=float)
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        start, count = joint.position_start(), joint.num_positions()
+        rows = slice(start, start + count)
+        if count and not (
+            np.all(np.isfinite(lower[rows]))
+            and np.all(np.isfinite(upper[rows]))
+            and np.all(lower[rows] < upper[rows])
+        ):
+            raise ScenarioError(
+                f"arm.urdf: joint {joint.name()!r} has no finite position limits; "
+                "the Monte Carlo of a model with more joints than task "
+                "coordinates draws q(0) uniformly within the joint limits"
+            )
+    return lower, upper
+
+
+def sampling_world(scenario: Scenario) -> ShapeWorld:
+    """The workspace with every collision sphere, guarded or only measured:
+    what a joint-space start must have clear (no influence distance, whose
+    saturation does not change a factor's sign)."""
+    return scenario.workspace.shape_world(scenario.arm.collision_spheres_of_world())
+
+
+def _least_levels(world: ShapeWorld):
+    """A function of the robot's points (the end effector first) returning
+    (the least level of the end effector's factors, that of the spheres',
+    inf without spheres) [m], navigation_function.factor_levels."""
+    point = np.array([pair.point for pair in world.pairs])
+    groups = [np.nonzero(point == 0)[0], np.nonzero(point > 0)[0]]
+    if not float_kernel.ENABLED:
+
+        def least(points):
+            levels = factor_levels(points, world)
+            return tuple(float(levels[g].min()) if g.size else np.inf for g in groups)
+
+        return least
+    arrays = float_kernel.pair_arrays(world)[:-1]
+    subsets = [tuple(np.ascontiguousarray(a[g]) for a in arrays) for g in groups]
+
+    def least(points):
+        return tuple(
+            float_kernel.least_pair_level(points, *subset)[0] if g.size else np.inf
+            for g, subset in zip(groups, subsets, strict=True)
+        )
+
+    return least
+
+
+def sample_initial_joints(
+    scenario: Scenario,
+    samples: int,
+    seed: int,
+    *,
+    rejected: dict | None = None,
+    model=None,
+) -> list:
+    """Joint positions q(0) uniform within the joint limits, kept where every
+    factor of Psi is positive: for a model with more joints than task
+    coordinates, whose starts an end-effector position does not determine.
+
+    Each draw is q = uniform(lower, upper) from numpy's default_rng(seed)
+    (one vector of nq per draw), kept when, in this order (the first that
+    fails names the rejection):
+      - every joint is at least ``arm.joint_limit_margin`` (and strictly)
+        inside its limits ("joint_limits");
+      - the end effector's factors (the wall, each obstacle) are more than
+        1 mm in level (factor_levels), and the end effector is more than
+        1 mm inside F in Euclidean clearance, as the end-effector sampler's
+        rule ("outside_F");
+      - every collision sphere's factors are more than 1 mm in level
+        ("spheres_not_clear"); the level of a superellipsoid's inflated
+        cover is conservative, so the sphere is then clear of the shape.
+    The spheres count whether they are guarded or only measured: the same
+    starts serve the end_effector_only law.
+
+    Args:
+        rejected: if given, filled with the number of rejected draws by
+            reason: "joint_limits", "outside_F" and, with collision
+            spheres, "spheres_not_clear".
+        model: check_arm(scenario), if already at hand.
+
+    Returns:
+        A list of {"index", "initial_joints": q(0), "initial_end_effector":
+        f(q(0)), "elbow": None}.
+
+    Raises:
+        ScenarioError: a joint has no finite position limits.
+    """
+    model = check_arm(scenario) if model is None else model
+    plant = model.plant
+    lower, upper = joint_position_box(plant)
+    margin = float(scenario.arm.joint_limit_margin)
+    world = sampling_world(scenario)
+    points = RobotPoints(
+        plant, scenario.arm.end_effector_frame, world.spheres, world.dimension
+    )
+    least_levels = _least_levels(world)
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(seed)
+    counts = {"joint_limits": 0, "outside_F": 0}
+    if world.spheres:
+        counts["spheres_not_clear"] = 0
+    result = []
+    while len(result) < samples:
+        q = rng.uniform(lower, upper)
+        inside = np.minimum(q - lower, upper - q)
+        if not (np.all(inside > 0.0) and np.all(inside >= margin)):
+            counts["joint_limits"] += 1
+            continue
+        plant.SetPositions(context, q)
+        p = points.positions(context)
+        end_effector, spheres = least_levels(p)
+        if (
+            end_effector <= START_MARGIN
+            or np.min(shape_clearances(p[0], world)) <= START_MARGIN
+        ):
+            counts["outside_F"] += 1
+            continue
+        if spheres <= START_MARGIN:
+            counts["spheres_not_clear"] += 1
+            continue
+        result.append(
+            {
+                "index": len(result),
+                "initial_joints": q.tolist(),
+                "initial_end_effector": p[0].tolist(),
+                "elbow": None,
+            }
+        )
+    if rejected is not None:
+        rejected.update(counts)
+    return result
+
+
 def converged_after(t, error, threshold: float) -> float | None:
     """The first time after which `error` stays below `threshold` until the
     end (the last sample), or None when the last sample is not below it."""
@@ -200,12 +378,58 @@ def cached_simulation(variant: Scenario) -> ScenarioSimulation:
 
 
 def _simulation(scenario: Scenario, law: str, elbow: str) -> ScenarioSimulation:
-    variant = scenario.copy()
-    variant.controller.law = law
+    if law == END_EFFECTOR_ONLY:
+        variant = end_effector_only_scenario(scenario)
+        variant.controller.law = "proposed"
+    else:
+        variant = scenario.copy()
+        variant.controller.law = law
     if elbow is not None:  # otherwise Newton from initial.joint_guess
         variant.initial.elbow = elbow
     variant.initial.r0 = "nearest"
     return cached_simulation(variant)
+
+
+def check_end_effector_only(scenario: Scenario) -> None:
+    """Raises ScenarioError (naming --end-effector-only) unless the scenario
+    guards collision spheres, the only case in which the end_effector_only
+    law differs from the proposed one."""
+    if not (scenario.arm.collision_spheres and scenario.arm.guard_collision_spheres):
+        raise ScenarioError(
+            "--end-effector-only: needs a scenario whose collision spheres are "
+            "guarded (arm.collision_spheres given, arm.guard_collision_spheres "
+            "true); here the proposed law already guards the end effector only"
+        )
+
+
+def end_effector_only_scenario(scenario: Scenario) -> Scenario:
+    """The scenario with arm.guard_collision_spheres false, validated again
+    as run_scenario --end-effector-only does (a lambda given as
+    controller.start_potential or potential_width is derived for the world
+    without the spheres); made once per process (or Dask worker thread) and
+    copied.
+
+    Raises:
+        ScenarioError: see check_end_effector_only, or the variant is
+            invalid (naming the flag).
+    """
+    check_end_effector_only(scenario)
+    cache = getattr(_local, "end_effector_only", None)
+    if cache is None:
+        cache = _local.end_effector_only = {}
+    key = _scenario_digest(scenario)
+    if key not in cache:
+        variant = scenario.copy()
+        variant.arm.guard_collision_spheres = False
+        with warnings.catch_warnings():
+            # the scenario's own warnings were given when it was loaded
+            warnings.simplefilter("ignore")
+            try:
+                validate_scenario(variant, check_navigation_function=False)
+            except ScenarioError as error:
+                raise ScenarioError(f"--end-effector-only: {error}") from None
+        cache[key] = variant
+    return cache[key].copy()
 
 
 def _scenario_digest(scenario: Scenario) -> str:
@@ -213,42 +437,90 @@ def _scenario_digest(scenario: Scenario) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def run_sample(scenario: Scenario, sample: dict) -> dict:
-    """Runs both laws from one initial position; the monte_carlo.json entry."""
+def sample_laws(end_effector_only: bool = False) -> tuple:
+    """The law entries of each sample: LAWS, and END_EFFECTOR_ONLY on request."""
+    return ALL_LAWS if end_effector_only else LAWS
+
+
+def run_sample(
+    scenario: Scenario, sample: dict, *, end_effector_only: bool = False
+) -> dict:
+    """Runs both laws (and, with `end_effector_only`, the end_effector_only
+    law) from one start; the monte_carlo.json entry.
+
+    The start is q(0) itself when the sample has "initial_joints", else the
+    end effector's position. Each law's entry is its summary.json with
+    "time_to_converge", "r0", "initial_tracking_error" (||q(0) - phi(r(0))||,
+    the start's distance from the path) and "initial_navigation_value"
+    (kU(0)).
+    """
     entry = dict(sample)
-    for law in LAWS:
+    joints = sample.get("initial_joints")
+    for law in sample_laws(end_effector_only):
         simulation = _simulation(scenario, law, sample["elbow"])
         try:
-            result = simulation.run(end_effector=sample["initial_end_effector"])
+            if joints is not None:
+                result = simulation.run(joints=joints)
+            else:
+                result = simulation.run(end_effector=sample["initial_end_effector"])
         except SimulationError as error:
             # Recorded, not raised: one failing start must not end the study.
             entry[law] = {
                 "failed": str(error),
                 "collided": False,
                 "time_to_converge": None,
+                "initial_tracking_error": None,
+                "initial_navigation_value": None,
             }
             continue
         summary = dict(result.summary)
         summary["time_to_converge"] = time_to_converge(result.trajectory, summary)
         summary["r0"] = result.r0
+        summary["initial_tracking_error"] = float(result.trajectory.tracking_error[0])
+        summary["initial_navigation_value"] = float(result.trajectory.W[0])
         entry[law] = summary
     return entry
 
 
+def exit_kind(run: dict) -> str | None:
+    """What ended a run that left F: "end_effector" (the end effector
+    reached the wall or an obstacle), "sphere" (a collision sphere's factor
+    reached 0) or "joint_limit"; None for a run that did not."""
+    collision = run.get("collision")
+    if not run.get("collided") or collision is None:
+        return None
+    if collision["obstacle"] == "joint_limit":
+        return "joint_limit"
+    if collision.get("sphere", "end_effector") == "end_effector":
+        return "end_effector"
+    return "sphere"
+
+
+def entry_laws(entries: list) -> tuple:
+    """The laws the entries hold: LAWS, and END_EFFECTOR_ONLY when run."""
+    return sample_laws(bool(entries) and all(END_EFFECTOR_ONLY in e for e in entries))
+
+
 def totals(entries: list) -> dict:
-    """Per law: samples, collisions, converged, failed; and the link
-    collisions: runs in which a collision sphere came within 0 of an
-    obstacle or the wall where it applies ("link_collisions_spheres", from
-    min_clearance_spheres), and runs in which SceneGraph's signed distance
-    between the model's collision geometry and the obstacles went below 0
+    """Per law: samples, collisions (every exit), converged, failed; the
+    exits by kind (exit_kind): "end_effector_exits", "sphere_exits",
+    "joint_limit_exits"; and the link collisions: runs in which a collision
+    sphere came within 0 of an obstacle or the wall where it applies
+    ("link_collisions_spheres", from min_clearance_spheres, guarded or only
+    measured), and runs in which SceneGraph's signed distance between the
+    model's collision geometry and the obstacles went below 0
     ("link_collisions_scene", from min_signed_distance_links); None where
     the scenario has no spheres or no such geometry."""
     result = {}
-    for law in LAWS:
+    for law in entry_laws(entries):
         runs = [e[law] for e in entries]
+        kinds = [exit_kind(run) for run in runs]
         result[law] = {
             "samples": len(entries),
             "collisions": sum(run["collided"] for run in runs),
+            "end_effector_exits": kinds.count("end_effector"),
+            "sphere_exits": kinds.count("sphere"),
+            "joint_limit_exits": kinds.count("joint_limit"),
             "converged": sum(run["time_to_converge"] is not None for run in runs),
             "failed": sum("failed" in run for run in runs),
             "link_collisions_spheres": _count_below_zero(runs, _least_sphere_clearance),
@@ -392,8 +664,12 @@ def run_tasks(
         yield from _run_local(scenario, items, workers or os.cpu_count() or 1, task)
 
 
-def _sample_task(scenario: Scenario, sample: dict) -> dict:
+def _sample_task(
+    scenario: Scenario, sample: dict, *, end_effector_only: bool = False
+) -> dict:
     # run_sample looked up when called, so a test may replace it.
+    if end_effector_only:
+        return run_sample(scenario, sample, end_effector_only=True)
     return run_sample(scenario, sample)
 
 
@@ -536,13 +812,16 @@ def _code_digest() -> str:
     return digest.hexdigest()[:16]
 
 
-def _header(scenario: Scenario, samples: int, seed: int) -> dict:
+def _header(
+    scenario: Scenario, samples: int, seed: int, end_effector_only: bool = False
+) -> dict:
     return {
         "scenario_digest": _scenario_digest(scenario),
         "code_digest": _code_digest(),
         "converged_error": CONVERGED_ERROR,
         "samples": samples,
         "seed": seed,
+        "end_effector_only": bool(end_effector_only),
     }
 
 
@@ -563,7 +842,8 @@ def _read_partial(path: Path, header: dict) -> dict:
     if not same:
         raise ScenarioError(
             f"--resume: {path} belongs to a different run (the scenario, the code, "
-            "--samples or --seed differ); remove it or run without --resume"
+            "--samples, --seed or --end-effector-only differ); remove it or run "
+            "without --resume"
         )
     finished = {}
     for line in lines[1:]:
@@ -595,13 +875,16 @@ def run(
     dask_scheduler: str | None = None,
     resume: bool = False,
     progress=None,
+    end_effector_only: bool = False,
 ) -> dict:
-    """Runs the Monte Carlo study and writes monte_carlo.json and monte_carlo.png.
+    """Runs the Monte Carlo study and writes monte_carlo.json, monte_carlo.png
+    and monte_carlo_convergence.png.
 
     Args:
         scenario: the scenario; its initial position, elbow and r0 are replaced
             by the samples (r0 = nearest).
-        samples: number of initial positions.
+        samples: number of initial positions (joint positions for a model
+            with more joints than task coordinates).
         output_dir: where the results go.
         seed: seed of the sampler; the same seed gives the same samples and
             results on any number of workers or on a cluster.
@@ -609,16 +892,27 @@ def run(
         dask_scheduler: address of a Dask scheduler to run on instead.
         resume: continue from the finished samples of an interrupted run.
         progress: called as progress(done, total, entry, eta_seconds).
+        end_effector_only: also run the END_EFFECTOR_ONLY law on every
+            sample (a scenario with guarded collision spheres only).
 
     Returns:
         The content of monte_carlo.json.
+
+    Raises:
+        ScenarioError: `end_effector_only` for a scenario without guarded
+            collision spheres, or a joint without finite limits (joint-space
+            sampling).
     """
     if dask_scheduler is not None:
         require_dask()
+    task = _sample_task
+    if end_effector_only:
+        end_effector_only_scenario(scenario)  # fails here, not in a worker
+        task = functools.partial(_sample_task, end_effector_only=True)
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     partial_path = output_dir / PARTIAL_NAME
-    header = _header(scenario, samples, seed)
+    header = _header(scenario, samples, seed, end_effector_only)
     finished = _read_partial(partial_path, header) if resume else {}
     rejected = {}
     all_samples = sample_initial_positions(scenario, samples, seed, rejected=rejected)
@@ -626,7 +920,7 @@ def run(
     stream = run_tasks(
         scenario,
         pending,
-        task=_sample_task,
+        task=task,
         workers=workers,
         dask_scheduler=dask_scheduler,
     )
@@ -655,6 +949,10 @@ def run(
     }
     write_json_atomically(result, output_dir / "monte_carlo.json")
     save_figure(figure_monte_carlo(scenario, result), output_dir / "monte_carlo.png")
+    save_figure(
+        figure_convergence(scenario, result),
+        output_dir / "monte_carlo_convergence.png",
+    )
     partial_path.unlink()
     return result
 
@@ -664,7 +962,9 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
 
     Circles: elbow positive, triangles: elbow negative; grey: did not converge
     within the duration; red crosses: the naive law left F from there; black
-    crosses: the proposed law left F (none are expected).
+    crosses: the proposed law left F (none are expected); orange plus signs:
+    the end_effector_only law left F, where it was run. A joint-space start
+    is drawn at its end effector's position f(q(0)).
     """
     from matplotlib import colormaps
     from matplotlib.cm import ScalarMappable
@@ -700,17 +1000,22 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
             zorder=4,
             label=label,
         )
-    for law, color, label in (
-        ("naive", "C3", "naive law leaves F"),
-        ("proposed", "k", "proposed law leaves F"),
+    for law, color, marker, label in (
+        ("naive", "C3", "x", "naive law leaves F"),
+        ("proposed", "k", "x", "proposed law leaves F"),
+        (END_EFFECTOR_ONLY, "C1", "+", "end-effector-only law leaves F"),
     ):
         hits = np.array(
-            [e["initial_end_effector"][:2] for e in entries if e[law]["collided"]]
+            [
+                e["initial_end_effector"][:2]
+                for e in entries
+                if law in e and e[law]["collided"]
+            ]
         )
         if hits.size:
             ax.scatter(
                 *hits.T,
-                marker="x",
+                marker=marker,
                 color=color,
                 s=40,
                 linewidths=1.2,
@@ -732,31 +1037,151 @@ def figure_monte_carlo(scenario: Scenario, result: dict):
     return fig
 
 
+LAW_COLORS = {"proposed": "C0", "naive": "C3", END_EFFECTOR_ONLY: "C1"}
+
+
+def figure_convergence(scenario: Scenario, result: dict):
+    """Time to converge against the start's distance from the path, per law.
+
+    Each run that converged is a dot at (||q(0) - phi(r(0))||, the time after
+    which ||q - phi(r)|| stays below CONVERGED_ERROR); each run that did not
+    within the duration is an open triangle on the line at the duration,
+    each exit a cross above it, counted in the legend. Far from the path U
+    is flat (kU(0) near k), and the time to converge shows how long a start
+    on that plateau takes to come off it.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.5, 6.0))
+    ax = fig.add_subplot()
+    entries = result["samples"]
+    duration = scenario.simulation.duration
+    top, exit_row = 1.04 * duration, 1.09 * duration
+    for law in entry_laws(entries):
+        runs = [
+            e[law] for e in entries if e[law].get("initial_tracking_error") is not None
+        ]
+        color = LAW_COLORS[law]
+        converged = [r for r in runs if r["time_to_converge"] is not None]
+        exits = [r for r in runs if r["collided"]]
+        never = [r for r in runs if r["time_to_converge"] is None and not r["collided"]]
+        label = law.replace("_", " ")
+        ax.scatter(
+            [r["initial_tracking_error"] for r in converged],
+            [r["time_to_converge"] for r in converged],
+            s=18,
+            color=color,
+            alpha=0.8,
+            label=f"{label}: {len(converged)} converged",
+        )
+        ax.scatter(
+            [r["initial_tracking_error"] for r in never],
+            [top] * len(never),
+            s=26,
+            marker="^",
+            facecolors="none",
+            edgecolors=color,
+            label=f"{label}: {len(never)} not within {duration:g} s",
+        )
+        if exits:
+            ax.scatter(
+                [r["initial_tracking_error"] for r in exits],
+                [exit_row] * len(exits),
+                s=30,
+                marker="x",
+                color=color,
+                label=f"{label}: {len(exits)} left F",
+            )
+    failed = {
+        law: sum("failed" in e[law] for e in entries) for law in entry_laws(entries)
+    }
+    ax.axhline(duration, color="0.5", linestyle="--", linewidth=0.8)
+    ax.set_ylim(0.0, 1.14 * duration)
+    ax.set_xlim(left=0.0)
+    ax.set_xlabel("the start's distance from the path ||q(0) - phi(r(0))|| [rad]")
+    ax.set_ylabel(f"time to stay below {CONVERGED_ERROR:g} rad [s]")
+    note = ", ".join(f"{law} {n} failed" for law, n in failed.items() if n)
+    ax.set_title(
+        f"{len(entries)} starts, r(0) nearest, {duration:g} s each"
+        + (f" ({note})" if note else "")
+    )
+    ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def _describe_run(run: dict, *, left: str = "left F") -> str:
+    """One law's outcome for a progress line ("ok", "failed", "left F by
+    sphere 12", ...), without square brackets (a test counts them)."""
+    if "failed" in run:
+        return "failed"
+    kind = exit_kind(run)
+    if kind is None:
+        return "ok"
+    collision = run["collision"]
+    if kind == "joint_limit":
+        return f"{left} at the {collision['limit']} limit of {collision['joint']}"
+    if kind == "sphere":
+        return f"{left} by sphere {collision['sphere']}"
+    return left
+
+
 def _print_progress(done, total, entry, eta):
     p, n = entry["proposed"], entry["naive"]
     converge = p["time_to_converge"]
     x0 = ", ".join(f"{x:.3f}" for x in entry["initial_end_effector"])
     elbow = f" {entry['elbow']:>8}" if entry["elbow"] else ""
+    start = f"x0 = ({x0}){elbow}"
+    if "initial_joints" in entry:
+        distance = p.get("initial_tracking_error")
+        far = "" if distance is None else f", {distance:.2f} rad from the path"
+        start = f"q0 at x0 = ({x0}){far}"
+    third = ""
+    if END_EFFECTOR_ONLY in entry:
+        e = entry[END_EFFECTOR_ONLY]
+        third = f"; end-effector only {_describe_run(e)}"
+    proposed = _describe_run(p, left="COLLIDED")
     print(
-        f"[{done}/{total}] x0 = ({x0}){elbow}: proposed "
-        f"{'COLLIDED' if p['collided'] else 'ok'}, converged "
+        f"[{done}/{total}] {start}: proposed {proposed}, converged "
         f"{'never' if converge is None else f'at {converge:.1f} s'}; naive "
-        f"{'left F' if n['collided'] else 'ok'}; about {eta / 60:.1f} min left",
+        f"{_describe_run(n)}{third}; about {eta / 60:.1f} min left",
         flush=True,
     )
 
 
 def format_totals(result: dict) -> str:
+    """The totals of each law, one line each, and the rejected draws."""
     lines = []
+    width = max(9, *(len(law) for law in result["totals"]))
     for law, t in result["totals"].items():
         lines.append(
-            f"{law:>9}: {t['samples']} samples, {t['collisions']} collisions "
-            f"({t['collisions'] / t['samples']:.1%}), {t['converged']} converged "
-            f"({t['converged'] / t['samples']:.1%})"
+            f"{law:>{width}}: {t['samples']} samples, {t['collisions']} collisions "
+            f"({t['collisions'] / t['samples']:.1%}{_exits(t)}), {t['converged']} "
+            f"converged ({t['converged'] / t['samples']:.1%})"
             + (f", {t['failed']} failed" if t["failed"] else "")
             + _link_collisions(t)
         )
+    rejected = result.get("rejected_draws") or {}
+    if rejected:
+        accepted = len(result["samples"])
+        draws = accepted + sum(rejected.values())
+        reasons = ", ".join(f"{n} {reason}" for reason, n in rejected.items())
+        lines.append(
+            f"draws: {draws} for {accepted} starts "
+            f"({draws / accepted:.2f} per start); rejected: {reasons}"
+        )
     return "\n".join(lines)
+
+
+def _exits(t: dict) -> str:
+    """': N by the end effector, M by a sphere, K at a joint limit' for the
+    exits that were not all the end effector's."""
+    if "end_effector_exits" not in t or t["end_effector_exits"] == t["collisions"]:
+        return ""
+    return (
+        f": {t['end_effector_exits']} by the end effector, {t['sphere_exits']} "
+        f"by a sphere, {t['joint_limit_exits']} at a joint limit"
+    )
 
 
 def _link_collisions(t: dict) -> str:
@@ -851,6 +1276,13 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--resume", action="store_true", help="continue an interrupted run in --output"
     )
+    parser.add_argument(
+        "--end-effector-only",
+        action="store_true",
+        help="also run the proposed law with the collision spheres measured, not "
+        "avoided (arm.guard_collision_spheres: false), on the same starts: the "
+        "law entry end_effector_only (scenarios with guarded collision spheres)",
+    )
     parser.add_argument("--output", required=True, help="folder for the results")
     args = parser.parse_args(argv)
     args.started = time.time()
@@ -900,12 +1332,14 @@ def _main(args) -> int:
         if args.seed < 0:
             raise ScenarioError(f"--seed: must be >= 0, got {args.seed}")
         check_pool_options(args)
+        if args.end_effector_only:
+            check_end_effector_only(scenario)
         apply_simulation_options(scenario, args)
         prepare_output_folder(args.output)
         if args.resume:
             _read_partial(
                 Path(args.output) / PARTIAL_NAME,
-                _header(scenario, args.samples, args.seed),
+                _header(scenario, args.samples, args.seed, args.end_effector_only),
             )
     except (ScenarioError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -920,6 +1354,7 @@ def _main(args) -> int:
             dask_scheduler=args.dask_scheduler,
             resume=args.resume,
             progress=_print_progress,
+            end_effector_only=args.end_effector_only,
         )
     except WorkerDied as error:
         print(f"error: {error}; {_saved_message(args)}", file=sys.stderr)
@@ -928,7 +1363,10 @@ def _main(args) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2 if isinstance(error, ScenarioError) else 1
     print(format_totals(result))
-    print(f"wrote {Path(args.output) / 'monte_carlo.json'} and monte_carlo.png")
+    print(
+        f"wrote {Path(args.output) / 'monte_carlo.json'}, monte_carlo.png and "
+        "monte_carlo_convergence.png"
+    )
     # The results are complete: a Ctrl-C from here on, while the interpreter
     # shuts down, would otherwise kill it by the signal without a word.
     signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -413,6 +413,9 @@ class RobotPoints:
             )
             for name, members in groups.items()
         ]
+        # the points in group order -> in their own order
+        grouped = [index for _, _, indices in self._groups for index in indices]
+        self._order = np.argsort(np.array(grouped, dtype=np.int64))
 
     @property
     def count(self) -> int:
@@ -452,23 +455,19 @@ class RobotPoints:
     def positions_and_jacobians(self, context) -> tuple[np.ndarray, np.ndarray]:
         """(positions, shape (count, d); Jacobians, shape (count, d, nv))."""
         d, nv = self._dimension, self._plant.num_velocities()
-        points = jacobians = None
-        for frame, offsets, indices in self._groups:
-            p = self._plant.CalcPointsPositions(context, frame, offsets, self._world)
-            J = self._plant.CalcJacobianTranslationalVelocity(
-                context,
-                JacobianWrtVariable.kV,
-                frame,
-                offsets,
-                self._world,
-                self._world,
+        plant, world, context_ = self._plant, self._world, context
+        positions, jacobians = [], []
+        for frame, offsets, _ in self._groups:
+            positions.append(plant.CalcPointsPositions(context_, frame, offsets, world))
+            jacobians.append(
+                plant.CalcJacobianTranslationalVelocity(
+                    context_, JacobianWrtVariable.kV, frame, offsets, world, world
+                )
             )
-            if points is None:
-                points = np.empty((self._count, d), dtype=p.dtype)
-                jacobians = np.empty((self._count, d, nv), dtype=J.dtype)
-            points[indices] = p[:d].T
-            jacobians[indices] = J.reshape(len(indices), 3, nv)[:, :d]
-        return points, jacobians
+        # one concatenation and one reordering for all the frames
+        points = np.concatenate(positions, axis=1)[:d].T[self._order]
+        J = np.concatenate(jacobians).reshape(self._count, 3, nv)[self._order, :d]
+        return points, J
 
 
 def model_joint_limits(plant: MultibodyPlant) -> tuple:

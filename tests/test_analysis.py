@@ -32,6 +32,7 @@ def load_example(name):
         "spatial_arm.yaml",
         "mobile_base.yaml",
         "paper_arm_spline.yaml",
+        "panda.yaml",
     ],
 )
 def test_autodiff_diagram_derivatives_match_finite_differences(name):
@@ -46,7 +47,7 @@ def test_autodiff_diagram_derivatives_match_finite_differences(name):
     context.SetTime(0.7)
     x = context.get_continuous_state_vector().CopyToVector()
     nq = handles.plant.num_positions()
-    x[nq : 2 * nq] = [0.3, -0.2, 0.1][:nq]  # moving: every term of (19) is active
+    x[nq : 2 * nq] = np.resize([0.3, -0.2, 0.1], nq)  # moving: all of (19) acts
     n = x.size
 
     dut = diagram.ToAutoDiffXd()

@@ -256,8 +256,10 @@ SHAPE_SCENARIOS = [
     "spatial_arm_links.yaml",
     "mobile_base_room.yaml",
     "paper_arm_shapes.yaml",
+    "panda.yaml",
 ]
-"""The whole robot among shapes: collision spheres, superellipsoids."""
+"""The whole robot among shapes: collision spheres, superellipsoids; the
+Panda's 7 joints with their limits and the posture rule."""
 
 
 @pytest.mark.parametrize("name", NEW_SCENARIOS + SHAPE_SCENARIOS)
