@@ -71,6 +71,29 @@ def test_samples_are_uniform_in_F_and_reproducible(scenario):
     assert abs(inside.mean() - 0.337) < 0.1
 
 
+# The samples the end-effector sampler drew before joint-space sampling was
+# added (the same seed must keep giving them): the paper's scenario, seed 7.
+PAPER_SAMPLES = [
+    ([0.625095466604667, 0.3972138009695755], "negative"),
+    ([0.22520718999059186, -0.19983371508877457], "negative"),
+    ([0.7970694287520462, -0.032065047156279225], "positive"),
+]
+
+
+def test_end_effector_samples_are_unchanged(scenario):
+    rejected = {}
+    dut = sample_initial_positions(scenario, SAMPLES, seed=SEED, rejected=rejected)
+    assert [s["elbow"] for s in dut] == [elbow for _, elbow in PAPER_SAMPLES]
+    np.testing.assert_allclose(
+        [s["initial_end_effector"] for s in dut],
+        [p for p, _ in PAPER_SAMPLES],
+        rtol=0,
+        atol=1e-15,
+    )
+    assert rejected == {"outside_F": 1, "singular": 0, "ik_failed": 0}
+    assert all(set(s) == {"index", "initial_end_effector", "elbow"} for s in dut)
+
+
 def test_proposed_law_never_collides(serial):
     assert serial["totals"]["proposed"]["collisions"] == 0
     assert serial["totals"]["proposed"]["samples"] == SAMPLES
@@ -453,6 +476,16 @@ def test_samples_in_3d_start_from_the_joint_guess():
     # binomial standard deviation of 0.025; the tolerance is 4 of them.
     draws = 200 + sum(rejected.values())
     assert abs(rejected["outside_F"] / draws - (1 - np.pi / 6 * 0.988)) < 0.1
+    # the samples drawn before joint-space sampling was added, seed 2
+    np.testing.assert_allclose(
+        points[:2],
+        [
+            [0.40696728054958986, -0.12090531395152601, 0.48853544435656815],
+            [0.3051495652810582, 0.0600603155793924, 0.43713631608707676],
+        ],
+        rtol=0,
+        atol=1e-15,
+    )
 
 
 def test_workers_do_not_need_the_clients_model_file(tmp_path):
