@@ -238,7 +238,12 @@ def make_path_tracking_diagram(
     if stop_on_exit:
         free_space_monitor = builder.AddNamedSystem(
             "free_space_monitor",
-            FreeSpaceMonitor(plant, scenario.arm.end_effector_frame, world),
+            FreeSpaceMonitor(
+                plant,
+                scenario.arm.end_effector_frame,
+                world,
+                robot_points=controller.robot_points,
+            ),
         )
         builder.Connect(state, free_space_monitor.get_input_port())
 

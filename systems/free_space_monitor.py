@@ -61,12 +61,19 @@ class FreeSpaceMonitor(LeafSystem):
         plant: MultibodyPlant,
         end_effector_frame: str,
         world: SphereWorld | ShapeWorld,
+        *,
+        robot_points=None,
     ):
         """
         Args:
             plant: the finalized plant whose state the port receives.
             end_effector_frame: the frame whose origin is the end effector.
             world: the workspace F, of dimension d.
+            robot_points: q -> the guarded points at q (the end effector,
+                shape (d,), for a SphereWorld; with the collision spheres,
+                shape (num_points, d), for a ShapeWorld), computed elsewhere
+                from the same model: the controller's robot_points, which
+                shares its kinematics. None: this system's own copy.
         """
         super().__init__()
         nq = plant.num_positions()
@@ -78,6 +85,7 @@ class FreeSpaceMonitor(LeafSystem):
             plant, end_effector_frame, world.boundary_center.size
         )
         self._points = None
+        self._robot_points = robot_points
         if isinstance(world, ShapeWorld) and world.sphere_world is not None:
             world = world.sphere_world
         if isinstance(world, ShapeWorld):
@@ -113,6 +121,7 @@ class FreeSpaceMonitor(LeafSystem):
             PublishEvent(self._on_exit),
         )
         self.exit = None
+        self.witness_evaluations = 0  # a count, for tests
 
     def reset(self) -> None:
         """Forgets the previous run's exit."""
@@ -121,6 +130,8 @@ class FreeSpaceMonitor(LeafSystem):
     def end_effector(self, context) -> np.ndarray:
         """p_WE = f(q) at `context` (this system's context)."""
         q = self._state_port.Eval(context)[: self._nq]
+        if self._robot_points is not None:
+            return self._robot_points(q)
         return self._kinematics.forward(q)
 
     def least_clearance(self, p) -> tuple[float, int]:
@@ -131,6 +142,8 @@ class FreeSpaceMonitor(LeafSystem):
     def points(self, context) -> np.ndarray:
         """The robot's points (end effector first) at `context` (ShapeWorld)."""
         q = self._state_port.Eval(context)[: self._nq]
+        if self._robot_points is not None:
+            return self._robot_points(q)
         self._plant.SetPositions(self._plant_context, q)
         return self._points.positions(self._plant_context)
 
@@ -160,6 +173,7 @@ class FreeSpaceMonitor(LeafSystem):
         return float(margins[m]), m, "lower" if below[m] <= above[m] else "upper"
 
     def _least_clearance(self, context) -> float:
+        self.witness_evaluations += 1
         if self._points is not None:
             level = self.least_level(self.points(context))[0]
             if self._limits:

@@ -592,6 +592,10 @@ def PathTrackingController_(T):
             self._plant = plant.Clone() if T is float else plant.ToScalarType[T]()
             self._plant_context = self._plant.CreateDefaultContext()
             self._plant_positions = None  # q in _plant_context, see _set_positions
+            # Counts, for tests and the benchmark: q written into _plant_context
+            # (each a kinematics update), and rate terms computed afresh.
+            self.kinematics_updates = 0
+            self.rate_term_computations = 0
             self._end_effector = self._plant.GetFrameByName(end_effector_frame)
             self._origin = np.zeros(3)  # E is the frame's origin
             self._world_frame = self._plant.world_frame()
@@ -829,7 +833,23 @@ def PathTrackingController_(T):
                 if positions == self._plant_positions:
                     return
                 self._plant_positions = positions
+                self.kinematics_updates += 1
             self._plant.SetPositions(self._plant_context, q)
+
+        def robot_points(self, q) -> np.ndarray:
+            """The points the world guards at q (float): the end effector,
+            shape (d,), for a SphereWorld; the end effector and the collision
+            spheres, shape (num_points, d), for a ShapeWorld. From this
+            controller's plant context, so a caller at the q of the latest
+            stage (the free-space monitor's witness) costs no kinematics
+            update, and the next stage at that q none either."""
+            self._set_positions(q)
+            if self._points is not None:
+                return self._points.positions(self._plant_context)
+            d = self._dimension
+            return self._plant.CalcPointsPositions(
+                self._plant_context, self._end_effector, self._origin, self._world_frame
+            )[:d, 0]
 
         def initial_state(self, q, r) -> np.ndarray:
             """(g(0), r(0)) with g(0) = W(q(0) - phi(r(0)), phi(r(0))), as (28)."""
@@ -862,6 +882,7 @@ def PathTrackingController_(T):
                     f"estimated_state = {x.tolist()}, (g, r) = ({g}, {r})"
                 )
             q, v = x[: self._nq], x[self._nq :]
+            self.rate_term_computations += 1
             point = self._path.evaluate(r)
             if (
                 self._kernel_arguments is not None
