@@ -29,6 +29,8 @@ they run serially in the Python bindings.
 Example:
     python -m diagrams.monte_carlo --scenario models/paper_experiment.yaml \
         --samples 200 --output out/monte_carlo
+    python -m diagrams.monte_carlo --scenario models/panda.yaml \
+        --samples 200 --end-effector-only --output out/monte_carlo_panda
 """
 
 import argparse
@@ -57,7 +59,7 @@ from diagrams.atomic_files import (
     write_text_atomically,
 )
 from diagrams.figures import draw_workspace, save_figure
-from diagrams.robot import is_redundant
+from diagrams.robot import is_redundant, load_plant, plant_kinematics
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from diagrams.scenario import (
     Scenario,
@@ -125,11 +127,12 @@ def sample_initial_positions(
     A model with more joints than task coordinates is sampled in joint
     space instead (sample_initial_joints), from the same seed.
     """
-    model = check_arm(scenario)
-    if is_redundant(scenario, model.kinematics):
+    plant = _redundant_plant(scenario)
+    if plant is not None:
         return sample_initial_joints(
-            scenario, samples, seed, rejected=rejected, model=model
+            scenario, samples, seed, rejected=rejected, plant=plant
         )
+    model = check_arm(scenario)
     shapes = not scenario.workspace.spheres_only
     world = (
         scenario.workspace.shape_world()
@@ -198,6 +201,17 @@ def sample_initial_positions(
     return result
 
 
+def _redundant_plant(scenario: Scenario):
+    """The model's plant when it has more joints than task coordinates, else
+    None (also when it cannot be loaded: check_arm then says why)."""
+    try:
+        plant = load_plant(scenario.arm.urdf)
+        redundant = is_redundant(scenario, plant_kinematics(scenario, plant))
+    except Exception:  # Drake's parser raises RuntimeError or worse
+        return None
+    return plant if redundant else None
+
+
 def joint_position_box(plant) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper): the model's position limits, each entry finite.
 
@@ -261,7 +275,7 @@ def sample_initial_joints(
     seed: int,
     *,
     rejected: dict | None = None,
-    model=None,
+    plant=None,
 ) -> list:
     """Joint positions q(0) uniform within the joint limits, kept where every
     factor of Psi is positive: for a model with more joints than task
@@ -286,7 +300,7 @@ def sample_initial_joints(
         rejected: if given, filled with the number of rejected draws by
             reason: "joint_limits", "outside_F" and, with collision
             spheres, "spheres_not_clear".
-        model: check_arm(scenario), if already at hand.
+        plant: the model's finalized plant (robot.load_plant), if at hand.
 
     Returns:
         A list of {"index", "initial_joints": q(0), "initial_end_effector":
@@ -295,8 +309,8 @@ def sample_initial_joints(
     Raises:
         ScenarioError: a joint has no finite position limits.
     """
-    model = check_arm(scenario) if model is None else model
-    plant = model.plant
+    if plant is None:
+        plant = load_plant(scenario.arm.urdf)
     lower, upper = joint_position_box(plant)
     margin = float(scenario.arm.joint_limit_margin)
     world = sampling_world(scenario)

@@ -16,13 +16,13 @@ from diagrams.monte_carlo import (
     format_totals,
     joint_position_box,
     run,
+    sample_initial_joints,
     sample_initial_positions,
     totals,
 )
 from diagrams.robot import load_plant
 from diagrams.scenario import ScenarioError, load_scenario
 from diagrams.validation import check_arm
-from systems.kinematics import RobotPoints
 from systems.navigation_function import (
     factor_values,
     joint_limit_factors,
@@ -56,14 +56,24 @@ def drawn(panda):
 
 
 def robot_points(panda, model, q):
-    """The end effector and every collision sphere of the guarded world at q."""
-    world = panda.world()
-    points = RobotPoints(
-        model.plant, panda.arm.end_effector_frame, world.spheres, world.dimension
+    """The end effector and every collision sphere of the guarded world at q,
+    one point at a time (not through RobotPoints, which the sampler uses)."""
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    frames = [(panda.arm.end_effector_frame, np.zeros(3))]
+    frames += [(s.frame, s.offset) for s in panda.world().spheres]
+    return np.array(
+        [
+            plant.CalcPointsPositions(
+                context,
+                plant.GetFrameByName(frame),
+                np.reshape(offset, (3, 1)),
+                plant.world_frame(),
+            )[:, 0]
+            for frame, offset in frames
+        ]
     )
-    context = model.plant.CreateDefaultContext()
-    model.plant.SetPositions(context, q)
-    return points.positions(context)
 
 
 def test_joint_samples_lie_within_the_limits(panda, model, drawn):
@@ -144,7 +154,7 @@ def test_the_rejected_draws_add_up(panda, model, drawn):
     np.testing.assert_array_equal(accepted, [s["initial_joints"] for s in dut])
 
 
-def test_joint_samples_are_reproducible(panda, drawn):
+def test_joint_samples_are_reproducible(panda, model, drawn):
     dut, rejected = drawn
     again = {}
     assert sample_initial_positions(panda, DRAWS, seed=11, rejected=again) == dut
@@ -153,6 +163,8 @@ def test_joint_samples_are_reproducible(panda, drawn):
     assert other[0]["initial_joints"] != dut[0]["initial_joints"]
     # a shorter study is the start of a longer one
     assert sample_initial_positions(panda, 3, seed=11) == dut[:3]
+    # the seed alone decides: not the plant's (or the sampler's) history
+    assert sample_initial_joints(panda, 3, seed=11, plant=model.plant) == dut[:3]
 
 
 def test_a_joint_without_limits_is_named(tmp_path):
