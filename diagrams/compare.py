@@ -563,7 +563,10 @@ def _run_one(scenario: Scenario, variant: Variant, item: dict):
     if start.get("r0_fraction") is not None:
         period = simulation.handles.path.period or 2.0 * math.pi
         r0 = start["r0_fraction"] * period
-    result = simulation.run(end_effector=start.get("initial_end_effector"), r0=r0)
+    if start.get("initial_joints") is not None:  # a redundant arm's sample
+        result = simulation.run(joints=start["initial_joints"], r0=r0)
+    else:
+        result = simulation.run(end_effector=start.get("initial_end_effector"), r0=r0)
     path = simulation.scenario.path
     metrics = run_metrics(
         result.trajectory,
@@ -581,7 +584,8 @@ def run_start(scenario: Scenario, item: dict) -> dict:
 
     Args:
         item: "variant" ({law, alpha}), "torque_limit", "start" ({kind,
-            index, initial_end_effector, elbow, r0 or r0_fraction}: None
+            index, initial_end_effector (or initial_joints for a redundant
+            arm), elbow, r0 or r0_fraction}: None
             keeps the scenario's own; r0_fraction is r(0) as a fraction of
             the path's lap) and "keep_trajectory" (return the logged data,
             for the figures and the controller's cost).
@@ -638,15 +642,16 @@ def starts(
             0.0, 1.0, samples
         )
         for sample, fraction in zip(positions, fractions, strict=True):
-            result.append(
-                {
-                    "kind": "monte_carlo",
-                    "index": sample["index"],
-                    "initial_end_effector": sample["initial_end_effector"],
-                    "elbow": sample["elbow"],
-                    "r0_fraction": float(fraction),
-                }
-            )
+            start = {
+                "kind": "monte_carlo",
+                "index": sample["index"],
+                "initial_end_effector": sample["initial_end_effector"],
+                "elbow": sample["elbow"],
+                "r0_fraction": float(fraction),
+            }
+            if "initial_joints" in sample:  # q(0) itself, for nq > d
+                start["initial_joints"] = sample["initial_joints"]
+            result.append(start)
     return result, rejected
 
 

@@ -180,3 +180,30 @@ def test_a_sphere_inside_a_factors_cover_at_the_start_is_refused():
         "arm.collision_spheres: arm.collision_spheres["
     ), str(raised.value)
     assert "starts inside the cover of workspace.obstacles[0]" in str(raised.value)
+
+
+def test_compare_runs_a_redundant_arm_from_its_sampled_joints():
+    # diagrams.compare's Monte Carlo starts of the Panda carry q(0) itself
+    # (the posture rule from x(0) would pick another posture): the run
+    # starts exactly at the sample's joints.
+    import dataclasses
+
+    from diagrams.compare import Variant, run_start, starts
+
+    scenario = load_scenario(REPO / "models" / "panda.yaml")
+    scenario.simulation.duration = 0.05
+    items, _ = starts(scenario, samples=1, seed=0, r0_study=False)
+    sample = next(s for s in items if s["kind"] == "monte_carlo")
+    assert len(sample["initial_joints"]) == 7
+    outcome = run_start(
+        scenario,
+        {
+            "variant": dataclasses.asdict(Variant(law="proposed")),
+            "torque_limit": None,
+            "start": sample,
+            "keep_trajectory": True,
+        },
+    )
+    np.testing.assert_array_equal(
+        outcome["trajectory"].q[0], np.asarray(sample["initial_joints"])
+    )
