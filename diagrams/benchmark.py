@@ -109,6 +109,34 @@ class ClosedLoopRun:
     g_r: np.ndarray | None = None
 
 
+def chain_configuration(scenario: Scenario) -> Scenario:
+    """The scenario with implementation.chain_model: the compiled chain."""
+    chain = scenario.copy()
+    chain.implementation.chain_model = True
+    return chain
+
+
+def evaluation_counts(scenario: Scenario, duration: float) -> dict:
+    """Rate-term computations and kinematics updates of the controller per
+    derivative evaluation of the integrator, over `duration` s (the free-space
+    monitor's witness included: it reads the controller's kinematics)."""
+    from diagrams.run_scenario import ScenarioSimulation
+
+    simulation = ScenarioSimulation(scenario)
+    controller = simulation.handles.controller
+    simulation.prepare()
+    controller.kinematics_updates = 0
+    controller.rate_term_computations = 0
+    simulation.advance(duration)
+    evaluations = simulation.simulator.get_integrator().get_num_derivative_evaluations()
+    return {
+        "derivative_evaluations": evaluations,
+        "rate_terms_per_evaluation": controller.rate_term_computations / evaluations,
+        "kinematics_updates_per_evaluation": controller.kinematics_updates
+        / evaluations,
+    }
+
+
 def continuous_configuration(scenario: Scenario) -> Scenario:
     """The scenario without velocity filter and zero-order hold."""
     continuous = scenario.copy()
@@ -600,6 +628,27 @@ def run(
         controller_evaluation_us(first_run, floor, samples, batches, with_force=False)
         for _ in range(repeats)
     )
+    say(f"with the compiled chain model, ours and C++, {repeats} x {duration:g} s")
+    chain_experiment, chain_run = compare_with_inverse_dynamics(
+        chain_configuration(scenario), duration, repeats
+    )
+    chain_continuous, _ = compare_with_inverse_dynamics(
+        chain_configuration(continuous_configuration(scenario)), duration, repeats
+    )
+    _, chain_handles = make_path_tracking_diagram(chain_configuration(scenario))
+    for key, with_force in (("controller_eval_us", True), ("derivatives_us", False)):
+        chain_experiment[key] = statistics.median(
+            controller_evaluation_us(
+                chain_run,
+                chain_handles.controller,
+                samples,
+                batches,
+                with_force=with_force,
+            )
+            for _ in range(repeats)
+        )
+    say("evaluation counts")
+    counts = evaluation_counts(scenario, min(duration, 1.0))
     say("navigation function")
     nav = [
         navigation_function_us(OBSTACLE_COUNTS, scenario, samples, batches)
@@ -652,6 +701,9 @@ def run(
             "continuous": continuous,
             "spatial_arm": spatial,
             "panda": panda,
+            "chain_experiment": chain_experiment,
+            "chain_continuous": chain_continuous,
+            "evaluation_counts": counts,
             "monte_carlo": mc,
         },
     }
@@ -668,24 +720,23 @@ def panda_evaluation(samples: int, batches: int, repeats: int, duration: float):
     scenario = continuous_configuration(
         load_scenario(PANDA_SCENARIO, check_navigation_function=False)
     )
-    diagram, handles = make_path_tracking_diagram(scenario)
-    run = time_path_tracking(diagram, handles, scenario, duration)
-    world = handles.controller.world
-    result = {
-        "factors": len(world.pairs) + len(world.joint_limits),
-        "duration_s": duration,
-        "wall_time_s": run.wall_time_s,
-    }
-    for key, with_force in (
-        ("controller_eval_us", True),
-        ("controller_derivatives_eval_us", False),
-    ):
-        result[key] = statistics.median(
-            controller_evaluation_us(
-                run, handles.controller, samples, batches, with_force=with_force
+    result = {"duration_s": duration}
+    for prefix, variant in (("", scenario), ("chain_", chain_configuration(scenario))):
+        diagram, handles = make_path_tracking_diagram(variant)
+        run = time_path_tracking(diagram, handles, variant, duration)
+        world = handles.controller.world
+        result["factors"] = len(world.pairs) + len(world.joint_limits)
+        result[prefix + "wall_time_s"] = run.wall_time_s
+        for key, with_force in (
+            ("controller_eval_us", True),
+            ("controller_derivatives_eval_us", False),
+        ):
+            result[prefix + key] = statistics.median(
+                controller_evaluation_us(
+                    run, handles.controller, samples, batches, with_force=with_force
+                )
+                for _ in range(repeats)
             )
-            for _ in range(repeats)
-        )
     return result
 
 
@@ -758,6 +809,7 @@ def format_table(results: dict) -> str:
             f"{sp['controller_derivatives_eval_us']:.1f} us",
             "",
         ),
+        *_chain_rows(d),
         *_panda_rows(d),
         (
             "navigation function, 1 / 4 / 16 / 64 obstacles",
@@ -797,7 +849,7 @@ def _panda_rows(details: dict) -> list:
     panda = details.get("panda")
     if panda is None:
         return []
-    return [
+    rows = [
         (
             f"Panda ({panda['factors']} factors): one evaluation / time "
             "derivatives alone",
@@ -806,6 +858,48 @@ def _panda_rows(details: dict) -> list:
             "<= 200 us (one evaluation)",
         )
     ]
+    if "chain_controller_eval_us" in panda:
+        rows.append(
+            (
+                "Panda, compiled chain model: one evaluation / time derivatives",
+                f"{panda['chain_controller_eval_us']:.1f} / "
+                f"{panda['chain_controller_derivatives_eval_us']:.1f} us",
+                "<= 200 us (one evaluation)",
+            )
+        )
+    return rows
+
+
+def _chain_rows(details: dict) -> list:
+    """The compiled chain model's and the evaluation counts' rows (absent
+    from a benchmark.json of an older version)."""
+    rows = []
+    e, c = details.get("chain_experiment"), details.get("chain_continuous")
+    if e is not None:
+        rows += [
+            (
+                "chain model: experiment ratio ours / C++ (real-time factor)",
+                f"{e['ratio']:.2f} ({e['realtime_factor']:.2f})",
+                "<= 1.5 (>= 15)",
+            ),
+            ("chain model: continuous ratio ours / C++", f"{c['ratio']:.2f}", "<= 1.5"),
+            (
+                "chain model: one evaluation / time derivatives alone",
+                f"{e['controller_eval_us']:.1f} / {e['derivatives_us']:.1f} us",
+                "<= 20 / <= 8 us",
+            ),
+        ]
+    counts = details.get("evaluation_counts")
+    if counts is not None:
+        rows.append(
+            (
+                "rate terms / kinematics updates per derivative evaluation",
+                f"{counts['rate_terms_per_evaluation']:.4f} / "
+                f"{counts['kinematics_updates_per_evaluation']:.4f}",
+                "1.0 / 1.0",
+            )
+        )
+    return rows
 
 
 def main(argv=None) -> int:

@@ -283,6 +283,10 @@ class Implementation:
     coulomb_friction: list[float] = field(default_factory=list)  # [] is none
     friction_compensation: bool = False
     friction_smoothing_velocity: float = 0.01
+    # true: the controller's kinematics and dynamics terms from the compiled
+    # model of the chain (systems/chain_model.py) instead of the plant's
+    # calls, for the models it covers, with numba
+    chain_model: bool = False
 
 
 def _default_simulator_config() -> SimulatorConfig:
@@ -371,6 +375,7 @@ class Scenario:
                 friction if impl.friction_compensation else np.zeros_like(friction)
             ),
             friction_smoothing_velocity=impl.friction_smoothing_velocity,
+            chain_model=impl.chain_model,
         )
 
     def cbf_parameters(self) -> CbfParameters:

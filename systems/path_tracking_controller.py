@@ -70,6 +70,10 @@ class ControllerParameters:
             ValueError. For diagrams whose FreeSpaceMonitor's witness
             function localises the crossing, where (26) is defined (float
             only).
+        chain_model: take the kinematics and the dynamics terms from the
+            compiled model of the chain (systems.chain_model, equal to the
+            plant's to about 1e-15) instead of calling the plant (float, with
+            numba, for the models it covers; otherwise the plant serves).
     """
 
     law: str = "proposed"
@@ -85,6 +89,7 @@ class ControllerParameters:
     friction_coefficients: np.ndarray = field(default_factory=lambda: np.zeros(2))
     friction_smoothing_velocity: float = 0.01
     continue_outside_F: bool = False
+    chain_model: bool = False
 
     def __post_init__(self):
         if self.law not in LAWS:
@@ -615,6 +620,19 @@ def PathTrackingController_(T):
             self._D = joint_damping(plant)
             self._has_gravity = has_gravity_forces(plant)
             kernel = T is float and float_kernel.ENABLED
+            self._chain = None
+            if kernel and params.chain_model:
+                from systems.chain_model import ChainModel, UnsupportedModel
+
+                try:
+                    self._chain = ChainModel.from_plant(
+                        self._plant,
+                        end_effector_frame,
+                        world.spheres if self._points is not None else (),
+                        self._dimension,
+                    )
+                except UnsupportedModel:
+                    self._chain = None  # the plant serves
             self._kernel_arguments = None
             self._pair_kernel_arguments = None
             if kernel and self._points is None:
@@ -718,10 +736,7 @@ def PathTrackingController_(T):
                 return quadratic_value_and_gradients(qbar, k=p.k)
             try:
                 if self._points is not None:
-                    self._set_positions(q)
-                    points, jacobians = self._points.positions_and_jacobians(
-                        self._plant_context
-                    )
+                    points, jacobians = self._points_and_jacobians(q)
                     if self._potential_arguments is not None:
                         pairs, limits = self._potential_arguments
                         ok, W, dW_dqbar, dW_dphi = float_kernel.pairs_interior(
@@ -757,8 +772,18 @@ def PathTrackingController_(T):
                 zero = np.zeros_like(qbar)
                 return p.k, zero, zero.copy()
 
+        def _points_and_jacobians(self, q):
+            """The guarded points at q and their Jacobians (ShapeWorld)."""
+            if self._chain is not None:
+                return self._chain.positions_and_jacobians(q)
+            self._set_positions(q)
+            return self._points.positions_and_jacobians(self._plant_context)
+
         def _task_kinematics(self, q):
             """(p_WE, J_WE): the task point f(q), shape (d,), and df/dq, (d, n)."""
+            if self._chain is not None:
+                points, jacobians = self._chain.positions_and_jacobians(q)
+                return points[0], jacobians[0]
             plant, context = self._plant, self._plant_context
             self._set_positions(q)
             world_frame, origin, d = self._world_frame, self._origin, self._dimension
@@ -782,10 +807,7 @@ def PathTrackingController_(T):
             qbar = 0, near a circle): the general code serves there.
             """
             if self._pair_kernel_arguments is not None:
-                self._set_positions(q)
-                points, jacobians = self._points.positions_and_jacobians(
-                    self._plant_context
-                )
+                points, jacobians = self._points_and_jacobians(q)
                 results = float_kernel.pairs_rate_and_acceleration(
                     t,
                     q,
@@ -843,6 +865,9 @@ def PathTrackingController_(T):
             controller's plant context, so a caller at the q of the latest
             stage (the free-space monitor's witness) costs no kinematics
             update, and the next stage at that q none either."""
+            if self._chain is not None:
+                points = self._chain.positions(q)
+                return points if self._points is not None else points[0]
             self._set_positions(q)
             if self._points is not None:
                 return self._points.positions(self._plant_context)
@@ -927,6 +952,19 @@ def PathTrackingController_(T):
                 # The kernel computed rddot and phi_ddot with the rate terms;
                 # u depends on the same inputs, so it joins the same object.
                 terms = rate_terms
+            if self._chain is not None:
+                M, C_phi_dot, tau_g = self._chain.dynamics(q, v, terms.phi_dot)
+                terms.u = generalized_force(
+                    M=M,
+                    C_phi_dot=C_phi_dot,
+                    D=self._D,
+                    v=v,
+                    terms=terms,
+                    params=self._params,
+                    tau_g=tau_g if self._has_gravity else None,
+                )
+                abstract_value.set_value(terms)
+                return
             plant, plant_context = self._plant, self._plant_context
             self._set_positions(q)
             M = plant.CalcMassMatrix(plant_context)

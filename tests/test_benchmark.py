@@ -52,6 +52,18 @@ def test_command_line_quick(tmp_path):
         "| spatial arm: one evaluation / time derivatives alone |" in completed.stdout
     )
     assert results["details"]["kinematics_floor_derivatives_us"] > 0.0
+    details = results["details"]
+    assert details["panda"]["factors"] == 143
+    assert details["panda"]["controller_eval_us"] > 0.0
+    assert details["chain_experiment"]["ratio"] > 0.0
+    counts = details["evaluation_counts"]
+    assert counts["derivative_evaluations"] > 0
+    assert "| rate terms / kinematics updates per derivative evaluation |" in (
+        completed.stdout
+    )
+    assert "| Panda (143 factors): one evaluation / time derivatives alone |" in (
+        completed.stdout
+    )
     from systems import float_kernel
 
     assert results["details"]["float_kernel"] is float_kernel.ENABLED

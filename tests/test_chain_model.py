@@ -22,7 +22,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import yaml
+from pydrake.common.yaml import yaml_load
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
@@ -61,7 +61,7 @@ SHIPPED = {
 
 def shipped_model(name: str):
     """(plant, end-effector frame, spheres) of models/<name>.urdf."""
-    arm = yaml.safe_load((ROOT / "models" / SHIPPED[name]).read_text())["arm"]
+    arm = yaml_load(filename=str(ROOT / "models" / SHIPPED[name]))["arm"]
     assert arm["urdf"] == f"package://navtrack/{name}.urdf"
     spheres = [
         SimpleNamespace(frame=s["frame"], offset=np.array(s["offset"], dtype=float))
@@ -454,3 +454,39 @@ def test_out_arrays_are_written_and_returned():
         assert all(a is b for a, b in zip(got, earlier, strict=True))
         for a, b in zip(got, call(q2, v2, w2), strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["paper_experiment.yaml", "panda.yaml"])
+def test_the_controller_on_the_chain_model_runs_as_on_the_plant(name):
+    # implementation.chain_model swaps every plant call of the controller for
+    # the compiled model, equal to the plant's to ~1e-15 (above); over 0.5 s
+    # of error-controlled integration the summaries move by rounding only:
+    # measured 6e-14 N m on the peak torque over 3 s; 1e-9 relative here.
+    import warnings
+
+    from diagrams.run_scenario import simulate
+    from diagrams.scenario import load_scenario
+    from tests.conftest import REPO
+
+    summaries = []
+    for chain in (False, True):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            scenario = load_scenario(
+                REPO / "models" / name, check_navigation_function=False
+            )
+        scenario.implementation.chain_model = chain
+        result = simulate(scenario=scenario, duration=0.5)
+        summaries.append(result.summary)
+    plant_run, chain_run = summaries
+    np.testing.assert_allclose(
+        chain_run["max_abs_torque"], plant_run["max_abs_torque"], rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        chain_run["final_tracking_error"], plant_run["final_tracking_error"], rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        chain_run["min_clearance"]["obstacles"],
+        plant_run["min_clearance"]["obstacles"],
+        rtol=1e-9,
+    )
