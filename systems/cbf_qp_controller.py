@@ -64,12 +64,6 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.solvers import (
-    ClarabelSolver,
-    MathematicalProgram,
-    OsqpSolver,
-    SolverOptions,
-)
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import SystemScalarConverter
 
@@ -84,6 +78,7 @@ from systems.path_tracking_controller import (
     has_gravity_forces,
     joint_damping,
 )
+from systems.qp_solvers import make_backend
 from systems.reference_path import ReferencePath
 
 if TYPE_CHECKING:
@@ -413,24 +408,39 @@ class QpDidNotConverge(RuntimeError):
 
 
 class SafetyFilterQp:
-    """u = argmin ||u - u_nom||^2 s.t. A u >= b (and |u_j| <= limit), by OSQP.
-
-    Two MathematicalPrograms are built once and their coefficients updated
-    at each solve: the QP itself and, for when OSQP finds it infeasible
-    (torque limits), the least-violation problem
-
-        min ||u - u_nom||^2 + slack_penalty sum_i s_i
-        s.t. A u + s >= b,  s >= 0,  |u_j| <= limit.
+    """u = argmin ||u - u_nom||^2 s.t. A u >= b (and |u_j| <= limit).
 
     When u_nom meets every row and limit it is the solution (the
-    unconstrained minimiser is feasible), and OSQP is not called. Otherwise
-    the rows are normalised to unit length (the solution is the same; the
-    duals are given for the rows as passed), so that the tolerances and the
-    penalty are in N m, and OSQP starts from the previous solution (drake
-    passes the initial guess to OSQP's primal warm start; drake sets OSQP up
-    afresh at each solve, so the dual iterate starts at zero). Measured on
+    unconstrained minimiser is feasible), and no solver runs. Otherwise the
+    rows are normalised to unit length (the solution is the same; the duals
+    are given for the rows as passed), so that the tolerances and the
+    penalty are in N m, and a backend of systems.qp_solvers solves the QP,
+    warm-started from the previous solve. An infeasible QP (torque limits)
+    gets the solution of the least-violation problem
+
+        min ||u - u_nom||^2 + slack_penalty sum_i s_i
+        s.t. A u + s >= b,  s >= 0,  |u_j| <= limit,
+
+    counted infeasible when it violates a normalised row by more than
+    FEASIBILITY_TOLERANCE.
+
+    The backend (``solver``, else the environment variable
+    NAVTRACK_QP_SOLVER, else ``auto``; systems.qp_solvers.resolve_solver):
+    ``mathematicalprogram``, the reference, is Drake's MathematicalProgram
+    with OSQP (two programs built once, their coefficients updated at each
+    solve; OSQP starts from the previous solution: drake passes the initial
+    guess to OSQP's primal warm start, and sets OSQP up afresh at each
+    solve, so the dual iterate starts at zero), Clarabel for the
+    least-violation problem when OSQP reaches max_iter on it. Measured on
     6154 QPs of paper-scenario runs: 142 iterations on average (median 75)
-    from the previous solution, 181 (median 100) from u_nom.
+    from the previous solution, 181 (median 100) from u_nom. ``daqp`` (the
+    ``auto`` choice when the package imports; ``pip install navtrack[qp]``)
+    solves the QP by a dual active-set method (about 10 us a solve on the
+    paper scenario's QPs, against OSQP's 100, to the KKT conditions within
+    1e-13), warm-started from its previous working set, and hands a QP it
+    finds infeasible to the reference, which decides it as above (OSQP,
+    then the least-violation problem). diagrams/qp_study.py compares the
+    two with ProxSuite's ProxQP and quadprog on recorded QPs.
     """
 
     def __init__(
@@ -440,62 +450,57 @@ class SafetyFilterQp:
         *,
         torque_limit: float | None = None,
         slack_penalty: float = 1e4,
+        solver: str | None = None,
     ):
+        """
+        Args:
+            num_inputs: n, the length of u.
+            num_rows: m, the number of rows of A.
+            torque_limit: the bound on every |u_j|, or None.
+            slack_penalty: the least-violation problem's price per N m of
+                violation.
+            solver: the backend's name (systems.qp_solvers.SOLVERS), or
+                None for NAVTRACK_QP_SOLVER, else ``auto``.
+
+        Raises:
+            ValueError: an unknown solver, or one whose package is missing.
+        """
         n, m = num_inputs, num_rows
         self._n, self._m = n, m
-        self._solver = OsqpSolver()
-        self._options = SolverOptions()
-        for name, value in OSQP_OPTIONS.items():
-            self._options.SetOption(OsqpSolver.id(), name, value)
-        self._fallback = ClarabelSolver()
-        self._fallback_options = SolverOptions()
-        for name, value in CLARABEL_OPTIONS.items():
-            self._fallback_options.SetOption(ClarabelSolver.id(), name, value)
-        infinite = np.full(m, np.inf)
-
-        self._prog = MathematicalProgram()
-        u = self._prog.NewContinuousVariables(n, "u")
-        self._cost = self._prog.AddQuadraticCost(
-            2.0 * np.eye(n), np.zeros(n), 0.0, u, is_convex=True
-        )
-        self._rows = self._prog.AddLinearConstraint(
-            np.ones((m, n)), -infinite, infinite, u
-        )
         self._torque_limit = torque_limit
-        self._limits = None
-        if torque_limit is not None:
-            self._limits = self._prog.AddBoundingBoxConstraint(
-                -torque_limit, torque_limit, u
-            )
-
-        self._slack_prog = MathematicalProgram()
-        us = self._slack_prog.NewContinuousVariables(n, "u")
-        s = self._slack_prog.NewContinuousVariables(m, "s")
-        self._slack_cost = self._slack_prog.AddQuadraticCost(
-            2.0 * np.eye(n), np.zeros(n), 0.0, us, is_convex=True
+        self._backend = make_backend(
+            solver, n, m, torque_limit=torque_limit, slack_penalty=slack_penalty
         )
-        self._slack_prog.AddLinearCost(slack_penalty * np.ones(m), 0.0, s)
-        self._slack_rows = self._slack_prog.AddLinearConstraint(
-            np.ones((m, n + m)), -infinite, infinite, np.concatenate([us, s])
-        )
-        self._slack_prog.AddBoundingBoxConstraint(0.0, np.inf, s)
-        self._slack_limits = None
-        if torque_limit is not None:
-            self._slack_limits = self._slack_prog.AddBoundingBoxConstraint(
-                -torque_limit, torque_limit, us
-            )
         self._guess = None
+
+    @property
+    def solver(self) -> str:
+        """The backend's name (systems.qp_solvers.SOLVERS, not ``auto``)."""
+        return self._backend.name
+
+    @property
+    def backend(self):
+        """The systems.qp_solvers backend (its ``delegations``: the QPs a
+        fast backend handed to the reference)."""
+        return self._backend
+
+    @property
+    def _options(self):
+        """The reference's OSQP SolverOptions (with a fast backend, those of
+        the QPs it hands to the reference)."""
+        return self._backend.options
 
     def reset(self) -> None:
         """Forgets the warm start (the next solve starts cold)."""
         self._guess = None
+        self._backend.reset()
 
     def solve(self, u_nom: np.ndarray, A: np.ndarray, b: np.ndarray) -> QpSolution:
         """Filters u_nom through the rows A u >= b (and the torque limits).
 
         Raises:
-            QpDidNotConverge: OSQP stopped without an accurate solution of a
-                feasible QP, or without one of the least-violation problem.
+            QpDidNotConverge: neither OSQP nor Clarabel solved the
+                least-violation problem.
         """
         start = time.perf_counter()
         n, m = self._n, self._m
@@ -514,41 +519,19 @@ class SafetyFilterQp:
         norms = np.sqrt((A * A).sum(axis=1))
         scale = np.where(norms > 0.0, norms, 1.0)
         A_hat, b_hat = A / scale[:, None], b / scale
-        # ||u - u_nom||^2 = u^T u - 2 u_nom^T u + ||u_nom||^2.
-        cost_b, cost_c = -2.0 * u_nom, float(u_nom.dot(u_nom))
-        Q = 2.0 * np.eye(n)
-        self._cost.evaluator().UpdateCoefficients(Q, cost_b, cost_c, is_convex=True)
-        self._rows.evaluator().UpdateCoefficients(A_hat, b_hat, np.full(m, np.inf))
-        guess = u_nom if self._guess is None else self._guess
-        result = self._solver.Solve(self._prog, guess, self._options)
-        details = result.get_solver_details()
-        iterations = details.iter
-        if result.is_success() and details.status_val == _OSQP_SOLVED:
-            u = result.GetSolution(self._prog.decision_variables())
-            duals = result.GetDualSolution(self._rows) / scale
-            limit_duals = self._limit_duals(result, self._limits)
-            feasible = True
-        else:
-            # Infeasible, or at the edge of feasibility where OSQP finds
-            # neither a solution nor a certificate within max_iter: the
-            # least-violation problem decides.
-            u, duals, limit_duals, more, fallback = self._least_violation(
-                Q, cost_b, cost_c, A_hat, b_hat, guess
-            )
-            duals = duals / scale
-            iterations += more
-            feasible = bool(np.max(b_hat - A_hat.dot(u)) <= FEASIBILITY_TOLERANCE)
+        solution = self._backend.solve(u_nom, A_hat, b_hat, self._guess)
+        u, feasible = solution.u, solution.feasible
         self._guess = u
         slack = np.maximum(b - A.dot(u), 0.0)
         return QpSolution(
             u=u,
             feasible=feasible,
             slack=slack,
-            duals=duals,
-            limit_duals=limit_duals,
+            duals=solution.duals / scale,
+            limit_duals=solution.limit_duals,
             solve_time_s=time.perf_counter() - start,
-            iterations=iterations,
-            fallback=not feasible and fallback,
+            iterations=solution.iterations,
+            fallback=not feasible and solution.fallback,
         )
 
     def _admits(self, u_nom, A, b) -> bool:
@@ -559,40 +542,6 @@ class SafetyFilterQp:
         ):
             return False
         return bool(np.all(A.dot(u_nom) >= b))
-
-    def _least_violation(self, Q, cost_b, cost_c, A_hat, b_hat, guess):
-        n, m = self._n, self._m
-        self._slack_cost.evaluator().UpdateCoefficients(
-            Q, cost_b, cost_c, is_convex=True
-        )
-        self._slack_rows.evaluator().UpdateCoefficients(
-            np.hstack([A_hat, np.eye(m)]), b_hat, np.full(m, np.inf)
-        )
-        start = np.concatenate([guess, np.maximum(b_hat - A_hat.dot(guess), 0.0)])
-        result = self._solver.Solve(self._slack_prog, start, self._options)
-        details = result.get_solver_details()
-        fallback = not (result.is_success() and details.status_val == _OSQP_SOLVED)
-        if fallback:
-            osqp_result = result
-            result = self._fallback.Solve(
-                self._slack_prog, None, self._fallback_options
-            )
-            if not result.is_success():
-                raise QpDidNotConverge(
-                    "neither OSQP nor Clarabel solved the cbf_qp least-violation "
-                    f"problem: OSQP {osqp_result.get_solution_result()} (status "
-                    f"{details.status_val}) after {details.iter} iterations, "
-                    f"Clarabel {result.get_solution_result()}"
-                )
-        x = result.GetSolution(self._slack_prog.decision_variables())
-        duals = result.GetDualSolution(self._slack_rows)
-        limit_duals = self._limit_duals(result, self._slack_limits)
-        return x[:n], duals, limit_duals, details.iter, fallback
-
-    def _limit_duals(self, result, limits) -> np.ndarray:
-        if limits is None:
-            return np.zeros(self._n)
-        return result.GetDualSolution(limits)
 
 
 @dataclass
