@@ -30,7 +30,8 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from systems import float_kernel
+from systems import float_kernel, stage_kernel
+from systems.chain_model import _floats
 from systems.coulomb_friction import coulomb_friction_force
 from systems.kinematics import RobotPoints
 from systems.navigation_function import (
@@ -40,7 +41,7 @@ from systems.navigation_function import (
     quadratic_value_and_gradients,
     shape_navigation_value_and_gradients,
 )
-from systems.reference_path import PathPoint, ReferencePath
+from systems.reference_path import CirclePath, PathPoint, ReferencePath
 
 LAWS = ("proposed", "naive", "quadratic")
 """proposed: (33); naive: rdot = v(r) with the navigation function (Section
@@ -489,6 +490,46 @@ def _kernel_arguments(world: SphereWorld, params: ControllerParameters) -> tuple
     )
 
 
+class _StageArguments(NamedTuple):
+    """What the controller passes to a systems/stage_kernel.py function."""
+
+    function: object  # sphere_rate_stage or pairs_rate_stage
+    path_kind: int
+    path_constants: np.ndarray
+    no_point: tuple  # the given point's arguments when the kernel computes it
+    arguments: tuple  # the chain's and the world's, after the point
+    size: int  # stage_kernel.rate_layout(n)
+
+
+def _stage_arguments(path, chain, kernel_arguments, pair_arguments) -> _StageArguments:
+    """The stage kernel's arguments for this path, chain and world."""
+    n = chain.nv
+    if type(path) is CirclePath:
+        kind = stage_kernel.TWO_LINK_CIRCLE
+        constants = np.array([float(c) for c in path._point_constants])
+    else:
+        kind, constants = stage_kernel.GIVEN_POINT, np.zeros(0)
+    chain_arguments = (
+        chain.topology,
+        chain.geometry,
+        chain.point_bodies,
+        chain.point_offsets,
+        chain.dimension,
+    )
+    if pair_arguments is not None:
+        function, world_arguments = stage_kernel.pairs_rate_stage, pair_arguments
+    else:
+        function, world_arguments = stage_kernel.sphere_rate_stage, kernel_arguments
+    return _StageArguments(
+        function=function,
+        path_kind=kind,
+        path_constants=constants,
+        no_point=(np.zeros(n), np.zeros(n), np.zeros(n), 0.0, 0.0),
+        arguments=(*chain_arguments, *world_arguments),
+        size=stage_kernel.rate_layout(n),
+    )
+
+
 @TemplateSystem.define("PathTrackingController_", T_list=[float, AutoDiffXd])
 def PathTrackingController_(T):
     class Impl(LeafSystem_[T]):
@@ -618,6 +659,7 @@ def PathTrackingController_(T):
             self._nq = nq
             self._dimension = world.boundary_center.size
             self._D = joint_damping(plant)
+            self._D1 = _floats(params.D1)
             self._has_gravity = has_gravity_forces(plant)
             kernel = T is float and float_kernel.ENABLED
             self._chain = None
@@ -657,6 +699,17 @@ def PathTrackingController_(T):
                     float_kernel.limit_arrays(world),
                 )
 
+            # With the chain model a stage is one compiled call
+            # (systems/stage_kernel.py), bit for bit the step-by-step chain
+            # path below, which serves where it declines.
+            self._stage = None
+            if self._chain is not None:
+                self._stage = _stage_arguments(
+                    path,
+                    self._chain,
+                    self._kernel_arguments,
+                    self._pair_kernel_arguments,
+                )
             # the quadratic law has no use for f(q) and df/dq
             self._no_kinematics = (
                 np.zeros(self._dimension),
@@ -843,6 +896,57 @@ def PathTrackingController_(T):
             )
             return _terms_from_kernel(results, point)
 
+        def _stage_rate_terms(self, t, q, v, g, r) -> ControlTerms | None:
+            """The rate terms from one compiled call (systems/stage_kernel.py),
+            or None where it declines."""
+            stage = self._stage
+            if stage.path_kind == stage_kernel.GIVEN_POINT:
+                point = self._path.evaluate(r)
+                given = (
+                    _floats(point.phi),
+                    _floats(point.dphi),
+                    _floats(point.ddphi),
+                    float(point.v),
+                    float(point.dv),
+                )
+            else:
+                point, given = None, stage.no_point
+            out = np.empty(stage.size)
+            code = stage.function(
+                t,
+                q,
+                v,
+                g,
+                r,
+                stage.path_kind,
+                stage.path_constants,
+                *given,
+                *stage.arguments,
+                out,
+            )
+            if code != stage_kernel.OK:
+                return None
+            W, rdot, gdot, rddot, path_v, path_dv = out[: stage_kernel.SCALARS].tolist()
+            blocks = out[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, -1)
+            if point is None:
+                point = PathPoint(
+                    phi=blocks[0], dphi=blocks[1], ddphi=blocks[2], v=path_v, dv=path_dv
+                )
+            return ControlTerms(
+                W=W,
+                dW_dqbar=blocks[4],
+                dW_dphi=blocks[5],
+                qbar=blocks[3],
+                qbar_dot=blocks[6],
+                rdot=rdot,
+                rddot=rddot,
+                gdot=gdot,
+                phi=point.phi,
+                phi_dot=blocks[7],
+                phi_ddot=blocks[8],
+                point=point,
+            )
+
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.
 
@@ -908,6 +1012,12 @@ def PathTrackingController_(T):
                 )
             q, v = x[: self._nq], x[self._nq :]
             self.rate_term_computations += 1
+            if self._stage is not None:
+                terms = self._stage_rate_terms(t, q, v, g, r)
+                if terms is not None:
+                    terms.inputs = ControllerInputs(t, q, v, g, r, values)
+                    abstract_value.set_value(terms)
+                    return
             point = self._path.evaluate(r)
             if (
                 self._kernel_arguments is not None
@@ -953,16 +1063,31 @@ def PathTrackingController_(T):
                 # u depends on the same inputs, so it joins the same object.
                 terms = rate_terms
             if self._chain is not None:
-                M, C_phi_dot, tau_g = self._chain.dynamics(q, v, terms.phi_dot)
-                terms.u = generalized_force(
-                    M=M,
-                    C_phi_dot=C_phi_dot,
-                    D=self._D,
-                    v=v,
-                    terms=terms,
-                    params=self._params,
-                    tau_g=tau_g if self._has_gravity else None,
+                # generalized_force's arithmetic, compiled with the chain's
+                # M, C phi_dot and tau_g in one call
+                chain, p = self._chain, self._params
+                u = np.empty(self._nq)
+                stage_kernel.force_stage(
+                    _floats(q),
+                    _floats(v),
+                    _floats(terms.phi_dot),
+                    _floats(terms.phi_ddot),
+                    _floats(terms.dW_dqbar),
+                    _floats(terms.qbar_dot),
+                    chain.topology,
+                    chain.geometry,
+                    chain.reflected_inertia,
+                    chain.gravity,
+                    self._D,
+                    self._D1,
+                    self._has_gravity,
+                    u,
                 )
+                if p.compensates_friction:
+                    u = u - coulomb_friction_force(
+                        v, p.friction_coefficients, p.friction_smoothing_velocity
+                    )
+                terms.u = u
                 abstract_value.set_value(terms)
                 return
             plant, plant_context = self._plant, self._plant_context

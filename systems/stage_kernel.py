@@ -1,0 +1,333 @@
+"""A controller stage in one compiled call: path, kinematics, law and force.
+
+With the compiled chain model (``implementation.chain_model: true``) every
+quantity of a stage is compiled: the two-link circle's closed form
+(systems/reference_path.py), the points' positions and Jacobians and M, the
+bias term and gravity (systems/chain_model.py), the potential and the law
+(systems/float_kernel.py). Called one by one from Python they cost a
+dispatch each (about 0.1 us per argument), a boxed array per result (about
+0.5 us) and the Python that joins them; joined here they cost one dispatch
+and write into one array the caller allocates.
+
+The functions below call the same compiled functions, on the same numbers
+and in the same order, as the controller's step-by-step chain path, so the
+two agree bit for bit (tests/test_stage_kernel.py). Where a function
+declines (a path point out of reach, the kernel outside the interior of F,
+at qbar = 0 or near a circle) it returns a non-zero code and the caller
+takes the step-by-step path, which raises or serves with the general code.
+
+The rate terms' array (see :func:`rate_layout`) holds, in order,
+W, rdot, gdot, rddot, v(r), v'(r), then the blocks phi, phi', phi'', qbar,
+dW/dqbar, dW/dphi, qbar_dot, phi_dot, phi_ddot of n = nq values each.
+"""
+
+import numpy as np
+
+from systems.chain_model import dynamics_into, points_into
+from systems.float_kernel import (
+    compiled,
+    force,
+    pairs_rate_and_acceleration,
+    rate_and_acceleration,
+)
+from systems.reference_path import _two_link_circle_point
+
+SCALARS = 6
+"""W, rdot, gdot, rddot, v(r), v'(r): the rate terms' array's first entries."""
+
+BLOCKS = 9
+"""phi, phi', phi'', qbar, dW/dqbar, dW/dphi, qbar_dot, phi_dot, phi_ddot."""
+
+OK, PATH_DECLINED, KERNEL_DECLINED = 0, 1, 2
+"""The stage functions' return codes."""
+
+GIVEN_POINT, TWO_LINK_CIRCLE = 0, 1
+"""path_kind: the caller evaluated the path (phi, dphi, ddphi, v, dv are
+given), or the two-link circle's closed form at r from path_constants."""
+
+
+def rate_layout(n: int) -> int:
+    """The length of the rate terms' array for n joints."""
+    return SCALARS + BLOCKS * n
+
+
+@compiled
+def _path_point(r, path_kind, path_constants, phi, dphi, ddphi, path_v, path_dv):
+    """(ok, phi, phi', phi'', v, v') at r: given, or the circle's closed form."""
+    if path_kind == TWO_LINK_CIRCLE:
+        c = path_constants
+        return _two_link_circle_point(
+            r,
+            c[0],
+            c[1],
+            c[2],
+            c[3],
+            c[4],
+            c[5],
+            c[6],
+            c[7],
+            c[8],
+            c[9],
+            c[10] != 0.0,
+            c[11],
+        )
+    return True, phi, dphi, ddphi, path_v, path_dv
+
+
+@compiled
+def _put(out, start, block):
+    """block into out[start:], returning the index after it."""
+    for j in range(block.size):
+        out[start + j] = block[j]
+    return start + block.size
+
+
+@compiled
+def _write(out, results, phi, dphi, ddphi, path_v, path_dv):
+    """The kernel's (ok, W, rdot, gdot, rddot, qbar, ...) tuple into out."""
+    (
+        _,
+        W,
+        rdot,
+        gdot,
+        rddot,
+        qbar,
+        dW_dqbar,
+        dW_dphi,
+        qbar_dot,
+        phi_dot,
+        phi_ddot,
+    ) = results
+    out[0], out[1], out[2], out[3], out[4], out[5] = (
+        W,
+        rdot,
+        gdot,
+        rddot,
+        path_v,
+        path_dv,
+    )
+    start = SCALARS
+    start = _put(out, start, phi)
+    start = _put(out, start, dphi)
+    start = _put(out, start, ddphi)
+    start = _put(out, start, qbar)
+    start = _put(out, start, dW_dqbar)
+    start = _put(out, start, dW_dphi)
+    start = _put(out, start, qbar_dot)
+    start = _put(out, start, phi_dot)
+    _put(out, start, phi_ddot)
+
+
+@compiled
+def sphere_rate_stage(
+    t,
+    q,
+    v,
+    g,
+    r,
+    path_kind,
+    path_constants,
+    given_phi,
+    given_dphi,
+    given_ddphi,
+    given_v,
+    given_dv,
+    topology,
+    geometry,
+    point_bodies,
+    point_offsets,
+    dimension,
+    centers,
+    signs,
+    squared_radii,
+    near,
+    law,
+    kappa,
+    lam,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+    out,
+):
+    """The rate terms of a SphereWorld (the end effector among spheres):
+    the path point, f(q) and df/dq from the chain (none for the quadratic
+    law), then float_kernel.rate_and_acceleration. Returns a code."""
+    n = q.size
+    ok, phi, dphi, ddphi, path_v, path_dv = _path_point(
+        r,
+        path_kind,
+        path_constants,
+        given_phi,
+        given_dphi,
+        given_ddphi,
+        given_v,
+        given_dv,
+    )
+    if not ok:
+        return PATH_DECLINED
+    P = np.zeros((point_bodies.size, dimension))
+    Jp = np.zeros((point_bodies.size, dimension, n))
+    if law != 2:  # the quadratic law has no use for f(q) and df/dq
+        points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    results = rate_and_acceleration(
+        t,
+        q,
+        v,
+        g,
+        phi,
+        dphi,
+        ddphi,
+        path_v,
+        path_dv,
+        P[0],
+        Jp[0],
+        centers,
+        signs,
+        squared_radii,
+        near,
+        law,
+        kappa,
+        lam,
+        k,
+        gamma1,
+        gamma2,
+        gamma3,
+        gamma4,
+        D2,
+    )
+    if not results[0]:
+        return KERNEL_DECLINED
+    _write(out, results, phi, dphi, ddphi, path_v, path_dv)
+    return OK
+
+
+@compiled
+def pairs_rate_stage(
+    t,
+    q,
+    v,
+    g,
+    r,
+    path_kind,
+    path_constants,
+    given_phi,
+    given_dphi,
+    given_ddphi,
+    given_v,
+    given_dv,
+    topology,
+    geometry,
+    point_bodies,
+    point_offsets,
+    dimension,
+    pair_point,
+    kinds,
+    centers,
+    rotations,
+    inverse_axes,
+    exponents,
+    sizes2,
+    signs,
+    saturations,
+    limit_index,
+    limit_lower,
+    limit_upper,
+    law,
+    kappa,
+    lam,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+    out,
+):
+    """The rate terms of a ShapeWorld (every point against every shape, and
+    the joint limits): the path point, every point's position and Jacobian
+    from the chain, then float_kernel.pairs_rate_and_acceleration."""
+    n = q.size
+    ok, phi, dphi, ddphi, path_v, path_dv = _path_point(
+        r,
+        path_kind,
+        path_constants,
+        given_phi,
+        given_dphi,
+        given_ddphi,
+        given_v,
+        given_dv,
+    )
+    if not ok:
+        return PATH_DECLINED
+    P = np.empty((point_bodies.size, dimension))
+    Jp = np.empty((point_bodies.size, dimension, n))
+    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    results = pairs_rate_and_acceleration(
+        t,
+        q,
+        v,
+        g,
+        phi,
+        dphi,
+        ddphi,
+        path_v,
+        path_dv,
+        P,
+        Jp,
+        pair_point,
+        kinds,
+        centers,
+        rotations,
+        inverse_axes,
+        exponents,
+        sizes2,
+        signs,
+        saturations,
+        limit_index,
+        limit_lower,
+        limit_upper,
+        law,
+        kappa,
+        lam,
+        k,
+        gamma1,
+        gamma2,
+        gamma3,
+        gamma4,
+        D2,
+    )
+    if not results[0]:
+        return KERNEL_DECLINED
+    _write(out, results, phi, dphi, ddphi, path_v, path_dv)
+    return OK
+
+
+@compiled
+def force_stage(
+    q,
+    v,
+    phi_dot,
+    phi_ddot,
+    dW_dqbar,
+    qbar_dot,
+    topology,
+    geometry,
+    reflected,
+    gravity,
+    D,
+    D1,
+    with_gravity,
+    u,
+):
+    """The input (19) with gravity compensation, into u: M(q), C(q, v)
+    phi_dot and tau_g(q) from the chain, then float_kernel.force (the
+    controller's generalized_force without friction compensation)."""
+    nv = v.size
+    M, Cw, tau_g = np.empty((nv, nv)), np.empty(nv), np.empty(nv)
+    dynamics_into(q, v, phi_dot, topology, geometry, reflected, gravity, M, Cw, tau_g)
+    result = force(M, Cw, D, D1, phi_dot, phi_ddot, dW_dqbar, qbar_dot)
+    for i in range(nv):
+        u[i] = result[i] - tau_g[i] if with_gravity else result[i]

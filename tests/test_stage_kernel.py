@@ -1,0 +1,183 @@
+"""One compiled call per stage (systems/stage_kernel.py) is the step-by-step
+chain path, bit for bit.
+
+With implementation.chain_model the controller computes its rate terms and
+its force through systems/stage_kernel.py; with the stage switched off
+(controller._stage = None) it takes the step-by-step chain path: the path's
+evaluate, the chain's points and Jacobians, the float kernel, the chain's
+dynamics and generalized_force, one Python call each. Both run the same
+compiled functions on the same numbers in the same order, so they must agree
+exactly (assert_array_equal, no tolerance), at states logged along a run of
+each kind of world and path: the two-link circle's closed form (the paper),
+a tabulated path (the spatial arm), collision spheres among shapes (the
+spatial arm's links) and a redundant arm with joint limits (the Panda).
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+
+from systems import float_kernel, stage_kernel
+from systems.path_tracking_controller import ControlTerms
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.skipif(
+    not float_kernel.ENABLED, reason="the chain model and the stage need numba"
+)
+
+FIELDS = (
+    "W",
+    "rdot",
+    "gdot",
+    "rddot",
+    "qbar",
+    "dW_dqbar",
+    "dW_dphi",
+    "qbar_dot",
+    "phi",
+    "phi_dot",
+    "phi_ddot",
+)
+
+
+def _controllers(name, law):
+    """Two controllers on the chain model for a scenario, and a short run's
+    logged (t, x, (g, r)): the first computes through the stage kernel, the
+    second step by step."""
+    from diagrams.path_tracking import make_path_tracking_diagram
+    from diagrams.run_scenario import simulate
+    from diagrams.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario(
+            REPO / "models" / name, check_navigation_function=False
+        )
+    scenario.implementation.chain_model = True
+    scenario.controller.law = law
+    run = simulate(scenario=scenario, duration=0.3).trajectory
+    staged = make_path_tracking_diagram(scenario)[1].controller
+    stepwise = make_path_tracking_diagram(scenario)[1].controller
+    assert staged._stage is not None
+    stepwise._stage = None
+    return staged, stepwise, run
+
+
+def _terms(controller, t, x, g_r):
+    context = controller.CreateDefaultContext()
+    controller.get_input_port().FixValue(context, x)
+    context.SetTime(t)
+    context.SetContinuousState(g_r)
+    force = controller.GetOutputPort("generalized_force").Eval(context)
+    derivatives = controller.EvalTimeDerivatives(context).CopyToVector()
+    return controller.EvalControlTerms(context), force, derivatives
+
+
+@pytest.mark.parametrize(
+    "name, law",
+    [
+        ("paper_experiment.yaml", "proposed"),
+        ("paper_experiment.yaml", "naive"),
+        ("paper_experiment.yaml", "quadratic"),
+        ("spatial_arm.yaml", "proposed"),
+        ("spatial_arm_links.yaml", "proposed"),
+        ("spatial_arm_links.yaml", "quadratic"),
+        ("panda.yaml", "proposed"),
+    ],
+)
+def test_the_stage_is_the_step_by_step_chain_path(name, law):
+    staged, stepwise, run = _controllers(name, law)
+    x = np.hstack([run.q, run.v])
+    g_r = np.column_stack([run.g, run.r])
+    rows = np.linspace(1, run.t.size - 1, 12).astype(int)
+    for i in rows:
+        a, force_a, xdot_a = _terms(staged, run.t[i], x[i], g_r[i])
+        b, force_b, xdot_b = _terms(stepwise, run.t[i], x[i], g_r[i])
+        for field in FIELDS:
+            np.testing.assert_array_equal(
+                getattr(a, field),
+                getattr(b, field),
+                err_msg=f"{field} at t = {run.t[i]}",
+            )
+        np.testing.assert_array_equal(a.point.v, b.point.v)
+        np.testing.assert_array_equal(a.point.dv, b.point.dv)
+        np.testing.assert_array_equal(force_a, force_b)
+        np.testing.assert_array_equal(xdot_a, xdot_b)
+
+
+def test_where_the_stage_declines_the_general_code_serves():
+    # At phi(r) itself (qbar = 0) the float kernel declines, so the stage
+    # returns KERNEL_DECLINED and the controller takes the general code: the
+    # rate terms are then those of the step-by-step path (W = 0 exactly).
+    staged, stepwise, run = _controllers("paper_experiment.yaml", "proposed")
+    r = float(run.r[-1])
+    phi = staged.path.evaluate(r).phi
+    x = np.concatenate([phi, np.zeros(2)])
+    stage = staged._stage
+    out = np.empty(stage.size)
+    code = stage.function(
+        1.0,
+        phi.copy(),
+        np.zeros(2),
+        0.5,
+        r,
+        stage.path_kind,
+        stage.path_constants,
+        *stage.no_point,
+        *stage.arguments,
+        out,
+    )
+    assert code == stage_kernel.KERNEL_DECLINED
+    a = _terms(staged, 1.0, x, [0.5, r])[0]
+    b = _terms(stepwise, 1.0, x, [0.5, r])[0]
+    assert a.W == b.W == 0.0
+    np.testing.assert_array_equal(a.dW_dqbar, b.dW_dqbar)
+
+
+def test_a_circle_point_out_of_reach_is_declined_and_named():
+    # The two-link circle's closed form refuses a point beyond the arm's
+    # reach (PATH_DECLINED); the controller then evaluates the path in
+    # Python, whose ValueError names the point.
+    staged, _, run = _controllers("paper_experiment.yaml", "proposed")
+    stage = staged._stage
+    assert stage.path_kind == stage_kernel.TWO_LINK_CIRCLE
+    constants = stage.path_constants.copy()
+    constants[2] = 10.0  # a radius of 10 m: every point is out of reach
+    q, v = run.q[5], run.v[5]
+    code = stage.function(
+        1.0,
+        q,
+        v,
+        float(run.g[5]),
+        float(run.r[5]),
+        stage.path_kind,
+        constants,
+        *stage.no_point,
+        *stage.arguments,
+        np.empty(stage.size),
+    )
+    assert code == stage_kernel.PATH_DECLINED
+
+
+def test_kept_terms_are_never_overwritten():
+    # Each stage writes a new array: terms kept from an earlier context keep
+    # their values when the controller evaluates another one.
+    staged, _, run = _controllers("paper_experiment.yaml", "proposed")
+    x = np.hstack([run.q, run.v])
+    value = AbstractValue.Make(ControlTerms())
+    context = staged.CreateDefaultContext()
+    staged.get_input_port().FixValue(context, x[3])
+    context.SetTime(run.t[3])
+    context.SetContinuousState([run.g[3], run.r[3]])
+    staged._calc_rate_terms(context, value)
+    kept = value.get_value()
+    copy = {field: np.copy(getattr(kept, field)) for field in FIELDS}
+    staged.get_input_port().FixValue(context, x[9])
+    context.SetTime(run.t[9])
+    context.SetContinuousState([run.g[9], run.r[9]])
+    staged._calc_rate_terms(context, value)
+    assert value.get_value() is not kept
+    for field in FIELDS:
+        np.testing.assert_array_equal(getattr(kept, field), copy[field])
