@@ -499,6 +499,7 @@ class _StageArguments(NamedTuple):
     no_point: tuple  # the given point's arguments when the kernel computes it
     arguments: tuple  # the chain's and the world's, after the point
     size: int  # stage_kernel.rate_layout(n)
+    points_shape: tuple  # (the chain's points, d)
 
 
 def _stage_arguments(path, chain, kernel_arguments, pair_arguments) -> _StageArguments:
@@ -527,6 +528,7 @@ def _stage_arguments(path, chain, kernel_arguments, pair_arguments) -> _StageArg
         no_point=(np.zeros(n), np.zeros(n), np.zeros(n), 0.0, 0.0),
         arguments=(*chain_arguments, *world_arguments),
         size=stage_kernel.rate_layout(n),
+        points_shape=(chain.count, chain.dimension),
     )
 
 
@@ -663,6 +665,8 @@ def PathTrackingController_(T):
             self._has_gravity = has_gravity_forces(plant)
             kernel = T is float and float_kernel.ENABLED
             self._chain = None
+            self._chain_positions = None  # q of _chain_points, see robot_points
+            self._chain_points = None
             if kernel and params.chain_model:
                 from systems.chain_model import ChainModel, UnsupportedModel
 
@@ -911,7 +915,7 @@ def PathTrackingController_(T):
                 )
             else:
                 point, given = None, stage.no_point
-            out = np.empty(stage.size)
+            out, points = np.empty(stage.size), np.empty(stage.points_shape)
             code = stage.function(
                 t,
                 q,
@@ -922,10 +926,15 @@ def PathTrackingController_(T):
                 stage.path_constants,
                 *given,
                 *stage.arguments,
+                points,
                 out,
             )
             if code != stage_kernel.OK:
                 return None
+            if self._params.law != "quadratic":
+                # robot_points at this q (the free-space monitor's witness at
+                # the end of a step, where the integrator's last stage is)
+                self._chain_points, self._chain_positions = points, q.tolist()
             W, rdot, gdot, rddot, path_v, path_dv = out[: stage_kernel.SCALARS].tolist()
             blocks = out[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, -1)
             if point is None:
@@ -970,7 +979,12 @@ def PathTrackingController_(T):
             stage (the free-space monitor's witness) costs no kinematics
             update, and the next stage at that q none either."""
             if self._chain is not None:
-                points = self._chain.positions(q)
+                # as the plant context keeps q: the latest q's points are kept
+                positions = q.tolist()
+                if positions != self._chain_positions:
+                    self._chain_points = self._chain.positions(q)
+                    self._chain_positions = positions
+                points = self._chain_points
                 return points if self._points is not None else points[0]
             self._set_positions(q)
             if self._points is not None:
@@ -1067,13 +1081,15 @@ def PathTrackingController_(T):
                 # M, C phi_dot and tau_g in one call
                 chain, p = self._chain, self._params
                 u = np.empty(self._nq)
+                # (every argument is a float64 array already: numba takes
+                # any layout, and _floats would cost 0.6 us each)
                 stage_kernel.force_stage(
-                    _floats(q),
-                    _floats(v),
-                    _floats(terms.phi_dot),
-                    _floats(terms.phi_ddot),
-                    _floats(terms.dW_dqbar),
-                    _floats(terms.qbar_dot),
+                    q,
+                    v,
+                    terms.phi_dot,
+                    terms.phi_ddot,
+                    terms.dW_dqbar,
+                    terms.qbar_dot,
                     chain.topology,
                     chain.geometry,
                     chain.reflected_inertia,

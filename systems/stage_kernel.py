@@ -150,6 +150,7 @@ def sphere_rate_stage(
     gamma3,
     gamma4,
     D2,
+    P,
     out,
 ):
     """The rate terms of a SphereWorld (the end effector among spheres):
@@ -168,10 +169,11 @@ def sphere_rate_stage(
     )
     if not ok:
         return PATH_DECLINED
-    P = np.zeros((point_bodies.size, dimension))
     Jp = np.zeros((point_bodies.size, dimension, n))
-    if law != 2:  # the quadratic law has no use for f(q) and df/dq
+    if law != 2:
         points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    else:  # the quadratic law has no use for f(q) and df/dq
+        P[:] = 0.0
     results = rate_and_acceleration(
         t,
         q,
@@ -244,11 +246,12 @@ def pairs_rate_stage(
     gamma3,
     gamma4,
     D2,
+    P,
     out,
 ):
     """The rate terms of a ShapeWorld (every point against every shape, and
     the joint limits): the path point, every point's position and Jacobian
-    from the chain, then float_kernel.pairs_rate_and_acceleration."""
+    from the chain (into P), then float_kernel.pairs_rate_and_acceleration."""
     n = q.size
     ok, phi, dphi, ddphi, path_v, path_dv = _path_point(
         r,
@@ -262,7 +265,6 @@ def pairs_rate_stage(
     )
     if not ok:
         return PATH_DECLINED
-    P = np.empty((point_bodies.size, dimension))
     Jp = np.empty((point_bodies.size, dimension, n))
     points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
     results = pairs_rate_and_acceleration(

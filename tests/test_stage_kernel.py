@@ -127,6 +127,7 @@ def test_where_the_stage_declines_the_general_code_serves():
         stage.path_constants,
         *stage.no_point,
         *stage.arguments,
+        np.empty(stage.points_shape),
         out,
     )
     assert code == stage_kernel.KERNEL_DECLINED
@@ -156,6 +157,7 @@ def test_a_circle_point_out_of_reach_is_declined_and_named():
         constants,
         *stage.no_point,
         *stage.arguments,
+        np.empty(stage.points_shape),
         np.empty(stage.size),
     )
     assert code == stage_kernel.PATH_DECLINED
@@ -181,3 +183,30 @@ def test_kept_terms_are_never_overwritten():
     assert value.get_value() is not kept
     for field in FIELDS:
         np.testing.assert_array_equal(getattr(kept, field), copy[field])
+
+
+@pytest.mark.parametrize("name", ["paper_experiment.yaml", "spatial_arm_links.yaml"])
+def test_robot_points_at_the_latest_stage_are_that_stage_s(name):
+    # The free-space monitor's witness asks robot_points(q) at the end of a
+    # step, where the integrator's last stage evaluated the controller: the
+    # stage's points serve it, and they are the chain's positions at q.
+    staged, _, run = _controllers(name, "proposed")
+    x = np.hstack([run.q, run.v])
+    i = run.t.size // 2
+    _terms(staged, run.t[i], x[i], [run.g[i], run.r[i]])
+    q = x[i, : run.q.shape[1]]
+    kept = staged._chain_points
+    got = staged.robot_points(q.copy())
+    expected = staged._chain.positions(q)
+    if got.ndim == 1:  # a SphereWorld: the end effector alone
+        expected = expected[0]
+        assert np.shares_memory(got, kept)
+    else:
+        assert got is kept
+    np.testing.assert_array_equal(got, expected)
+    # at another q the points are computed afresh
+    other = q + 0.01
+    np.testing.assert_array_equal(
+        np.atleast_2d(staged.robot_points(other)),
+        staged._chain.positions(other)[: np.atleast_2d(got).shape[0]],
+    )
