@@ -19,7 +19,12 @@ run, so that the ratios compare runs made under the same machine load:
    obstacles inside the wall;
 6. Monte Carlo throughput on all local cores (cores x repeats samples of
    20 s, initial end-effector positions uniform in F, r0 nearest) and the
-   peak memory of a worker.
+   peak memory of a worker, with the plant's kinematics and with the
+   compiled chain model;
+7. the QP solvers side by side on the paper scenario's recorded QPs, and
+   one cbf_qp evaluation with each (diagrams.qp_study.qp_solver_times);
+8. with --studies N, the README's Monte Carlo study and diagrams.compare's
+   Monte Carlo comparison on N starts, and the time of their 200 starts.
 
 Items 4 and 5 time batches of calls; a run is the best batch (timeit's
 convention: the one least disturbed by other processes).
@@ -552,10 +557,7 @@ def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
     from diagrams import monte_carlo as tool
 
     workers = len(os.sched_getaffinity(0))
-    study = continuous_configuration(scenario)
-    study.simulation.duration = duration
-    study.simulation.simulator_config.accuracy = MONTE_CARLO_ACCURACY
-    study.simulation.simulator_config.max_step_size = MONTE_CARLO_MAX_STEP
+    study = study_configuration(scenario, duration)
     with tempfile.TemporaryDirectory() as folder:
         start = time.perf_counter()
         tool.run(scenario=study, samples=samples, workers=workers, output_dir=folder)
@@ -568,6 +570,80 @@ def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
         "samples": samples,
         "laws": list(tool.LAWS),
     }
+
+
+def study_configuration(scenario: Scenario, duration: float) -> Scenario:
+    """The README's Monte Carlo and comparison studies' settings: continuous,
+    accuracy MONTE_CARLO_ACCURACY, steps of at most MONTE_CARLO_MAX_STEP,
+    `duration` s."""
+    study = continuous_configuration(scenario)
+    study.simulation.duration = duration
+    study.simulation.simulator_config.accuracy = MONTE_CARLO_ACCURACY
+    study.simulation.simulator_config.max_step_size = MONTE_CARLO_MAX_STEP
+    return study
+
+
+def studies(scenario: Scenario, *, samples: int, duration: float) -> dict:
+    """The README's two long studies on `samples` starts, on all local cores:
+    diagrams.monte_carlo (both laws; the plant's kinematics and the chain
+    model) and diagrams.compare's Monte Carlo comparison (every law, the
+    cbf_qp law at alpha 1, 3, 10 and 30, on the scenario's own start and
+    `samples` drawn starts). Both are linear in the starts (each start is
+    the same runs, spread over the same workers), so the time of the
+    README's 200 starts is the measured time per start times 200 (201 runs
+    of each law for compare, which adds the scenario's own start).
+
+    Returns:
+        {"samples", "monte_carlo": {samples_per_minute, minutes_for_200},
+        "monte_carlo_chain": the same with the chain model, "compare":
+        {wall_time_s, runs, minutes_for_200}}.
+    """
+    from diagrams import compare
+
+    result = {"samples": samples}
+    for key, variant in (
+        ("monte_carlo", scenario),
+        ("monte_carlo_chain", chain_configuration(scenario)),
+    ):
+        rate = monte_carlo(variant, samples=samples, duration=duration)[
+            "samples_per_minute"
+        ]
+        result[key] = {"samples_per_minute": rate, "minutes_for_200": 200.0 / rate}
+    study = study_configuration(scenario, duration)
+    start = time.perf_counter()
+    comparison = compare.run(
+        scenarios={"paper_experiment": study},
+        alphas=compare.DEFAULT_ALPHAS,
+        samples=samples,
+        seed=0,
+        workers=len(os.sched_getaffinity(0)),
+    )
+    wall = time.perf_counter() - start
+    result["compare"] = {
+        "wall_time_s": wall,
+        "runs": _comparison_runs(comparison),
+        "minutes_for_200": wall * 201.0 / (samples + 1) / 60.0,
+    }
+    return result
+
+
+def _comparison_runs(comparison) -> int:
+    """The runs of a Comparison: every variant at the given start and at
+    every Monte Carlo start."""
+    total = 0
+    for entry in comparison.data["scenarios"].values():
+        starts = len(entry.get("monte_carlo", {}).get("starts", []))
+        total += len(entry["runs"]) * (1 + starts)
+    return total
+
+
+def qp_solvers(quick: bool) -> dict:
+    """diagrams.qp_study.qp_solver_times: the QP solvers side by side on the
+    paper scenario's recorded QPs, and one cbf_qp evaluation with each (a
+    0.2 s run of each case for --quick)."""
+    from diagrams import qp_study
+
+    return qp_study.qp_solver_times(duration=0.2 if quick else 3.0)
 
 
 def machine() -> dict:
@@ -589,7 +665,12 @@ def machine() -> dict:
 
 
 def run(
-    *, scenario: Scenario, repeats: int = 5, quick: bool = False, progress=None
+    *,
+    scenario: Scenario,
+    repeats: int = 5,
+    quick: bool = False,
+    study_samples: int = 0,
+    progress=None,
 ) -> dict:
     """Runs the benchmark and returns the benchmark.json contents.
 
@@ -597,6 +678,8 @@ def run(
         scenario: the paper scenario (filter and hold on).
         repeats: runs per figure; each figure is their median.
         quick: one run of each on a short duration (a smoke test).
+        study_samples: also time the README's Monte Carlo study and
+            comparison on this many starts (see studies); 0: not.
         progress: called with a short message before each part, or None.
     """
     say = progress or (lambda message: None)
@@ -681,6 +764,16 @@ def run(
     workers = len(os.sched_getaffinity(0))
     say(f"Monte Carlo, {workers * repeats} samples of both laws, {duration:g} s each")
     mc = monte_carlo(scenario, samples=workers * repeats, duration=duration)
+    say(f"the same with the chain model, {workers * repeats} samples")
+    mc_chain = monte_carlo(
+        chain_configuration(scenario), samples=workers * repeats, duration=duration
+    )
+    say("the QP solvers side by side, and one cbf_qp evaluation with each")
+    qp = qp_solvers(quick)
+    long_studies = None
+    if study_samples:
+        say(f"the README's Monte Carlo study and comparison on {study_samples} starts")
+        long_studies = studies(scenario, samples=study_samples, duration=duration)
     return {
         "realtime_factor_experiment": experiment["realtime_factor"],
         "ratio_experiment": experiment["ratio"],
@@ -705,6 +798,9 @@ def run(
             "chain_continuous": chain_continuous,
             "evaluation_counts": counts,
             "monte_carlo": mc,
+            "monte_carlo_chain": mc_chain,
+            "qp_solvers": qp,
+            "studies": long_studies,
         },
     }
 
@@ -790,7 +886,7 @@ def format_table(results: dict) -> str:
         (
             "time derivatives alone (a stage behind the hold)",
             f"{d['controller_derivatives_eval_us']:.1f} us",
-            "<= 10 us",
+            "<= 8 us",
         ),
         (
             "floor: time derivatives that only compute p_WE and J_WE",
@@ -801,7 +897,7 @@ def format_table(results: dict) -> str:
             "spatial arm, continuous: wall time ours / C++ (ratio)",
             f"{sp['wall_time_s']:.2f} s / {sp['cpp_wall_time_s']:.2f} s "
             f"({sp['ratio']:.2f})",
-            "",
+            "<= 2 (ratio)",
         ),
         (
             "spatial arm: one evaluation / time derivatives alone",
@@ -826,8 +922,9 @@ def format_table(results: dict) -> str:
             f"Monte Carlo, {d['monte_carlo']['workers']} workers, both laws, "
             "continuous, accuracy 1e-5, steps <= 10 ms",
             f"{results['monte_carlo_samples_per_minute']:.1f} samples/min",
-            ">= 60",
+            ">= 80",
         ),
+        *_later_rows(d),
         (
             "peak memory per worker",
             f"{results['peak_rss_mb_per_worker']:.0f} MB",
@@ -842,6 +939,80 @@ def format_table(results: dict) -> str:
         f"kernel {'on' if d['float_kernel'] else 'off (numba not installed)'}."
     )
     return "\n".join(lines)
+
+
+def _later_rows(details: dict) -> list:
+    """The rows of the Monte Carlo with the chain model, the QP solvers and
+    the long studies (absent from a benchmark.json of an older version)."""
+    rows = []
+    mc = details.get("monte_carlo_chain")
+    if mc is not None:
+        rows.append(
+            (
+                "Monte Carlo with the chain model",
+                f"{mc['samples_per_minute']:.1f} samples/min",
+                ">= 80",
+            )
+        )
+    qp = details.get("qp_solvers")
+    if qp is not None:
+        for name, case in qp["cases"].items():
+            cells = []
+            for solver, starts in case["solvers"].items():
+                row = starts.get("warm") or starts["cold"]
+                start = "warm" if "warm" in starts else "cold"
+                met = "KKT met" if row["kkt_met"] else "KKT missed"
+                cells.append(f"{solver} {row['mean_us']:.1f} ({start}, {met})")
+            rows.append(
+                (
+                    f"QP solvers, {case['qps']} QPs of the {name} case: us per solve",
+                    "; ".join(cells),
+                    "KKT to 1e-8",
+                )
+            )
+        times = qp.get("evaluation", {}).get("times", {})
+        cells = [
+            f"{solver} {row['us_per_evaluation']:.1f}" for solver, row in times.items()
+        ]
+        if cells:
+            rows.append(
+                (
+                    "cbf_qp, one evaluation (paper, continuous, alpha 10): per "
+                    "solver, and its parts",
+                    "; ".join(cells) + " us",
+                    "<= 30 us",
+                )
+            )
+    long_studies = details.get("studies")
+    if long_studies is None:
+        measured = "not run (--studies N)"
+        rows += [
+            ("Monte Carlo, the README's 200-sample study", measured, ">= 80"),
+            ("diagrams.compare, the README's 200 Monte Carlo starts", measured, ""),
+        ]
+        return rows
+    n = long_studies["samples"]
+    for key, what in (("monte_carlo", "plant"), ("monte_carlo_chain", "chain model")):
+        entry = long_studies[key]
+        rows.append(
+            (
+                f"Monte Carlo, the README's study ({what}), measured on {n} samples",
+                f"{entry['samples_per_minute']:.1f} samples/min (200 samples: "
+                f"{entry['minutes_for_200']:.1f} min)",
+                ">= 80",
+            )
+        )
+    entry = long_studies["compare"]
+    rows.append(
+        (
+            f"diagrams.compare, the README's Monte Carlo comparison, measured on "
+            f"{n} starts ({entry['runs']} runs)",
+            f"{entry['wall_time_s'] / 60.0:.1f} min; 200 starts: "
+            f"{entry['minutes_for_200']:.1f} min",
+            "<= 15 min (200 starts)",
+        )
+    )
+    return rows
 
 
 def _panda_rows(details: dict) -> list:
@@ -920,13 +1091,25 @@ def main(argv=None) -> int:
         default=".",
         help="folder for benchmark.json (default: the current folder)",
     )
+    parser.add_argument(
+        "--studies",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also time the README's Monte Carlo study and diagrams.compare's "
+        "Monte Carlo comparison on N starts each, and the 200 starts from "
+        "them (default 0: not)",
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error(f"--repeats: must be >= 1, got {args.repeats}")
+    if args.studies < 0:
+        parser.error(f"--studies: must be >= 0, got {args.studies}")
     results = run(
         scenario=load_scenario(PAPER_SCENARIO),
         repeats=args.repeats,
         quick=args.quick,
+        study_samples=args.studies,
         progress=lambda message: print(f"benchmark: {message}", file=sys.stderr),
     )
     print(format_table(results))

@@ -13,6 +13,7 @@ from diagrams.benchmark import (
     time_inverse_dynamics,
     time_path_tracking,
 )
+from diagrams.compare import DEFAULT_ALPHAS, variants
 from diagrams.path_tracking import make_path_tracking_diagram
 from diagrams.scenario import load_scenario
 from tests.conftest import REPO
@@ -31,7 +32,16 @@ KEYS = {
 
 def test_command_line_quick(tmp_path):
     completed = subprocess.run(
-        [sys.executable, "-m", "diagrams.benchmark", "--quick", "--output", tmp_path],
+        [
+            sys.executable,
+            "-m",
+            "diagrams.benchmark",
+            "--quick",
+            "--studies",
+            "1",
+            "--output",
+            tmp_path,
+        ],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -62,6 +72,28 @@ def test_command_line_quick(tmp_path):
         completed.stdout
     )
     assert "| Panda (143 factors): one evaluation / time derivatives alone |" in (
+        completed.stdout
+    )
+    assert details["monte_carlo_chain"]["samples_per_minute"] > 0.0
+    # the QP solvers side by side: the reference always, each case's QPs
+    qp = details["qp_solvers"]
+    for case in qp["cases"].values():
+        assert case["qps"] > 0
+        assert "mathematicalprogram" in case["solvers"]
+    assert "| cbf_qp, one evaluation (paper, continuous, alpha 10)" in (
+        completed.stdout
+    )
+    # --studies 1: one Monte Carlo sample of each kind and one compared start
+    # besides the scenario's own: every law twice
+    studies = details["studies"]
+    assert studies["samples"] == 1
+    assert studies["compare"]["runs"] == 2 * len(variants(DEFAULT_ALPHAS))
+    for key in ("monte_carlo", "monte_carlo_chain"):
+        entry = studies[key]
+        assert entry["minutes_for_200"] == pytest.approx(
+            200.0 / entry["samples_per_minute"]
+        )
+    assert "the README's Monte Carlo comparison, measured on 1 starts" in (
         completed.stdout
     )
     from systems import float_kernel
