@@ -67,9 +67,15 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import SystemScalarConverter
 
+from systems import stage_kernel
 from systems.coulomb_friction import coulomb_friction_force
 from systems.kinematics import RobotPoints
-from systems.navigation_function import ShapeWorld, SphereWorld, obstacle_functions
+from systems.navigation_function import (
+    _NEAR_BOUNDARY,
+    ShapeWorld,
+    SphereWorld,
+    obstacle_functions,
+)
 from systems.path_tracking_controller import (
     LAWS,
     ControllerParameters,
@@ -624,6 +630,10 @@ class CbfControlTerms(ControlTerms):
     filtered: object = None
 
 
+_CONTROL_TERMS_FIELDS = tuple(f.name for f in dataclasses.fields(ControlTerms))
+"""ControlTerms' field names, which CbfControlTerms copies at every solve."""
+
+
 def _refuse_conversion(system):
     raise TypeError(NO_AUTODIFF)
 
@@ -745,6 +755,13 @@ class CbfQpController(PathTrackingController_[float]):
             slack_penalty=cbf.slack_penalty,
         )
         self._statistics = QpStatistics()
+        if isinstance(world, SphereWorld):
+            # sphere_barrier_stage's arrays (with the chain model)
+            self._barrier_centers = np.ascontiguousarray(world.centers, dtype=float)
+            self._barrier_signs = np.ascontiguousarray(world.signs, dtype=float)
+            self._barrier_squared_radii = np.ascontiguousarray(
+                world.radii**2, dtype=float
+            )
 
     @property
     def cbf(self) -> CbfParameters:
@@ -791,6 +808,10 @@ class CbfQpController(PathTrackingController_[float]):
 
     def barrier_terms(self, q: np.ndarray, v: np.ndarray) -> BarrierRows:
         """The CBF rows at joint position q and velocity v."""
+        if self._chain is not None and self._model_points is None:
+            rows = self._chain_barrier_terms(q, v)
+            if rows is not None:
+                return rows
         model, context = self._model, self._model_context
         model.SetPositions(context, q)
         model.SetVelocities(context, v)
@@ -827,6 +848,46 @@ class CbfQpController(PathTrackingController_[float]):
             alpha=self._cbf.alpha,
         )
 
+    def _chain_barrier_terms(self, q, v) -> BarrierRows | None:
+        """barrier_rows from the chain model in one compiled call
+        (stage_kernel.sphere_barrier_stage), or None near a circle."""
+        chain, world, p = self._chain, self.world, self.params
+        n, rows = q.size, world.centers.shape[0]
+        extra = np.zeros(n)
+        if p.compensates_friction:
+            extra = coulomb_friction_force(
+                v, p.friction_coefficients, p.friction_smoothing_velocity
+            )
+        A, b = np.empty((rows, n)), np.empty(rows)
+        h, h_dot, h_ddot_free = np.empty(rows), np.empty(rows), np.empty(rows)
+        ok = stage_kernel.sphere_barrier_stage(
+            q,
+            v,
+            chain.topology,
+            chain.geometry,
+            chain.reflected_inertia,
+            chain.gravity,
+            chain.point_bodies,
+            chain.point_offsets,
+            chain.dimension,
+            self._barrier_centers,
+            self._barrier_signs,
+            self._barrier_squared_radii,
+            _NEAR_BOUNDARY,
+            self._model_damping,
+            self._model_gravity,
+            extra,
+            float(self._cbf.alpha),
+            A,
+            b,
+            h,
+            h_dot,
+            h_ddot_free,
+        )
+        if not ok:
+            return None
+        return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
+
     def _drift(self, v: np.ndarray) -> np.ndarray:
         """tau_g + tau_f - C(q, v) v - D v at the model context's (q, v)."""
         model, context = self._model, self._model_context
@@ -849,9 +910,7 @@ class CbfQpController(PathTrackingController_[float]):
         rows = self.barrier_terms(inputs.q, inputs.v)
         solution = self._filter.solve(nominal.u, rows.A, rows.b)
         self._statistics.record(inputs.t, solution)
-        fields = {
-            f.name: getattr(nominal, f.name) for f in dataclasses.fields(ControlTerms)
-        }
+        fields = {name: getattr(nominal, name) for name in _CONTROL_TERMS_FIELDS}
         fields["u"] = solution.u
         abstract_value.set_value(
             CbfControlTerms(

@@ -23,7 +23,7 @@ dW/dqbar, dW/dphi, qbar_dot, phi_dot, phi_ddot of n = nq values each.
 
 import numpy as np
 
-from systems.chain_model import dynamics_into, points_into
+from systems.chain_model import bias_into, dynamics_into, points_into
 from systems.float_kernel import (
     compiled,
     force,
@@ -333,3 +333,127 @@ def force_stage(
     result = force(M, Cw, D, D1, phi_dot, phi_ddot, dW_dqbar, qbar_dot)
     for i in range(nv):
         u[i] = result[i] - tau_g[i] if with_gravity else result[i]
+
+
+@compiled
+def _cholesky_solve(M, B):
+    """M^-1 B for a symmetric positive definite M (n, n) and B (n, m), by
+    Cholesky (numba's np.linalg.solve would need SciPy's LAPACK)."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    X = B.copy()
+    for c in range(X.shape[1]):
+        for i in range(n):  # L y = b
+            s = X[i, c]
+            for k in range(i):
+                s -= L[i, k] * X[k, c]
+            X[i, c] = s / L[i, i]
+        for i in range(n - 1, -1, -1):  # L^T x = y
+            s = X[i, c]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[k, c]
+            X[i, c] = s / L[i, i]
+    return X
+
+
+@compiled
+def sphere_barrier_stage(
+    q,
+    v,
+    topology,
+    geometry,
+    reflected,
+    gravity,
+    point_bodies,
+    point_offsets,
+    dimension,
+    centers,
+    signs,
+    squared_radii,
+    near_ratio,
+    D,
+    with_gravity,
+    extra_drift,
+    alpha,
+    A,
+    b,
+    h,
+    h_dot,
+    h_ddot_free,
+):
+    """The cbf_qp law's exponential-CBF rows of a SphereWorld at (q, v), into
+    A, b, h, h_dot, h_ddot_free: cbf_qp_controller.barrier_rows with f(q), J,
+    Jdot v, M, the bias term and tau_g from the chain. drift = tau_g - C(q, v)
+    v - D v + extra_drift (the friction compensation, from the caller).
+
+    Returns False, writing nothing useful, where some |O_i| is below
+    near_ratio (rho_i^2 + ||p - p_i||^2): there barrier_rows refines O_i
+    with error-free arithmetic, and the caller's plant path serves.
+    """
+    n = q.size
+    count = point_bodies.size
+    P = np.empty((count, dimension))
+    Jp = np.empty((count, dimension, n))
+    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    M, Cv, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
+    dynamics_into(q, v, v, topology, geometry, reflected, gravity, M, Cv, tau_g)
+    bias = np.empty(n)
+    accelerations = np.empty((count, dimension))
+    bias_into(
+        q, v, topology, geometry, point_bodies, point_offsets, bias, accelerations
+    )
+    p, J, Jdot_v = P[0], Jp[0], accelerations[0]
+    drift = np.empty(n)
+    for j in range(n):
+        drift[j] = -bias[j] - D[j, j] * v[j] + extra_drift[j]
+        for k in range(n):
+            if k != j:
+                drift[j] -= D[j, k] * v[k]
+        if with_gravity:
+            drift[j] += tau_g[j]
+    xdot = np.zeros(dimension)
+    for r in range(dimension):
+        for j in range(n):
+            xdot[r] += J[r, j] * v[j]
+    speed2 = 0.0
+    for r in range(dimension):
+        speed2 += xdot[r] * xdot[r]
+    rows = centers.shape[0]
+    G = np.empty((n, rows))  # (grad_x O_i^T J)^T
+    for i in range(rows):
+        distance2 = 0.0
+        hd = 0.0
+        hdd = 2.0 * signs[i] * speed2
+        for r in range(dimension):
+            offset = p[r] - centers[i, r]
+            distance2 += offset * offset
+            grad = 2.0 * signs[i] * offset
+            hd += grad * xdot[r]
+            hdd += grad * Jdot_v[r]
+        value = signs[i] * (distance2 - squared_radii[i])
+        if not abs(value) >= near_ratio * (squared_radii[i] + distance2):
+            return False
+        for j in range(n):
+            s = 0.0
+            for r in range(dimension):
+                s += 2.0 * signs[i] * (p[r] - centers[i, r]) * J[r, j]
+            G[j, i] = s
+        h[i], h_dot[i], h_ddot_free[i] = value, hd, hdd
+    X = _cholesky_solve(M, G)  # M^-1 J^T grad_x O_i, column i
+    for i in range(rows):
+        along = 0.0
+        for j in range(n):
+            A[i, j] = X[j, i]
+            along += X[j, i] * drift[j]
+        h_ddot_free[i] += along
+        b[i] = -(h_ddot_free[i] + 2.0 * alpha * h_dot[i] + alpha * alpha * h[i])
+    return True

@@ -210,3 +210,78 @@ def test_robot_points_at_the_latest_stage_are_that_stage_s(name):
         np.atleast_2d(staged.robot_points(other)),
         staged._chain.positions(other)[: np.atleast_2d(got).shape[0]],
     )
+
+
+def _cbf_controllers(friction=False):
+    """The cbf_qp law's controller of the paper scenario with the chain model
+    and without (the plant's kinematics and dynamics); with `friction`, the
+    plant has Coulomb friction and the law compensates it."""
+    from diagrams.path_tracking import make_path_tracking_diagram
+    from diagrams.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario(
+            REPO / "models" / "paper_experiment.yaml", check_navigation_function=False
+        )
+    scenario.controller.law = "cbf_qp"
+    if friction:
+        scenario.implementation.coulomb_friction = [0.3, 0.1]
+        scenario.implementation.friction_compensation = True
+    plant_path = make_path_tracking_diagram(scenario)[1].controller
+    scenario.implementation.chain_model = True
+    chain_path = make_path_tracking_diagram(scenario)[1].controller
+    assert chain_path._chain is not None and plant_path._chain is None
+    return chain_path, plant_path
+
+
+@pytest.mark.parametrize("friction", [False, True])
+def test_compiled_barrier_rows_are_the_plants(friction):
+    # sphere_barrier_stage computes cbf_qp_controller.barrier_rows from the
+    # chain's f(q), J, Jdot v, M, bias term and tau_g, and solves with M by
+    # Cholesky instead of LU: against the plant path they differ by the
+    # chain's rounding (below 1e-14 relative, tests/test_chain_model.py)
+    # times M's condition number (below 1e2 for the paper's arm): 1e-11
+    # relative to each row's scale (measured: 5e-15 over 200 states).
+    chained, plant_path = _cbf_controllers(friction)
+    assert chained.params.compensates_friction is friction
+    rng = np.random.default_rng(7)
+    checked = 0
+    while checked < 20:
+        q = rng.uniform(-np.pi, np.pi, 2)
+        v = rng.normal(scale=2.0, size=2)
+        p = chained._chain.positions(q)[0]
+        if np.min(factor_values_at(chained.world, p)) <= 1e-4:
+            continue  # outside F or near a circle
+        a = chained._chain_barrier_terms(q, v)
+        b = plant_path.barrier_terms(q, v)
+        assert a is not None
+        for name in ("A", "b", "h", "h_dot", "h_ddot_free"):
+            got, expected = getattr(a, name), getattr(b, name)
+            scale = max(1.0, float(np.abs(expected).max()))
+            np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11 * scale)
+        checked += 1
+
+
+def test_compiled_barrier_rows_decline_near_a_circle():
+    # Within 1e-6 relative of a circle barrier_rows refines O_i exactly;
+    # the compiled rows decline there and the plant path serves.
+    chained, plant_path = _cbf_controllers()
+    world = chained.world
+    kinematics = chained.path.kinematics
+    # the end effector 1e-9 m outside obstacle 1
+    center, radius = world.centers[1], world.radii[1]
+    x = center + (radius + 1e-9) * np.array([1.0, 0.0])
+    q = kinematics.inverse(x, 0.0)
+    v = np.array([0.3, -0.2])
+    assert chained._chain_barrier_terms(q, v) is None
+    rows = chained.barrier_terms(q, v)
+    expected = plant_path.barrier_terms(q, v)
+    np.testing.assert_array_equal(rows.h, expected.h)
+
+
+def factor_values_at(world, p):
+    """O_i(p) / (rho_i^2 + ||p - p_i||^2) of a SphereWorld: how far, relative
+    to the scale of its rounding, p is from each circle (negative outside)."""
+    squared = np.sum((p - world.centers) ** 2, axis=1)
+    return world.signs * (squared - world.radii**2) / (world.radii**2 + squared)
