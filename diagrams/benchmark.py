@@ -22,7 +22,8 @@ run, so that the ratios compare runs made under the same machine load:
    peak memory of a worker, with the plant's kinematics and with the
    compiled chain model;
 7. the QP solvers side by side on the paper scenario's recorded QPs, and
-   one cbf_qp evaluation with each (diagrams.qp_study.qp_solver_times);
+   one cbf_qp evaluation with each (diagrams.qp_study.qp_solver_times),
+   and with the plant's kinematics against the chain model;
 8. with --studies N, the README's Monte Carlo study and diagrams.compare's
    Monte Carlo comparison on N starts, and the time of their 200 starts.
 
@@ -112,6 +113,17 @@ class ClosedLoopRun:
     x: np.ndarray
     reference: np.ndarray | None = None
     g_r: np.ndarray | None = None
+
+    @classmethod
+    def from_trajectory(cls, trajectory) -> "ClosedLoopRun":
+        """The logged states of a run_scenario Trajectory (no timing)."""
+        return cls(
+            wall_time_s=0.0,
+            steps=0,
+            t=trajectory.t,
+            x=np.hstack([trajectory.q, trajectory.v]),
+            g_r=np.column_stack([trajectory.g, trajectory.r]),
+        )
 
 
 def chain_configuration(scenario: Scenario) -> Scenario:
@@ -206,8 +218,24 @@ class TwinHandles:
     state_log: object
 
 
+class ReadingFloor(LeafSystem):
+    """The least any Python controller of this design costs in the loop: a
+    LeafSystem with the controller's input and continuous state (g, r) whose
+    time derivatives only read the input and the state (zero rates)."""
+
+    def __init__(self, nx: int):
+        super().__init__()
+        self._state_port = self.DeclareVectorInputPort("estimated_state", nx)
+        self.DeclareContinuousState(2)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        self._state_port.Eval(context)
+        context.get_continuous_state_vector().CopyToVector()
+        derivatives.SetFromVector([0.0, 0.0])
+
+
 def make_inverse_dynamics_diagram(
-    scenario: Scenario, desired: PiecewisePolynomial
+    scenario: Scenario, desired: PiecewisePolynomial, *, reading_floor: bool = False
 ) -> tuple[Diagram, TwinHandles]:
     """Our closed loop with Drake's C++ InverseDynamicsController instead.
 
@@ -215,6 +243,8 @@ def make_inverse_dynamics_diagram(
     and velocity; no reference acceleration). Same plant (with the
     workspace's visual geometry), velocity filter and zero-order hold as
     make_path_tracking_diagram, state and torque loggers; no friction.
+    With `reading_floor`, a ReadingFloor reads the controller's input beside
+    it: the same steps, plus what the Python framework costs.
     """
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
@@ -242,6 +272,9 @@ def make_inverse_dynamics_diagram(
         builder, state, impl.filter_time_constant, nq, nv
     )
     builder.Connect(estimated_state, controller.get_input_port_estimated_state())
+    if reading_floor:
+        floor = builder.AddNamedSystem("reading_floor", ReadingFloor(nq + nv))
+        builder.Connect(estimated_state, floor.get_input_port())
     torque, zero_order_hold = add_torque_hold(
         builder, controller.get_output_port_generalized_force(), impl.sample_period, nv
     )
@@ -306,15 +339,22 @@ def compare_with_inverse_dynamics(
     twin_diagram, twin_handles = make_inverse_dynamics_diagram(
         scenario, joint_trajectory(ours[0])
     )
-    twin = []
+    floor_diagram, floor_handles = make_inverse_dynamics_diagram(
+        scenario, joint_trajectory(ours[0]), reading_floor=True
+    )
+    twin, floor = [], []
     for i in range(repeats):
         if i > 0:
             ours.append(time_path_tracking(diagram, handles, scenario, duration))
         twin.append(
             time_inverse_dynamics(twin_diagram, twin_handles, scenario, q0, duration)
         )
+        floor.append(
+            time_inverse_dynamics(floor_diagram, floor_handles, scenario, q0, duration)
+        )
     ours_s = statistics.median(run.wall_time_s for run in ours)
     twin_s = statistics.median(run.wall_time_s for run in twin)
+    floor_s = statistics.median(run.wall_time_s for run in floor)
     tracking = np.abs(twin[0].x[-1, :nq] - ours[0].reference[-1, :nq]).max()
     figures = {
         "wall_time_s": ours_s,
@@ -325,6 +365,7 @@ def compare_with_inverse_dynamics(
         "steps": ours[0].steps,
         "cpp_steps": twin[0].steps,
         "cpp_final_tracking_error_rad": float(tracking),
+        "reading_floor_ratio": floor_s / twin_s,
     }
     return figures, ours[0]
 
@@ -637,6 +678,36 @@ def _comparison_runs(comparison) -> int:
     return total
 
 
+def cbf_qp_evaluation(
+    scenario: Scenario, samples: int, batches: int, repeats: int, duration: float
+) -> dict:
+    """us per cbf_qp evaluation (alpha 10, continuous, the solver of
+    systems.qp_solvers' "auto") at the states of a `duration` s run, with the
+    plant's kinematics and with the chain model, and the nominal quadratic
+    law's alone with the chain model, as diagrams.compare times it."""
+    from diagrams.run_scenario import ScenarioSimulation, simulate
+
+    study = continuous_configuration(scenario)
+    study.controller.law = "cbf_qp"
+    study.controller.cbf.alpha = 10.0
+    trajectory = simulate(scenario=study, duration=duration).trajectory
+    run = ClosedLoopRun.from_trajectory(trajectory)
+    nominal = chain_configuration(study)
+    nominal.controller.law = "quadratic"
+    result = {}
+    for key, variant in (
+        ("plant_us", study),
+        ("chain_us", chain_configuration(study)),
+        ("chain_quadratic_us", nominal),
+    ):
+        controller = ScenarioSimulation(variant).handles.controller
+        result[key] = statistics.median(
+            controller_evaluation_us(run, controller, samples, batches)
+            for _ in range(repeats)
+        )
+    return result
+
+
 def qp_solvers(quick: bool) -> dict:
     """diagrams.qp_study.qp_solver_times: the QP solvers side by side on the
     paper scenario's recorded QPs, and one cbf_qp evaluation with each (a
@@ -770,6 +841,10 @@ def run(
     )
     say("the QP solvers side by side, and one cbf_qp evaluation with each")
     qp = qp_solvers(quick)
+    say("one cbf_qp evaluation with the plant and with the chain model")
+    cbf_qp = cbf_qp_evaluation(
+        scenario, samples, batches, repeats, 0.05 if quick else 3.0
+    )
     long_studies = None
     if study_samples:
         say(f"the README's Monte Carlo study and comparison on {study_samples} starts")
@@ -800,6 +875,7 @@ def run(
             "monte_carlo": mc,
             "monte_carlo_chain": mc_chain,
             "qp_solvers": qp,
+            "cbf_qp": cbf_qp,
             "studies": long_studies,
         },
     }
@@ -877,6 +953,7 @@ def format_table(results: dict) -> str:
             f"{results['ratio_continuous']:.2f}",
             "<= 1.5",
         ),
+        *_reading_floor_rows(e, c),
         (
             "one controller evaluation (output + derivatives)",
             f"{results['controller_eval_us']:.1f} us "
@@ -941,6 +1018,22 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _reading_floor_rows(experiment: dict, continuous: dict) -> list:
+    """The framework's floor (absent from a benchmark.json of an older
+    version): the twin with a ReadingFloor beside it, against the twin."""
+    if "reading_floor_ratio" not in experiment:
+        return []
+    return [
+        (
+            "floor: the C++ twin plus a Python LeafSystem that only reads its "
+            "input and state, against the twin: experiment / continuous",
+            f"{experiment['reading_floor_ratio']:.2f} / "
+            f"{continuous['reading_floor_ratio']:.2f}",
+            "",
+        )
+    ]
+
+
 def _later_rows(details: dict) -> list:
     """The rows of the Monte Carlo with the chain model, the QP solvers and
     the long studies (absent from a benchmark.json of an older version)."""
@@ -983,6 +1076,17 @@ def _later_rows(details: dict) -> list:
                     "<= 30 us",
                 )
             )
+    cbf_qp = details.get("cbf_qp")
+    if cbf_qp is not None:
+        rows.append(
+            (
+                "cbf_qp, one evaluation (alpha 10, continuous): plant / chain "
+                "model (its nominal quadratic law alone)",
+                f"{cbf_qp['plant_us']:.1f} / {cbf_qp['chain_us']:.1f} "
+                f"({cbf_qp['chain_quadratic_us']:.1f}) us",
+                "<= 30 us",
+            )
+        )
     long_studies = details.get("studies")
     if long_studies is None:
         measured = "not run (--studies N)"

@@ -628,13 +628,7 @@ def study_case(qps: RecordedQps, solvers, batches: int) -> dict:
 
 
 def _run_of(trajectory) -> ClosedLoopRun:
-    return ClosedLoopRun(
-        wall_time_s=0.0,
-        steps=0,
-        t=trajectory.t,
-        x=np.hstack([trajectory.q, trajectory.v]),
-        g_r=np.column_stack([trajectory.g, trajectory.r]),
-    )
+    return ClosedLoopRun.from_trajectory(trajectory)
 
 
 def evaluation_times(scenario: Scenario, trajectory, solvers) -> dict:

@@ -83,6 +83,9 @@ def test_command_line_quick(tmp_path):
     assert "| cbf_qp, one evaluation (paper, continuous, alpha 10)" in (
         completed.stdout
     )
+    assert details["experiment"]["reading_floor_ratio"] > 0.0
+    assert "| floor: the C++ twin plus a Python LeafSystem" in completed.stdout
+    assert set(details["cbf_qp"]) == {"plant_us", "chain_us", "chain_quadratic_us"}
     # --studies 1: one Monte Carlo sample of each kind and one compared start
     # besides the scenario's own: every law twice
     studies = details["studies"]
@@ -118,3 +121,28 @@ def test_inverse_dynamics_twin_follows_the_recorded_reference(name):
     )
     np.testing.assert_array_equal(twin.x[0], ours.x[0])
     assert twin.t[-1] == ours.t[-1] == 0.02
+
+
+def test_the_reading_floor_takes_the_twin_s_steps():
+    # The floor's rates are zero, so its two states add nothing to the
+    # integrator's error estimate: the twin with and without it takes the
+    # same steps through the same states, and the ratio of their wall times
+    # is the framework's cost alone.
+    scenario = load_scenario(
+        REPO / "models" / "paper_experiment.yaml", check_navigation_function=False
+    )
+    diagram, handles = make_path_tracking_diagram(scenario)
+    ours = time_path_tracking(diagram, handles, scenario, 0.05)
+    n = handles.plant.num_positions()
+    runs = []
+    for floor in (False, True):
+        twin_diagram, twin_handles = make_inverse_dynamics_diagram(
+            scenario, joint_trajectory(ours), reading_floor=floor
+        )
+        runs.append(
+            time_inverse_dynamics(
+                twin_diagram, twin_handles, scenario, ours.x[0, :n], 0.05
+            )
+        )
+    assert runs[0].steps == runs[1].steps
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)
