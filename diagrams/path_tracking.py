@@ -41,6 +41,7 @@ from models import load_arm
 from systems.coulomb_friction import CoulombFriction
 from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
+from systems.lead_in_path import LeadInPath
 from systems.navigation_function import ShapeWorld, SphereWorld
 from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
@@ -71,6 +72,12 @@ class PathTrackingHandles:
         visualizer: the MeshcatVisualizer, or None.
         free_space_monitor: the witness that ends the run when the end
             effector leaves F, or None.
+        lead_in_path: with ``path.lead_in``, the controller's path: `path`
+            with the current start's lead-in before it (systems.
+            lead_in_path.LeadInPath), else None.
+        lead_in: the current start's lead-in (diagrams.lead_in.LeadIn), or
+            None (no ``path.lead_in``, or q(0) already on the path).
+        lead_in_check: the lead-in planner's validity check, made once.
     """
 
     plant: MultibodyPlant
@@ -85,6 +92,9 @@ class PathTrackingHandles:
     velocity_filter: FirstOrderLowPassFilter | None = None
     visualizer: MeshcatVisualizer | None = None
     free_space_monitor: FreeSpaceMonitor | None = None
+    lead_in_path: LeadInPath | None = None
+    lead_in: object = None
+    lead_in_check: object = None
 
 
 def add_velocity_filter(builder, state, time_constant: float, nq: int, nv: int):
@@ -172,21 +182,32 @@ def make_path_tracking_diagram(
     two_link = robot.two_link_kinematics(scenario, plant)
     kinematics = robot.plant_kinematics(scenario, plant)
     path = robot.reference_path(scenario, kinematics, two_link)
+    # With a lead-in the controller tracks `path` after each start's lead-in.
+    lead_in_path = LeadInPath(path) if scenario.path.lead_in else None
+    controller_path = lead_in_path or path
+    lead_in_check = None
+    if lead_in_path is not None:
+        from diagrams.lead_in import FreeSpaceCheck
+
+        lead_in_check = FreeSpaceCheck(scenario, plant)
     # The default context is the scenario's start: q(0) as the plant's
     # default positions and (g(0), r(0)) as the controller's default state,
     # so that Simulator(diagram), MonteCarloSimulation or
     # FirstOrderTaylorApproximation begin where simulate() does. r(0) and
     # g(0) come from the controller's potential, so a first controller
     # serves to compute them.
-    provisional = robot.make_controller(scenario, plant, path, world)
-    q0, r0 = _start(scenario, kinematics, two_link, path, provisional)
+    provisional = robot.make_controller(scenario, plant, controller_path, world)
+    parts = _StartParts(
+        kinematics, two_link, path, provisional, plant, lead_in_path, lead_in_check
+    )
+    q0, r0 = initial_configuration(scenario, parts)
     plant.SetDefaultPositions(q0)
     controller = builder.AddNamedSystem(
         "controller",
         robot.make_controller(
             scenario,
             plant,
-            path,
+            controller_path,
             world,
             continue_outside_F=stop_on_exit,
             default_state=provisional.initial_state(q0, r0),
@@ -266,6 +287,9 @@ def make_path_tracking_diagram(
         velocity_filter=velocity_filter,
         visualizer=visualizer,
         free_space_monitor=free_space_monitor,
+        lead_in_path=lead_in_path,
+        lead_in=parts.lead_in,
+        lead_in_check=lead_in_check,
     )
     return diagram, handles
 
@@ -278,13 +302,10 @@ class _StartParts:
     two_link: object
     path: object
     controller: object
-
-
-def _start(scenario, kinematics, two_link, path, controller):
-    """q(0), r(0) of initial_configuration from the diagram's parts."""
-    return initial_configuration(
-        scenario, _StartParts(kinematics, two_link, path, controller)
-    )
+    plant: object
+    lead_in_path: object
+    lead_in_check: object
+    lead_in: object = None
 
 
 def initial_configuration(
@@ -297,9 +318,20 @@ def initial_configuration(
 
     ``r0: nearest`` picks the r in one period that minimises W = kU at q(0)
     (a 720-point scan refined by golden-section search).
+
+    With ``path.lead_in`` it also plans the start's lead-in
+    (diagrams.lead_in.make_lead_in), joining the path at ``initial.r0`` (a
+    number) or by the rule of ``r0: nearest``, and sets it on the
+    controller's path and in ``handles.lead_in``; r(0) is then the lead-in's
+    first r, where phi(r(0)) = q(0).
+
+    Raises:
+        diagrams.lead_in.NoLeadIn: with ``path.lead_in``, no lead-in found.
     """
     q0 = robot.initial_joint_positions(scenario, handles.kinematics, handles.two_link)
     r0 = scenario.initial.r0
+    if handles.lead_in_path is not None:
+        return q0, _set_lead_in(scenario, handles, q0, r0)
     if r0 != "nearest":
         return q0, float(r0)
     controller = handles.controller
@@ -310,6 +342,23 @@ def initial_configuration(
     period = handles.path.period or 2.0 * np.pi
     grid = np.linspace(0.0, period, 720, endpoint=False)
     return q0, minimize_over_r(cost, grid)[0]
+
+
+def _set_lead_in(scenario, handles, q0, r0) -> float:
+    """Plans the lead-in from q0 and sets it on the controller's path; r(0)."""
+    from diagrams.lead_in import make_lead_in, nearest_join
+
+    handles.lead_in_path.set_segment(None)
+    handles.lead_in = None
+    r_join = None if r0 == "nearest" else float(r0)
+    lead_in = make_lead_in(
+        scenario, handles.plant, handles.path, q0, r_join, check=handles.lead_in_check
+    )
+    handles.lead_in = lead_in
+    if lead_in is None:  # already on the path
+        return r_join if r_join is not None else nearest_join(handles.path, q0)
+    handles.lead_in_path.set_segment(lead_in.segment)
+    return lead_in.segment.r_start
 
 
 def set_initial_conditions(

@@ -165,6 +165,7 @@ class ScenarioSimulation:
         self.simulator.set_monitor(self.monitor)
         self._default_context = self.diagram.CreateDefaultContext()
         self._scene_distance = None  # diagrams.scene_distance, made when needed
+        self._self_distance = None
 
     def prepare(
         self, *, end_effector=None, r0=None, joints=None
@@ -273,6 +274,15 @@ class ScenarioSimulation:
                 self.handles.plant, trajectory.q
             ),
         )
+        lead_in = self.handles.lead_in
+        summary["lead_in"] = None if lead_in is None else lead_in.summary()
+        summary["reached_path_after"] = reached_path_after(
+            trajectory,
+            collided=collision is not None,
+            r_join=None if lead_in is None else lead_in.segment.r_join,
+        )
+        summary["min_self_distance_links"] = self.self_distance(trajectory.q)
+        summary["stall"] = self.stall(trajectory, summary)
         kinematics = self.handles.kinematics
         return Result(
             scenario=self.scenario,
@@ -301,6 +311,37 @@ class ScenarioSimulation:
         if self._scene_distance.num_pairs == 0:
             return None
         return float(self._scene_distance.min_signed_distance(q)["distance"])
+
+    def self_distance(self, q: np.ndarray) -> float | None:
+        """summary.json ``min_self_distance_links``: SceneGraph's least signed
+        distance between two of the model's links over the logged positions
+        q, for the pairs the plant does not filter, or None (no such pair)."""
+        if self._self_distance is None:
+            from diagrams.scene_distance import SelfDistance
+
+            self._self_distance = SelfDistance(self.scenario.arm.urdf)
+        found = self._self_distance.min_distance(q)
+        return None if found is None else found["distance"]
+
+    def stall(self, trajectory: Trajectory, summary: dict) -> dict | None:
+        """summary.json ``stall``: where a run that ends at rest away from its
+        path stopped (stall_report), or None."""
+        if summary["collided"] or summary["reached_path_after"] is not None:
+            return None
+        controller = self.handles.controller
+        gradient = None
+        if hasattr(controller, "potential"):  # cbf_qp has none of its own
+            q, r = trajectory.q[-1], float(trajectory.r[-1])
+            dW_dqbar = controller.potential(q, r)[1]
+            gradient = float(np.linalg.norm(np.asarray(dW_dqbar, dtype=float)))
+        return stall_report(
+            trajectory,
+            navigation_value=float(trajectory.W[-1]),
+            gradient_norm=gradient,
+            k=self.scenario.controller.k,
+            gamma4=self.scenario.controller.gamma4,
+            law=self.scenario.controller.law,
+        )
 
     def qp_statistics(self) -> dict | None:
         """The cbf_qp law's QP statistics since the run started (summary.json
@@ -653,6 +694,93 @@ def first_saturation(plant, trajectory: Trajectory) -> float | None:
     return float(trajectory.t[over[0]]) if over.size else None
 
 
+REACHED_ERROR = 1e-3
+"""[rad, or m] ``reached_path_after``: ||q - phi(r)|| at most this for good
+(monte_carlo.CONVERGED_ERROR, the same threshold)."""
+
+
+def reached_path_after(
+    trajectory: Trajectory, *, collided: bool, r_join: float | None
+) -> float | None:
+    """summary.json ``reached_path_after``: the first time after which r is
+    past the lead-in (r >= r_join) and ||q - phi(r)|| <= REACHED_ERROR for the
+    rest of the run; None when that never holds or the run left F. Without a
+    lead-in (r_join None) it is the time to converge of monte_carlo."""
+    if collided:
+        return None
+    away = trajectory.tracking_error > REACHED_ERROR
+    if r_join is not None:
+        away = away | (trajectory.r < r_join)
+    later = np.nonzero(away)[0]
+    if later.size == 0:
+        return float(trajectory.t[0])
+    if later[-1] == len(trajectory.t) - 1:
+        return None
+    return float(trajectory.t[later[-1] + 1])
+
+
+STALL_SPEED = 1e-2
+"""[rad/s, or m/s] A run that has not reached its path ends at rest when
+||qdot|| stays below this over its last STALL_WINDOW."""
+
+STALL_WINDOW = 1.0
+"""[s] See STALL_SPEED."""
+
+PLATEAU_GAP = 1e-3
+"""``stall`` case ``plateau``: k - kU at the end at most this (kU within 1e-3
+of k: beta(kU) = 0 and r frozen by (34), the force close to zero)."""
+
+MINIMUM_GRADIENT = 1e-2
+"""``stall`` case ``spurious_minimum``: ||d(kU)/dq|| at the end at most this,
+with kU < gamma4 (r moves, but the robot rests at a critical point of kU)."""
+
+
+def stall_report(
+    trajectory: Trajectory,
+    *,
+    navigation_value: float,
+    gradient_norm: float | None,
+    k: float,
+    gamma4: float,
+    law: str,
+) -> dict | None:
+    """Where a run that ends at rest away from its path stopped, or None.
+
+    Returns:
+        None when the run is still moving over its last STALL_WINDOW; else
+        {"time": the end [s], "q": q there, "tracking_error", "navigation_value"
+        (kU there), "gradient_norm" (||d(kU)/dq||, None under cbf_qp),
+        "case"}: "plateau" (k - kU <= PLATEAU_GAP), "spurious_minimum" (kU <
+        gamma4 and the gradient at most MINIMUM_GRADIENT), else "other". The
+        cases are those of the proposed law's potential; under another law
+        they describe kU as the controller computes it.
+    """
+    tr = trajectory
+    last = tr.t >= tr.t[-1] - STALL_WINDOW
+    if tr.t[-1] - tr.t[0] < STALL_WINDOW:
+        return None
+    if np.max(np.linalg.norm(tr.v[last], axis=1)) > STALL_SPEED:
+        return None
+    if k - navigation_value <= PLATEAU_GAP and law != "quadratic":
+        case = "plateau"
+    elif (
+        navigation_value < gamma4
+        and gradient_norm is not None
+        and gradient_norm <= MINIMUM_GRADIENT
+    ):
+        case = "spurious_minimum"
+    else:
+        case = "other"
+    return {
+        "time": float(tr.t[-1]),
+        "q": [float(x) for x in tr.q[-1]],
+        "tracking_error": float(tr.tracking_error[-1]),
+        "navigation_value": float(navigation_value),
+        "gradient_norm": gradient_norm,
+        "case": case,
+    }
+
+
 def summarize(
     trajectory: Trajectory,
     *,
@@ -817,6 +945,12 @@ def main(argv=None) -> int:
         help="guard only the end effector (arm.guard_collision_spheres: false): "
         "the collision spheres are measured (min_clearance_spheres), not avoided",
     )
+    parser.add_argument(
+        "--lead-in",
+        action="store_true",
+        help="set path.lead_in: the path starts where the robot stands and joins "
+        "the scenario's path C^2 (diagrams/lead_in.py)",
+    )
     parser.add_argument("--output", required=True, help="folder for summary.json")
     parser.add_argument(
         "--figures",
@@ -838,6 +972,9 @@ def main(argv=None) -> int:
                     "--end-effector-only: the scenario has no arm.collision_spheres"
                 )
             scenario.arm.guard_collision_spheres = False
+        if args.lead_in:
+            scenario.path.lead_in = True
+        if args.end_effector_only or args.lead_in:
             validate_scenario(scenario, check_navigation_function=False)
         if args.duration is not None and not args.duration > 0:
             raise ScenarioError(f"--duration: must be > 0, got {args.duration}")

@@ -23,6 +23,7 @@ from diagrams.validation import (
     PlateauWarning,
     ScenarioError,
     check_arm,
+    check_lead_in,
     check_structure,
     check_values,
     find_spurious_minima,
@@ -197,6 +198,13 @@ class PathConfig:
     rest_posture: list[float] | None = None
     posture_weights: list[float] | None = None
     epsilon: float = 0.005  # (as2): the least clearance of phi_x to F's boundary [m]
+    # the lead-in from q(0) onto the path (diagrams/lead_in.py): whether,
+    # its joint speed [rad/s] (null: the path's own at the join), the
+    # planner's clearance margin [m] and its time budget [s]
+    lead_in: bool = False
+    lead_in_speed: float | None = None
+    lead_in_clearance: float = 0.02
+    lead_in_planning_time: float = 10.0
 
     @property
     def kind(self) -> str | None:
@@ -517,6 +525,7 @@ def validate_scenario(scenario: Scenario, *, check_navigation_function: bool = T
     check_structure(scenario.to_dict(), Scenario)
     check_values(scenario)
     model = check_arm(scenario)
+    check_lead_in(scenario, model)
     for key, resolve in (
         ("potential_width", resolve_potential_width),
         ("start_potential", resolve_start_potential),

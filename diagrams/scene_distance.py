@@ -386,3 +386,74 @@ def min_signed_distance_links(
     if dut.num_pairs == 0:
         return None
     return dut.min_signed_distance(q_samples)["distance"]
+
+
+class SelfDistance:
+    """SceneGraph's signed distance between the model's own links.
+
+    A lead-in must not fold the arm into itself, and no factor of Psi guards
+    that. This measures every pair of the model's ``<collision>`` geometries
+    that the plant does not filter (MultibodyPlant filters a body against its
+    parent and against bodies welded to it), with the accuracy of
+    SceneDistance's module docstring for the same shape pairs.
+
+    Attributes:
+        nq: the model's number of positions.
+        num_pairs: the geometry pairs measured (0: nothing to measure).
+    """
+
+    def __init__(self, urdf: str):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        load_arm(plant, urdf)
+        plant.Finalize()
+        self._plant = plant
+        self.nq = plant.num_positions()
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+        self._plant_context = plant.GetMyContextFromRoot(self._context)
+        scene_graph_context = scene_graph.GetMyContextFromRoot(self._context)
+        self._query_port = scene_graph.get_query_output_port()
+        self._scene_graph_context = scene_graph_context
+        inspector = self._query_object().inspector()
+        self._body_of = {
+            geometry_id: plant.GetBodyFromFrameId(
+                inspector.GetFrameId(geometry_id)
+            ).name()
+            for geometry_id in inspector.GetAllGeometryIds(Role.kProximity)
+        }
+        self.num_pairs = len(inspector.GetCollisionCandidates())
+
+    def _query_object(self):
+        return self._query_port.Eval(self._scene_graph_context)
+
+    def distance(self, q: np.ndarray, max_distance: float = np.inf) -> dict | None:
+        """The least signed distance between two links at q [m], with the two
+        bodies, or None when every pair is farther than `max_distance` (or
+        there is no pair)."""
+        self._plant.SetPositions(self._plant_context, np.asarray(q, dtype=float))
+        pairs = self._query_object().ComputeSignedDistancePairwiseClosestPoints(
+            max_distance=max_distance
+        )
+        if not pairs:
+            return None
+        pair = min(pairs, key=lambda p: p.distance)
+        return {
+            "distance": float(pair.distance),
+            "bodies": sorted([self._body_of[pair.id_A], self._body_of[pair.id_B]]),
+        }
+
+    def min_distance(self, q_samples: np.ndarray) -> dict | None:
+        """The least signed distance over rows of q_samples: {"distance",
+        "time_index", "bodies"}, or None when nothing is measured."""
+        if self.num_pairs == 0:
+            return None
+        best, index = None, -1
+        for k, q in enumerate(np.asarray(q_samples, dtype=float)):
+            bound = np.inf if best is None else best["distance"]
+            found = self.distance(q, bound)
+            if found is not None and (best is None or found["distance"] < bound):
+                best, index = found, k
+        if best is None:
+            return None
+        return {"distance": best["distance"], "time_index": index, **best}

@@ -721,6 +721,19 @@ def _check_path_config(p, d: int) -> None:
         f"must be task or joint, got {p.speed_law!r}",
     )
     _check(p.epsilon > 0, "path.epsilon", f"must be > 0, got {p.epsilon}")
+    _check(
+        p.lead_in_speed is None
+        or (math.isfinite(p.lead_in_speed) and p.lead_in_speed > 0),
+        "path.lead_in_speed",
+        f"must be > 0 and finite, or null, got {p.lead_in_speed}",
+    )
+    for name in ("lead_in_clearance", "lead_in_planning_time"):
+        value = getattr(p, name)
+        _check(
+            math.isfinite(value) and value > 0,
+            f"path.{name}",
+            f"must be > 0 and finite, got {value}",
+        )
 
 
 def _circle_name(index: int) -> str:
@@ -773,6 +786,33 @@ def _check_path_clearance(scenario) -> None:
     r = np.linspace(start, end, PATH_SAMPLES, endpoint=curve.period is None)
     what = "the reference circle" if scenario.path.circle else "the reference path"
     _check_clearance_along(scenario, r, lambda s: curve.evaluate(float(s))[0], what)
+
+
+def check_lead_in(scenario, model):
+    """With ``path.lead_in``, the scenario's own start has a lead-in whose
+    every factor of Psi keeps the planner's margin (diagrams/lead_in.py).
+
+    Returns:
+        The diagrams.lead_in.LeadIn, or None (no lead_in, or q(0) on the path).
+
+    Raises:
+        ScenarioError: naming path.lead_in and why there is none.
+    """
+    from diagrams.lead_in import NoLeadIn, make_lead_in
+
+    if not scenario.path.lead_in:
+        return None
+    r0 = scenario.initial.r0
+    try:
+        return make_lead_in(
+            scenario,
+            model.plant,
+            model.path,
+            model.q0,
+            None if r0 == "nearest" else float(r0),
+        )
+    except NoLeadIn as error:
+        _fail("path.lead_in", f"from q(0): {error}")
 
 
 def _first_line(error: Exception) -> str:

@@ -1,0 +1,640 @@
+"""The lead-in's planner: a clear, C^2 joint-space path from q(0) onto the path.
+
+``path.lead_in: true`` starts the path where the robot stands
+(systems/lead_in_path.py says why Theorem 1 still holds). This module finds
+that lead-in for a start q(0) and a join point r_join on the scenario's path:
+
+1. **Where it joins.** A number in ``initial.r0`` is r_join. ``r0: nearest``
+   takes the point of the path nearest to q(0) in joint space (a 720-point
+   scan per lap, refined by golden-section search).
+2. **The route.** The straight joint-space segment from q(0) to a point
+   APPROACH_LENGTH before phi(r_join) along the path's tangent, and on to
+   phi(r_join) along that tangent, where it is clear; otherwise OMPL's
+   RRT-Connect, its solution simplified by OMPL's shortcutting
+   (``PathSimplifier.simplifyMax``). A configuration is valid when every factor
+   of Psi is above the clearance margin (the factor's level in metres, the
+   free-space monitor's witness, or the end effector's clearance for a
+   SphereWorld), every guarded joint is inside its limits by the joint margin,
+   and no two links are closer than the self-distance margin (SceneGraph,
+   diagrams.scene_distance.SelfDistance). A start closer than a margin to its
+   constraint lowers that margin to half its own value, so that the route can
+   leave it.
+3. **The spline.** A quintic Hermite spline through the route's waypoints
+   that joins phi C^2 at r_join (systems.lead_in_path.LeadInSegment). It is
+   checked at points at most CHECK_STEP apart in joint space against half
+   the planner's margins (the spline rounds the route's corners); where it
+   fails, every leg of the route is halved and the spline made again, up to
+   REFINEMENTS times.
+4. **Its speed.** The joint speed s_c is ``path.lead_in_speed``, else the
+   larger of LEAD_IN_SPEED and the path's own joint speed at the join, at most
+   VELOCITY_FRACTION of the least joint velocity limit; it is lowered until the
+   feedforward torque M(phi) qdd + C qd - tau_g along the lead-in is within
+   EFFORT_FRACTION of every effort limit.
+
+The planner is seeded from q(0) and r_join, so a start's lead-in is the same
+in every process and in every order of a Monte Carlo's runs.
+"""
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import MultibodyForces
+
+from diagrams import robot
+from systems import float_kernel
+from systems.kinematics import RobotPoints
+from systems.lead_in_path import LeadInSegment
+from systems.navigation_function import ShapeWorld, clearances, factor_levels
+from systems.reference_path import ReferencePath, minimize_over_r
+
+CHECK_STEP = 0.01
+"""[rad, or m for a prismatic joint] The largest joint-space step between two
+checked points of a lead-in spline, and OMPL's motion-check resolution."""
+
+JOINT_MARGIN = 0.05
+"""[rad or m] The planner's least distance of a guarded joint to its limit."""
+
+SELF_DISTANCE_MARGIN = 0.01
+"""[m] The planner's least signed distance between two links."""
+
+REFINEMENTS = 4
+"""How often the route's legs are halved when the spline through it fails."""
+
+EFFORT_FRACTION = 0.8
+"""The lead-in's feedforward torque stays within this fraction of each
+joint's effort limit (the rest is left to the feedback part of (19))."""
+
+VELOCITY_FRACTION = 0.5
+"""The lead-in's joint speed ||qdot|| is at most this fraction of the least
+joint velocity limit (so every |qdot_i| is too)."""
+
+START_SPEED_FRACTION = 0.1
+"""s_0 / s_c: the robot starts at rest, so the lead-in's speed ramps up."""
+
+RAMP_LENGTH = 0.2
+"""[rad] The joint-space length over which the speed ramps from s_0 to s_c,
+and the length of the blend into the path's rate law (each at most a third of
+the lead-in)."""
+
+APPROACH_LENGTH = 0.15
+"""[rad] The route's last leg runs along the path's tangent at the join, this
+long (at most a third of the distance to the join): the spline then turns
+onto the path at a corner between two short legs, rather than over the whole
+lead-in."""
+
+LEAD_IN_SPEED = 0.5
+"""[rad/s, or m/s] The default joint speed ||qdot|| of the lead-in, when the
+path's own joint speed at the join is lower."""
+
+JOIN_CANDIDATES = 12
+"""``r0: nearest`` tries the nearest point of the path, then this many points
+spread over it: the first whose straight lead-in is clear, else the planner
+routes to whichever it reaches first."""
+
+JOIN_TOLERANCE = 1e-9
+"""[rad] A start closer than this to phi(r_join) needs no lead-in."""
+
+
+class NoLeadIn(ValueError):
+    """No clear lead-in was found (the message says why, in one sentence)."""
+
+
+@dataclass(frozen=True)
+class Margins:
+    """The least values a valid configuration keeps (module docstring)."""
+
+    clearance: float  # [m]
+    joint: float  # [rad or m]
+    self_distance: float  # [m]
+
+    def halved(self) -> "Margins":
+        return Margins(self.clearance / 2, self.joint / 2, self.self_distance / 2)
+
+
+@dataclass(frozen=True)
+class LeadIn:
+    """A start's lead-in.
+
+    Attributes:
+        segment: the spline and its rate law (the controller's path before
+            r_join).
+        waypoints: the route, q(0) first and phi(r_join) last, shape (m+1, n).
+        planner: "straight" or "RRTConnect".
+        length: the spline's joint-space length [rad, or m].
+        duration: the time the lead-in takes at its assigned rate v [s].
+        least_clearance, least_joint_margin, least_self_distance: the least
+            values along the checked spline (inf where not applicable).
+        speed: s_c, the lead-in's joint speed [rad/s].
+        planning_time: [s], wall time.
+    """
+
+    segment: LeadInSegment
+    waypoints: np.ndarray
+    planner: str
+    length: float
+    duration: float
+    least_clearance: float
+    least_joint_margin: float
+    least_self_distance: float
+    speed: float
+    planning_time: float
+
+    def summary(self) -> dict:
+        """summary.json ``lead_in``."""
+
+        def finite(x):
+            return None if not math.isfinite(x) else float(x)
+
+        return {
+            "length": float(self.length),
+            "duration": float(self.duration),
+            "planner": self.planner,
+            "waypoints": [[float(x) for x in w] for w in self.waypoints],
+            "r_start": self.segment.r_start,
+            "r_join": self.segment.r_join,
+            "speed": float(self.speed),
+            "min_clearance": finite(self.least_clearance),
+            "min_joint_limit_margin": finite(self.least_joint_margin),
+            "min_self_distance": finite(self.least_self_distance),
+            "planning_time_s": float(self.planning_time),
+        }
+
+
+class FreeSpaceCheck:
+    """The planner's validity check: the margins of a configuration q."""
+
+    def __init__(self, scenario, plant: MultibodyPlant):
+        from diagrams.scene_distance import SelfDistance
+
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        world = scenario.world()
+        self._world = world
+        self._shapes = isinstance(world, ShapeWorld)
+        spheres = world.spheres if self._shapes else ()
+        self._points = RobotPoints(
+            plant,
+            scenario.arm.end_effector_frame,
+            spheres,
+            robot.task_dimension(scenario),
+        )
+        self._chain = None
+        try:
+            from systems.chain_model import ChainModel, UnsupportedModel
+
+            self._chain = ChainModel.from_plant(
+                plant,
+                scenario.arm.end_effector_frame,
+                spheres,
+                robot.task_dimension(scenario),
+            )
+        except UnsupportedModel:
+            pass  # the plant's kinematics serve
+        self._pair_arrays = (
+            float_kernel.pair_arrays(world)[:-1]
+            if self._shapes and float_kernel.ENABLED
+            else None
+        )
+        limits = getattr(world, "joint_limits", ()) or ()
+        self._limit_index = np.array([j.index for j in limits], dtype=np.int64)
+        self._lower = np.array([j.lower for j in limits], dtype=float)
+        self._upper = np.array([j.upper for j in limits], dtype=float)
+        self._self = SelfDistance(scenario.arm.urdf)
+        if self._self.num_pairs == 0:
+            self._self = None
+        self.evaluations = 0
+
+    def clearance(self, q) -> float:
+        """The least factor level (ShapeWorld) or the end effector's least
+        clearance (SphereWorld) at q [m]."""
+        q = np.asarray(q, dtype=float)
+        if self._chain is not None:
+            points = self._chain.positions(q)
+        else:
+            self._plant.SetPositions(self._context, q)
+            points = self._points.positions(self._context)
+        if not self._shapes:
+            return float(np.min(clearances(points[0], self._world)))
+        if self._pair_arrays is not None:
+            return float(float_kernel.least_pair_level(points, *self._pair_arrays)[0])
+        return float(np.min(factor_levels(points, self._world)))
+
+    def joint_margin(self, q) -> float:
+        """The least distance of a guarded joint to its limit (inf: none)."""
+        if not self._limit_index.size:
+            return math.inf
+        q = np.asarray(q, dtype=float)[self._limit_index]
+        return float(np.min(np.minimum(q - self._lower, self._upper - q)))
+
+    def self_distance(self, q, bound: float = math.inf) -> float:
+        """The least signed distance between two links at q, or inf when the
+        model has no pair or every pair is farther than `bound` [m]."""
+        if self._self is None:
+            return math.inf
+        found = self._self.distance(q, bound)
+        return math.inf if found is None else found["distance"]
+
+    def valid(self, q, margins: Margins) -> bool:
+        self.evaluations += 1
+        return (
+            self.joint_margin(q) >= margins.joint
+            and self.clearance(q) >= margins.clearance
+            and self.self_distance(q, margins.self_distance) >= margins.self_distance
+        )
+
+    def margins_at_start(self, q0, clearance: float) -> Margins:
+        """The planner's margins for a start q(0) (module docstring, 2).
+
+        Raises:
+            NoLeadIn: q(0) is not in F, or two links touch at q(0).
+        """
+        start = Margins(
+            self.clearance(q0), self.joint_margin(q0), self.self_distance(q0)
+        )
+        if start.clearance <= 0.0 or start.joint <= 0.0:
+            raise NoLeadIn("q(0) is not in F: a factor of Psi is not positive there")
+        if start.self_distance <= 0.0:
+            raise NoLeadIn(
+                f"two links touch at q(0) (signed distance {start.self_distance:.4g}"
+                " m): the start folds the arm into itself"
+            )
+        return Margins(
+            min(clearance, start.clearance / 2),
+            min(JOINT_MARGIN, start.joint / 2),
+            min(SELF_DISTANCE_MARGIN, start.self_distance / 2),
+        )
+
+
+def _path_grid(path: ReferencePath, count: int) -> np.ndarray:
+    if path.period is not None:
+        return np.linspace(0.0, path.period, count, endpoint=False)
+    return np.linspace(*path.curve.domain, count)
+
+
+def nearest_join(path: ReferencePath, q0: np.ndarray) -> float:
+    """The r of the path nearest to q(0) in joint space."""
+
+    def distance(r):
+        return float(np.linalg.norm(path.phi(float(r)) - q0))
+
+    return minimize_over_r(distance, _path_grid(path, 720))[0]
+
+
+def join_candidates(path: ReferencePath, q0: np.ndarray) -> list[float]:
+    """``r0: nearest``: the nearest point of the path, then JOIN_CANDIDATES
+    points spread evenly over a lap (or the domain), nearest first."""
+    grid = _path_grid(path, JOIN_CANDIDATES)
+    distances = [float(np.linalg.norm(path.phi(float(r)) - q0)) for r in grid]
+    order = np.argsort(distances, kind="stable")
+    return [nearest_join(path, q0)] + [float(grid[i]) for i in order]
+
+
+def _seed(q0: np.ndarray, goals: np.ndarray) -> int:
+    """OMPL's seed for a problem: the same problem, the same route."""
+    data = np.append(q0, goals).astype(float).tobytes()
+    digest = hashlib.sha256(data).digest()
+    return int.from_bytes(digest[:4], "little") % (2**31 - 1) + 1
+
+
+def _planning_bounds(plant: MultibodyPlant, q0, q1):
+    """The box the planner samples: the model's position limits where finite,
+    else pi beyond both ends."""
+    lower = np.asarray(plant.GetPositionLowerLimits(), dtype=float)
+    upper = np.asarray(plant.GetPositionUpperLimits(), dtype=float)
+    ends = np.vstack([q0, q1])
+    low = ends.min(axis=0) - math.pi
+    high = ends.max(axis=0) + math.pi
+    return np.where(np.isfinite(lower), lower, low), np.where(
+        np.isfinite(upper), upper, high
+    )
+
+
+def plan_route(check: FreeSpaceCheck, plant, q0, goals, margins: Margins, time_budget):
+    """OMPL RRT-Connect from q0 to the nearest reachable of `goals` (rows),
+    simplified by OMPL's shortcutting.
+
+    Returns:
+        (waypoints (m+1, n), the index of the goal reached).
+
+    Raises:
+        NoLeadIn: no route within the time budget, or OMPL is missing.
+    """
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError:
+        raise NoLeadIn(
+            "the straight lead-in is not clear and OMPL is not installed "
+            "(pip install ompl) to plan around the obstacles"
+        ) from None
+    goals = np.atleast_2d(goals)
+    n = len(q0)
+    low, high = _planning_bounds(plant, q0, goals)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i in range(n):
+        bounds.setLow(i, float(low[i]))
+        bounds.setHigh(i, float(high[i]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    setup.setStateValidityChecker(
+        lambda s: bool(check.valid(np.array([s[i] for i in range(n)]), margins))
+    )
+    info = setup.getSpaceInformation()
+    info.setStateValidityCheckingResolution(
+        CHECK_STEP / float(np.linalg.norm(high - low))
+    )
+    start = space.allocState()
+    for i in range(n):
+        start[i] = float(q0[i])
+    setup.setStartState(start)
+    goal = ob.GoalStates(info)
+    for row in goals:
+        state = space.allocState()
+        for i in range(n):
+            state[i] = float(row[i])
+        goal.addState(state)
+    setup.setGoal(goal)
+    setup.setPlanner(og.RRTConnect(info))
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)  # the reseeding's warning
+    try:
+        ou.RNG.setSeed(_seed(q0, goals))
+        solved = setup.solve(float(time_budget))
+        if not setup.haveExactSolutionPath():
+            raise NoLeadIn(
+                f"no clear lead-in found within {time_budget:g} s of planning "
+                f"(OMPL RRT-Connect: {solved})"
+            )
+        route = setup.getSolutionPath()
+        og.PathSimplifier(info).simplifyMax(route)
+        waypoints = np.array(
+            [[s[i] for i in range(n)] for s in route.getStates()], dtype=float
+        )
+    finally:
+        ou.setLogLevel(level)
+    reached = int(np.argmin(np.linalg.norm(goals - waypoints[-1], axis=1)))
+    waypoints[0], waypoints[-1] = q0, goals[reached]
+    return waypoints, reached
+
+
+def _spline(waypoints, point, r_join: float):
+    """Knots, phi, phi', phi'' of the lead-in through `waypoints` joining the
+    path's `point` (phi, phi', phi'' at r_join) (systems/lead_in_path.py)."""
+    chords = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    keep = np.append(True, chords > 1e-12)
+    waypoints = waypoints[keep]
+    chords = chords[chords > 1e-12]
+    arc = np.append(0.0, np.cumsum(chords))
+    c = float(np.linalg.norm(point.dphi))
+    knots = r_join - (arc[-1] - arc) / c
+    m = len(waypoints) - 1
+    dphi = np.zeros_like(waypoints)
+    ddphi = np.zeros_like(waypoints)
+    dphi[0] = (waypoints[1] - waypoints[0]) / chords[0] * c
+    for i in range(1, m):
+        dphi[i] = (waypoints[i + 1] - waypoints[i - 1]) / (arc[i + 1] - arc[i - 1]) * c
+    dphi[m], ddphi[m] = point.dphi, point.ddphi
+    waypoints = waypoints.copy()
+    waypoints[m] = point.phi
+    return knots, waypoints, dphi, ddphi, float(arc[-1])
+
+
+def _samples(segment: LeadInSegment, length: float) -> np.ndarray:
+    """r along the lead-in with joint-space steps at most about CHECK_STEP."""
+    count = max(int(math.ceil(2.0 * length / CHECK_STEP)), 8)
+    r = np.linspace(segment.r_start, segment.r_join, count + 1)
+    phi = np.array([segment.evaluate(float(x)).phi for x in r])
+    steps = np.linalg.norm(np.diff(phi, axis=0), axis=1)
+    if steps.max() > CHECK_STEP:  # a strongly curved stretch: sample finer
+        count = int(math.ceil(count * steps.max() / CHECK_STEP))
+        r = np.linspace(segment.r_start, segment.r_join, count + 1)
+    return r
+
+
+def _spline_margins(check: FreeSpaceCheck, q: np.ndarray, margins: Margins):
+    """(least clearance, joint margin, self distance) along rows of q, and
+    whether all of them keep `margins`."""
+    least = [math.inf, math.inf, math.inf]
+    for row in q:
+        least[0] = min(least[0], check.clearance(row))
+        least[1] = min(least[1], check.joint_margin(row))
+        least[2] = min(least[2], check.self_distance(row, max(least[2], 0.1)))
+    ok = (
+        least[0] >= margins.clearance
+        and least[1] >= margins.joint
+        and least[2] >= margins.self_distance
+    )
+    return least, ok
+
+
+def _segment(knots, phi, dphi, ddphi, point, speed, length) -> LeadInSegment:
+    c = float(np.linalg.norm(point.dphi))
+    stretch = min(RAMP_LENGTH, length / 3.0) / c
+    return LeadInSegment(
+        knots=knots,
+        phi=phi,
+        dphi=dphi,
+        ddphi=ddphi,
+        start_speed=START_SPEED_FRACTION * speed,
+        cruise_speed=speed,
+        ramp=stretch,
+        blend=stretch,
+        join_rate=float(point.v),
+        join_rate_slope=float(point.dv),
+    )
+
+
+def _feedforward(plant: MultibodyPlant, segment: LeadInSegment, r: np.ndarray):
+    """|M(phi) qdd + C(phi, qd) qd - tau_g(phi)| along the lead-in at r,
+    with qd = phi' v and qdd = phi'' v^2 + phi' v' v (converged), shape
+    (len(r), nv); and the rate v at each r."""
+    context = plant.CreateDefaultContext()
+    forces = MultibodyForces(plant)
+    torque, rates = [], []
+    for x in r:
+        p = segment.evaluate(float(x))
+        qd = p.dphi * p.v
+        qdd = p.ddphi * p.v**2 + p.dphi * p.dv * p.v
+        plant.SetPositions(context, p.phi)
+        plant.SetVelocities(context, qd)
+        forces.SetZero()
+        plant.CalcForceElementsContribution(context, forces)
+        torque.append(np.abs(plant.CalcInverseDynamics(context, qdd, forces)))
+        rates.append(float(p.v))
+    return np.array(torque), np.array(rates)
+
+
+def _duration(r: np.ndarray, rates: np.ndarray) -> float:
+    inverse = 1.0 / rates
+    return float(np.sum(0.5 * (inverse[1:] + inverse[:-1]) * np.diff(r)))
+
+
+def _effort_limits(plant: MultibodyPlant) -> np.ndarray:
+    limits = np.full(plant.num_velocities(), np.inf)
+    for index in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(index)
+        limits[actuator.joint().velocity_start()] = actuator.effort_limit()
+    return limits
+
+
+@dataclass(frozen=True)
+class _Join:
+    r: float
+    point: object  # the path's PathPoint at r
+    approach: np.ndarray  # the route's last waypoint before phi(r)
+
+
+def _join(path: ReferencePath, q0: np.ndarray, r: float) -> _Join:
+    point = path.evaluate(float(r))
+    norm = float(np.linalg.norm(point.dphi))
+    if not norm > 0.0:
+        raise NoLeadIn(f"phi'(r) is zero at the join r = {r:.6g}")
+    length = min(APPROACH_LENGTH, float(np.linalg.norm(point.phi - q0)) / 3.0)
+    return _Join(float(r), point, point.phi - length * point.dphi / norm)
+
+
+def _fit(check: FreeSpaceCheck, route: np.ndarray, join: _Join, speed, margins):
+    """The spline through `route` onto the path at `join` and its samples,
+    with its least margins, or None when it does not keep `margins`."""
+    knots, phi, dphi, ddphi, _ = _spline(route, join.point, join.r)
+    segment = _segment(knots, phi, dphi, ddphi, join.point, speed, 1.0)
+    length = _spline_length(segment)
+    segment = _segment(knots, phi, dphi, ddphi, join.point, speed, length)
+    r = _samples(segment, length)
+    q = np.array([segment.evaluate(float(x)).phi for x in r])
+    least, ok = _spline_margins(check, q, margins)
+    if not ok:
+        return None
+    return (knots, phi, dphi, ddphi), length, r, least
+
+
+def make_lead_in(
+    scenario,
+    plant: MultibodyPlant,
+    path: ReferencePath,
+    q0: np.ndarray,
+    r_join: float | None = None,
+    *,
+    check: FreeSpaceCheck | None = None,
+) -> LeadIn | None:
+    """The lead-in from q(0) onto the path (module docstring), or None when
+    q(0) is already on the path at r_join.
+
+    Args:
+        scenario: the scenario (``path.lead_in_speed``,
+            ``path.lead_in_clearance``, ``path.lead_in_planning_time``).
+        plant: a finalized float plant of the model.
+        path: the scenario's path (without a lead-in).
+        q0: the start.
+        r_join: where the lead-in joins the path; None: the rule of
+            ``r0: nearest`` (join_candidates).
+        check: a FreeSpaceCheck of the scenario, made when not given.
+
+    Raises:
+        NoLeadIn: one sentence saying why there is none.
+    """
+    import time
+
+    started = time.perf_counter()
+    q0 = np.asarray(q0, dtype=float)
+    check = check or FreeSpaceCheck(scenario, plant)
+    p = scenario.path
+    margins = check.margins_at_start(q0, p.lead_in_clearance)
+    rs = [float(r_join)] if r_join is not None else join_candidates(path, q0)
+    joins = [_join(path, q0, r) for r in rs]
+    if np.linalg.norm(joins[0].point.phi - q0) <= JOIN_TOLERANCE:
+        return None
+    joins = [j for j in joins if check.valid(j.point.phi, margins)]
+    if not joins:
+        raise NoLeadIn(
+            "the path's point at the join is closer to an obstacle, a joint "
+            "limit or another link than the lead-in's margins"
+            + (f" (r = {r_join:.6g})" if r_join is not None else " everywhere tried")
+        )
+    # the speed: given, else the path's joint speed at the join, capped
+    velocity = np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
+
+    def speed_at(join):
+        speed = p.lead_in_speed
+        if speed is None:
+            own = float(join.point.v) * float(np.linalg.norm(join.point.dphi))
+            speed = max(LEAD_IN_SPEED, own)
+        if np.isfinite(velocity).any():
+            speed = min(speed, VELOCITY_FRACTION * float(np.min(velocity)))
+        return speed
+
+    fitted, planner = None, "straight"
+    for join in joins:
+        route = np.array([q0, join.approach, join.point.phi])
+        fitted = _fit(check, route, join, speed_at(join), margins.halved())
+        if fitted is not None:
+            break
+    if fitted is None:
+        planner = "RRTConnect"
+        route, reached = plan_route(
+            check,
+            plant,
+            q0,
+            np.array([j.approach for j in joins]),
+            margins,
+            p.lead_in_planning_time,
+        )
+        join = joins[reached]
+        route = np.vstack([route, join.point.phi])
+        for _ in range(REFINEMENTS + 1):
+            fitted = _fit(check, route, join, speed_at(join), margins.halved())
+            if fitted is not None:
+                break
+            route = _halve_legs(route)
+        else:
+            raise NoLeadIn(
+                "the spline through the planned route comes closer to an "
+                "obstacle, a joint limit or another link than half the "
+                f"lead-in's margins, after {REFINEMENTS} refinements"
+            )
+    arrays, length, r, least = fitted
+    speed = speed_at(join)
+    limits = _effort_limits(plant)
+    for _ in range(40):
+        segment = _segment(*arrays, join.point, speed, length)
+        torque, rates = _feedforward(plant, segment, r)
+        if np.all(torque <= EFFORT_FRACTION * limits[np.newaxis, :]):
+            break
+        speed *= 0.8
+    else:
+        raise NoLeadIn(
+            "the lead-in's feedforward torque exceeds "
+            f"{EFFORT_FRACTION:g} of an effort limit at every speed tried"
+        )
+    if not np.all(rates > 0.0):
+        raise NoLeadIn("the lead-in's rate law is not positive along it")
+    return LeadIn(
+        segment=segment,
+        waypoints=route,
+        planner=planner,
+        length=length,
+        duration=_duration(r, rates),
+        least_clearance=least[0],
+        least_joint_margin=least[1],
+        least_self_distance=least[2],
+        speed=speed,
+        planning_time=time.perf_counter() - started,
+    )
+
+
+def _spline_length(segment: LeadInSegment) -> float:
+    r = np.linspace(segment.r_start, segment.r_join, 401)
+    phi = np.array([segment.evaluate(float(x)).phi for x in r])
+    return float(np.sum(np.linalg.norm(np.diff(phi, axis=0), axis=1)))
+
+
+def _halve_legs(route: np.ndarray) -> np.ndarray:
+    middle = 0.5 * (route[1:] + route[:-1])
+    out = np.empty((2 * len(route) - 1, route.shape[1]))
+    out[0::2], out[1::2] = route, middle
+    return out
