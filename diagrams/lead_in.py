@@ -85,9 +85,25 @@ long (at most a third of the distance to the join): the spline then turns
 onto the path at a corner between two short legs, rather than over the whole
 lead-in."""
 
+LEAD_IN_ACCELERATION = 2.0
+"""[rad/s^2, or m/s^2] The least default bound on the lead-in's joint
+acceleration along it (``path.lead_in_acceleration`` null: the larger of this
+and the path's own largest joint acceleration)."""
+
+ACCELERATION_SLACK = 2.0
+"""The lead-in's joint acceleration ||qdd|| may exceed its bound by this
+factor (where the spline rounds a corner) before its speed is lowered."""
+
 LEAD_IN_SPEED = 0.5
 """[rad/s, or m/s] The default joint speed ||qdot|| of the lead-in, when the
 path's own joint speed at the join is lower."""
+
+REVERSAL_COSINE = 0.3
+"""A route whose leg into the approach point makes an angle with the path's
+tangent whose cosine is below this turns beside the path first."""
+
+FOLLOW_SPACING = 0.1
+"""[rad] The spacing of the path's points a reversing route follows."""
 
 JOIN_CANDIDATES = 12
 """``r0: nearest`` tries the nearest point of the path, then this many points
@@ -206,6 +222,10 @@ class FreeSpaceCheck:
         if self._self.num_pairs == 0:
             self._self = None
         self.evaluations = 0
+        # what a lead-in depends on: the model, the workspace and the path
+        parts = scenario.to_dict()
+        text = repr([parts[key] for key in ("arm", "workspace", "path")])
+        self.key = hashlib.sha256(text.encode()).hexdigest()
 
     def clearance(self, q) -> float:
         """The least factor level (ShapeWorld) or the end effector's least
@@ -395,9 +415,15 @@ def _spline(waypoints, point, r_join: float):
     m = len(waypoints) - 1
     dphi = np.zeros_like(waypoints)
     ddphi = np.zeros_like(waypoints)
-    dphi[0] = (waypoints[1] - waypoints[0]) / chords[0] * c
+    units = np.diff(waypoints, axis=0) / chords[:, np.newaxis]
+    dphi[0] = units[0] * c
     for i in range(1, m):
-        dphi[i] = (waypoints[i + 1] - waypoints[i - 1]) / (arc[i + 1] - arc[i - 1]) * c
+        # along the bisector of the two legs, at the path's scale: never zero
+        # at a sharp corner, where a chord-difference slope would vanish and
+        # v = s / ||phi'|| with it grow without bound
+        bisector = units[i - 1] + units[i]
+        norm = float(np.linalg.norm(bisector))
+        dphi[i] = (bisector / norm if norm > 1e-6 else units[i]) * c
     dphi[m], ddphi[m] = point.dphi, point.ddphi
     waypoints = waypoints.copy()
     waypoints[m] = point.phi
@@ -432,41 +458,80 @@ def _spline_margins(check: FreeSpaceCheck, q: np.ndarray, margins: Margins):
     return least, ok
 
 
-def _segment(knots, phi, dphi, ddphi, point, speed, length) -> LeadInSegment:
+def _join_speed(point) -> tuple[float, float]:
+    """sigma = v ||phi'|| and d sigma / dr at a path point."""
     c = float(np.linalg.norm(point.dphi))
-    stretch = min(RAMP_LENGTH, length / 3.0) / c
+    sigma = float(point.v) * c
+    slope = float(point.dv) * c + float(point.v) * float(point.dphi @ point.ddphi) / c
+    return sigma, slope
+
+
+def _segment(
+    knots, phi, dphi, ddphi, point, speed, length, acceleration
+) -> LeadInSegment:
+    """The lead-in's segment, its ramp and blend long enough that s ds/dlambda
+    (the joint acceleration along the lead-in) stays within `acceleration`:
+    a smoothstep from s_a to s_b over a length l peaks at 1.5 max(s) |s_b -
+    s_a| / l; both are squeezed into the lead-in when it is shorter."""
+    c = float(np.linalg.norm(point.dphi))
+    sigma, slope = _join_speed(point)
+    start = START_SPEED_FRACTION * speed
+    ramp = max(RAMP_LENGTH, 1.5 * speed * (speed - start) / acceleration)
+    blend = max(
+        RAMP_LENGTH, 1.5 * max(speed, sigma) * abs(sigma - speed) / acceleration
+    )
+    if ramp + blend > length:
+        ramp, blend = ramp * length / (ramp + blend), blend * length / (ramp + blend)
     return LeadInSegment(
         knots=knots,
         phi=phi,
         dphi=dphi,
         ddphi=ddphi,
-        start_speed=START_SPEED_FRACTION * speed,
+        start_speed=start,
         cruise_speed=speed,
-        ramp=stretch,
-        blend=stretch,
-        join_rate=float(point.v),
-        join_rate_slope=float(point.dv),
+        ramp=ramp / c,
+        blend=blend / c,
+        join_speed=sigma,
+        join_speed_slope=slope,
     )
+
+
+def path_acceleration(path: ReferencePath) -> float:
+    """The path's own largest joint acceleration ||phi'' v^2 + phi' v' v||
+    over a lap (or its domain) once converged (720 points) [rad/s^2]."""
+    if id(path) not in _ACCELERATIONS:
+        largest = 0.0
+        for r in _path_grid(path, 720):
+            p = path.evaluate(float(r))
+            largest = max(
+                largest, float(np.linalg.norm(p.ddphi * p.v**2 + p.dphi * p.dv * p.v))
+            )
+        _ACCELERATIONS[id(path)] = (path, largest)
+    return _ACCELERATIONS[id(path)][1]
+
+
+_ACCELERATIONS: dict = {}
 
 
 def _feedforward(plant: MultibodyPlant, segment: LeadInSegment, r: np.ndarray):
     """|M(phi) qdd + C(phi, qd) qd - tau_g(phi)| along the lead-in at r,
     with qd = phi' v and qdd = phi'' v^2 + phi' v' v (converged), shape
-    (len(r), nv); and the rate v at each r."""
+    (len(r), nv); the rate v at each r; and the largest ||qdd||."""
     context = plant.CreateDefaultContext()
     forces = MultibodyForces(plant)
-    torque, rates = [], []
+    torque, rates, largest = [], [], 0.0
     for x in r:
         p = segment.evaluate(float(x))
         qd = p.dphi * p.v
         qdd = p.ddphi * p.v**2 + p.dphi * p.dv * p.v
+        largest = max(largest, float(np.linalg.norm(qdd)))
         plant.SetPositions(context, p.phi)
         plant.SetVelocities(context, qd)
         forces.SetZero()
         plant.CalcForceElementsContribution(context, forces)
         torque.append(np.abs(plant.CalcInverseDynamics(context, qdd, forces)))
         rates.append(float(p.v))
-    return np.array(torque), np.array(rates)
+    return np.array(torque), np.array(rates), largest
 
 
 def _duration(r: np.ndarray, rates: np.ndarray) -> float:
@@ -487,24 +552,99 @@ class _Join:
     r: float
     point: object  # the path's PathPoint at r
     approach: np.ndarray  # the route's last waypoint before phi(r)
+    length: float  # the approach leg's length
+    tangent: np.ndarray  # phi'(r) / ||phi'(r)||
+    path: ReferencePath
+    acceleration: float
+
+    def waypoints(self, previous: np.ndarray) -> np.ndarray:
+        """The route's last waypoints after `previous`, ending at phi(r).
+
+        The route must meet the path moving along it. Where `previous` lies
+        behind the join (the leg into the approach point makes an angle with
+        the tangent whose cosine is at least REVERSAL_COSINE), they are the
+        approach point and phi(r). Otherwise the route would reverse there,
+        where a spline's phi' nearly vanishes and v = s / ||phi'|| grows: it
+        meets the path earlier instead, at the first r_e back from r (by at
+        least what the speed needs to reach the path's own within the
+        acceleration bound) that `previous` lies behind, and follows the
+        path (points FOLLOW_SPACING apart) from r_e to r. The path keeps
+        epsilon from the boundary of F, and a spline through its points stays
+        within a small fraction of their spacing of it.
+        """
+        if _behind(previous, self.approach, self.tangent):
+            return np.array([self.approach, self.point.phi])
+        sigma = _join_speed(self.point)[0]
+        least = APPROACH_LENGTH + 1.5 * sigma**2 / self.acceleration
+        step = FOLLOW_SPACING / float(np.linalg.norm(self.point.dphi))
+        period = self.path.period
+        if period is None:
+            lap = self.r - self.path.curve.domain[0]
+        else:
+            lap = period
+        points, arc, r = [self.point.phi], 0.0, self.r
+        while r > self.r - lap:
+            r -= step
+            point = self.path.evaluate(float(r))
+            arc += float(np.linalg.norm(point.phi - points[-1]))
+            points.append(point.phi)
+            tangent = point.dphi / float(np.linalg.norm(point.dphi))
+            approach = point.phi - APPROACH_LENGTH * tangent
+            if arc >= least and _behind(previous, approach, tangent):
+                points.append(approach)
+                break
+        return np.array(points[::-1])
 
 
-def _join(path: ReferencePath, q0: np.ndarray, r: float) -> _Join:
+def _end_along_path(check, route: np.ndarray, join: _Join, margins) -> np.ndarray:
+    """`route` (from q(0), its goal left off) ended along the path: from the
+    last of its waypoints from which the leg to the ending that
+    _Join.waypoints gives is clear, else from its last waypoint (the spline's
+    check then decides)."""
+    for k in range(len(route) - 1, -1, -1):
+        ending = join.waypoints(route[k])
+        if _leg_clear(check, route[k], ending[0], margins):
+            return np.vstack([route[: k + 1], ending])
+    return np.vstack([route, join.waypoints(route[-1])])
+
+
+def _leg_clear(check, a, b, margins) -> bool:
+    """Whether the straight joint-space leg a -> b keeps `margins` at points
+    at most CHECK_STEP apart."""
+    count = max(int(math.ceil(float(np.linalg.norm(b - a)) / CHECK_STEP)), 1)
+    return all(
+        check.valid(a + (b - a) * t, margins) for t in np.linspace(0, 1, count + 1)
+    )
+
+
+def _behind(previous, approach, tangent) -> bool:
+    """Whether the leg previous -> approach runs along `tangent` (cosine at
+    least REVERSAL_COSINE)."""
+    leg = approach - previous
+    norm = float(np.linalg.norm(leg))
+    return norm == 0.0 or float(leg @ tangent) / norm >= REVERSAL_COSINE
+
+
+def _join(path: ReferencePath, q0: np.ndarray, r: float, acceleration) -> _Join:
     point = path.evaluate(float(r))
     norm = float(np.linalg.norm(point.dphi))
     if not norm > 0.0:
         raise NoLeadIn(f"phi'(r) is zero at the join r = {r:.6g}")
-    length = min(APPROACH_LENGTH, float(np.linalg.norm(point.phi - q0)) / 3.0)
-    return _Join(float(r), point, point.phi - length * point.dphi / norm)
+    sigma = _join_speed(point)[0]
+    # long enough to turn onto the path at its own speed: s^2 / l <= a
+    length = max(APPROACH_LENGTH, sigma**2 / acceleration)
+    length = min(length, float(np.linalg.norm(point.phi - q0)) / 3.0)
+    tangent = point.dphi / norm
+    approach = point.phi - length * tangent
+    return _Join(float(r), point, approach, length, tangent, path, acceleration)
 
 
 def _fit(check: FreeSpaceCheck, route: np.ndarray, join: _Join, speed, margins):
     """The spline through `route` onto the path at `join` and its samples,
     with its least margins, or None when it does not keep `margins`."""
     knots, phi, dphi, ddphi, _ = _spline(route, join.point, join.r)
-    segment = _segment(knots, phi, dphi, ddphi, join.point, speed, 1.0)
+    segment = _segment(knots, phi, dphi, ddphi, join.point, speed, 1.0, 1.0)
     length = _spline_length(segment)
-    segment = _segment(knots, phi, dphi, ddphi, join.point, speed, length)
     r = _samples(segment, length)
     q = np.array([segment.evaluate(float(x)).phi for x in r])
     least, ok = _spline_margins(check, q, margins)
@@ -538,15 +678,40 @@ def make_lead_in(
     Raises:
         NoLeadIn: one sentence saying why there is none.
     """
+    q0 = np.asarray(q0, dtype=float)
+    check = check or FreeSpaceCheck(scenario, plant)
+    # Deterministic, so one plan serves every law run from the same start.
+    key = (check.key, q0.tobytes(), None if r_join is None else float(r_join))
+    if key not in _PLANS:
+        if len(_PLANS) >= PLAN_CACHE_SIZE:
+            _PLANS.pop(next(iter(_PLANS)))
+        try:
+            _PLANS[key] = _make_lead_in(scenario, plant, path, q0, r_join, check)
+        except NoLeadIn as error:
+            _PLANS[key] = error
+    plan = _PLANS[key]
+    if isinstance(plan, NoLeadIn):
+        raise NoLeadIn(str(plan))
+    return plan
+
+
+PLAN_CACHE_SIZE = 64
+"""Lead-ins kept per process (the laws of a Monte Carlo sample share one)."""
+
+_PLANS: dict = {}
+
+
+def _make_lead_in(scenario, plant, path, q0, r_join, check) -> LeadIn | None:
     import time
 
     started = time.perf_counter()
-    q0 = np.asarray(q0, dtype=float)
-    check = check or FreeSpaceCheck(scenario, plant)
     p = scenario.path
     margins = check.margins_at_start(q0, p.lead_in_clearance)
+    acceleration = p.lead_in_acceleration
+    if acceleration is None:
+        acceleration = max(LEAD_IN_ACCELERATION, path_acceleration(path))
     rs = [float(r_join)] if r_join is not None else join_candidates(path, q0)
-    joins = [_join(path, q0, r) for r in rs]
+    joins = [_join(path, q0, r, acceleration) for r in rs]
     if np.linalg.norm(joins[0].point.phi - q0) <= JOIN_TOLERANCE:
         return None
     joins = [j for j in joins if check.valid(j.point.phi, margins)]
@@ -570,27 +735,37 @@ def make_lead_in(
 
     fitted, planner = None, "straight"
     for join in joins:
-        route = np.array([q0, join.approach, join.point.phi])
+        route = np.vstack([q0, join.waypoints(q0)])
         fitted = _fit(check, route, join, speed_at(join), margins.halved())
         if fitted is not None:
             break
     if fitted is None:
         planner = "RRTConnect"
+        # each join's route from q(0) ends along the path (_Join.waypoints):
+        # the planner goes to its first waypoint
+        endings = [j.waypoints(q0) for j in joins]
         route, reached = plan_route(
             check,
             plant,
             q0,
-            np.array([j.approach for j in joins]),
+            np.array([ending[0] for ending in endings]),
             margins,
             p.lead_in_planning_time,
         )
         join = joins[reached]
-        route = np.vstack([route, join.point.phi])
-        for _ in range(REFINEMENTS + 1):
-            fitted = _fit(check, route, join, speed_at(join), margins.halved())
+        # the planned route ended along the path, then as planned
+        routes = (
+            _end_along_path(check, route[:-1], join, margins),
+            np.vstack([route, endings[reached][1:]]),
+        )
+        for route in routes:
+            for _ in range(REFINEMENTS + 1):
+                fitted = _fit(check, route, join, speed_at(join), margins.halved())
+                if fitted is not None:
+                    break
+                route = _halve_legs(route)
             if fitted is not None:
                 break
-            route = _halve_legs(route)
         else:
             raise NoLeadIn(
                 "the spline through the planned route comes closer to an "
@@ -601,15 +776,19 @@ def make_lead_in(
     speed = speed_at(join)
     limits = _effort_limits(plant)
     for _ in range(40):
-        segment = _segment(*arrays, join.point, speed, length)
-        torque, rates = _feedforward(plant, segment, r)
-        if np.all(torque <= EFFORT_FRACTION * limits[np.newaxis, :]):
+        segment = _segment(*arrays, join.point, speed, length, acceleration)
+        torque, rates, largest = _feedforward(plant, segment, r)
+        if (
+            np.all(torque <= EFFORT_FRACTION * limits[np.newaxis, :])
+            and largest <= ACCELERATION_SLACK * acceleration
+        ):
             break
         speed *= 0.8
     else:
         raise NoLeadIn(
-            "the lead-in's feedforward torque exceeds "
-            f"{EFFORT_FRACTION:g} of an effort limit at every speed tried"
+            f"the lead-in's feedforward torque exceeds {EFFORT_FRACTION:g} of an "
+            f"effort limit, or its joint acceleration {ACCELERATION_SLACK:g} times "
+            f"the bound of {acceleration:.4g}, at every speed tried"
         )
     if not np.all(rates > 0.0):
         raise NoLeadIn("the lead-in's rate law is not positive along it")

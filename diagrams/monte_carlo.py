@@ -59,6 +59,7 @@ from diagrams.atomic_files import (
     write_text_atomically,
 )
 from diagrams.figures import draw_workspace, save_figure
+from diagrams.lead_in import NoLeadIn
 from diagrams.robot import is_redundant, load_plant, plant_kinematics
 from diagrams.run_scenario import ScenarioSimulation, SimulationError
 from diagrams.scenario import (
@@ -292,14 +293,19 @@ def sample_initial_joints(
         rule ("outside_F");
       - every collision sphere's factors are more than 1 mm in level
         ("spheres_not_clear"); the level of a superellipsoid's inflated
-        cover is conservative, so the sphere is then clear of the shape.
+        cover is conservative, so the sphere is then clear of the shape;
+      - with ``path.lead_in``, no two links closer than 1 mm (SceneGraph,
+        diagrams.scene_distance.SelfDistance: "self_collision"), since a
+        lead-in must not fold the arm into itself and no factor of Psi
+        guards that.
     The spheres count whether they are guarded or only measured: the same
     starts serve the end_effector_only law.
 
     Args:
         rejected: if given, filled with the number of rejected draws by
-            reason: "joint_limits", "outside_F" and, with collision
-            spheres, "spheres_not_clear".
+            reason: "joint_limits", "outside_F", with collision
+            spheres "spheres_not_clear", and with ``path.lead_in`` (for a
+            model with collision geometry) "self_collision".
         plant: the model's finalized plant (robot.load_plant), if at hand.
 
     Returns:
@@ -323,6 +329,15 @@ def sample_initial_joints(
     counts = {"joint_limits": 0, "outside_F": 0}
     if world.spheres:
         counts["spheres_not_clear"] = 0
+    self_distance = None
+    if scenario.path.lead_in:
+        from diagrams.scene_distance import SelfDistance
+
+        self_distance = SelfDistance(scenario.arm.urdf)
+        if self_distance.num_pairs:
+            counts["self_collision"] = 0
+        else:
+            self_distance = None
     result = []
     while len(result) < samples:
         q = rng.uniform(lower, upper)
@@ -342,6 +357,11 @@ def sample_initial_joints(
         if spheres <= START_MARGIN:
             counts["spheres_not_clear"] += 1
             continue
+        if self_distance is not None:
+            touching = self_distance.distance(q, START_MARGIN)
+            if touching is not None and touching["distance"] <= START_MARGIN:
+                counts["self_collision"] += 1
+                continue
         result.append(
             {
                 "index": len(result),
@@ -487,8 +507,22 @@ def run_sample(
                 "initial_navigation_value": None,
             }
             continue
+        except NoLeadIn as error:
+            entry[law] = {
+                "no_lead_in": str(error),
+                "collided": False,
+                "time_to_converge": None,
+                "initial_tracking_error": None,
+                "initial_navigation_value": None,
+            }
+            continue
         summary = dict(result.summary)
-        summary["time_to_converge"] = time_to_converge(result.trajectory, summary)
+        if scenario.path.lead_in:
+            # the time to converge of a lead-in run: its error is below the
+            # threshold from t = 0, so today's rule would read 0
+            summary["time_to_converge"] = summary["reached_path_after"]
+        else:
+            summary["time_to_converge"] = time_to_converge(result.trajectory, summary)
         summary["r0"] = result.r0
         summary["initial_tracking_error"] = float(result.trajectory.tracking_error[0])
         summary["initial_navigation_value"] = float(result.trajectory.W[0])
@@ -537,6 +571,7 @@ def totals(entries: list) -> dict:
             "joint_limit_exits": kinds.count("joint_limit"),
             "converged": sum(run["time_to_converge"] is not None for run in runs),
             "failed": sum("failed" in run for run in runs),
+            "no_lead_in": sum("no_lead_in" in run for run in runs),
             "link_collisions_spheres": _count_below_zero(runs, _least_sphere_clearance),
             "link_collisions_scene": _count_below_zero(
                 runs, lambda run: run.get("min_signed_distance_links")
@@ -558,7 +593,9 @@ def _least_sphere_clearance(run: dict) -> float | None:
 
 def _count_below_zero(runs: list, measure) -> int | None:
     """How many runs have measure(run) < 0; None when no run has a value."""
-    values = [measure(run) for run in runs if "failed" not in run]
+    values = [
+        measure(run) for run in runs if "failed" not in run and "no_lead_in" not in run
+    ]
     values = [v for v in values if v is not None]
     if not values:
         return None
@@ -1173,6 +1210,7 @@ def format_totals(result: dict) -> str:
             f"({t['collisions'] / t['samples']:.1%}{_exits(t)}), {t['converged']} "
             f"converged ({t['converged'] / t['samples']:.1%})"
             + (f", {t['failed']} failed" if t["failed"] else "")
+            + (f", {t['no_lead_in']} with no lead-in" if t.get("no_lead_in") else "")
             + _link_collisions(t)
         )
     rejected = result.get("rejected_draws") or {}
@@ -1229,7 +1267,7 @@ def check_pool_options(args: argparse.Namespace) -> None:
 
 
 def add_simulation_options(parser: argparse.ArgumentParser) -> None:
-    """--duration, --accuracy, --max-step and --continuous, the overrides of
+    """--duration, --accuracy, --max-step, --continuous and --lead-in, the overrides of
     a study's simulation settings (apply_simulation_options applies them)."""
     parser.add_argument(
         "--duration", type=float, default=None, help="override simulation.duration [s]"
@@ -1251,6 +1289,13 @@ def add_simulation_options(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="drop the scenario's velocity filter and zero-order hold (the "
         "analysis configuration)",
+    )
+    parser.add_argument(
+        "--lead-in",
+        action="store_true",
+        help="set path.lead_in: each run's path starts where the robot stands "
+        "and joins the scenario's path C^2 (diagrams/lead_in.py); a start with "
+        "no lead-in counts as no_lead_in",
     )
 
 
@@ -1276,6 +1321,9 @@ def apply_simulation_options(scenario: Scenario, args: argparse.Namespace) -> No
     if args.continuous:
         scenario.implementation.filter_time_constant = 0.0
         scenario.implementation.sample_period = 0.0
+    if getattr(args, "lead_in", False) and not scenario.path.lead_in:
+        scenario.path.lead_in = True
+        validate_scenario(scenario, check_navigation_function=False)
 
 
 def main(argv=None) -> int:

@@ -721,12 +721,13 @@ def _check_path_config(p, d: int) -> None:
         f"must be task or joint, got {p.speed_law!r}",
     )
     _check(p.epsilon > 0, "path.epsilon", f"must be > 0, got {p.epsilon}")
-    _check(
-        p.lead_in_speed is None
-        or (math.isfinite(p.lead_in_speed) and p.lead_in_speed > 0),
-        "path.lead_in_speed",
-        f"must be > 0 and finite, or null, got {p.lead_in_speed}",
-    )
+    for name in ("lead_in_speed", "lead_in_acceleration"):
+        value = getattr(p, name)
+        _check(
+            value is None or (math.isfinite(value) and value > 0),
+            f"path.{name}",
+            f"must be > 0 and finite, or null, got {value}",
+        )
     for name in ("lead_in_clearance", "lead_in_planning_time"):
         value = getattr(p, name)
         _check(

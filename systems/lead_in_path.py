@@ -21,14 +21,15 @@ c = ||phi'(r_join)||, so that the lead-in's ||phi'|| is about c, the path's
 own scale at the join (a spline whose slopes do not match its knot spacing
 loops or overshoots).
 
-Its rate law is the joint speed law v = s(r) / ||phi'(r)|| with a joint speed
-s that rises from s_0 to s_c (a C^1 cubic smoothstep, so the robot, at rest
-at t = 0, is not asked for a step in velocity), and over the last stretch
-before the join it blends (by the same smoothstep) into the first-order
-expansion v(r_join) + v'(r_join) (r - r_join) of the path's own rate law.
-So v and v' are continuous across the join, and v is C^1 throughout; the
-bounds iota_6 and iota_7 are checked where the lead-in is made
-(diagrams/lead_in.py), with the clearance of every factor of Psi.
+Its rate law is the joint speed law v = s(r) / ||phi'(r)||, with a joint
+speed s [rad/s] that rises from s_0 to s_c (a C^1 cubic smoothstep, so the
+robot, at rest at t = 0, is not asked for a step in velocity) and, over the
+last stretch before the join, blends by the same smoothstep into the
+first-order expansion sigma + sigma' (r - r_join) of the path's own joint
+speed sigma(r) = v(r) ||phi'(r)||. At r_join, s = sigma and s' = sigma', and
+phi is C^2, so v = s / ||phi'|| and v' take the path's values there: v is C^1
+throughout. The bounds iota_6 and iota_7 are checked where the lead-in is
+made (diagrams/lead_in.py), with the clearance of every factor of Psi.
 """
 
 from dataclasses import dataclass
@@ -55,8 +56,9 @@ class LeadInSegment:
         start_speed, cruise_speed: s_0 and s_c, the joint speed [rad/s, or m/s
             for a prismatic joint] at r(0) and after the ramp.
         ramp, blend: the lengths in r of the speed's ramp and of its blend
-            into the path's rate law before the join.
-        join_rate, join_rate_slope: v(r_join) and v'(r_join) of the path.
+            into the path's joint speed before the join.
+        join_speed, join_speed_slope: sigma(r_join) and sigma'(r_join), the
+            path's joint speed v ||phi'|| and its derivative in r.
     """
 
     knots: np.ndarray
@@ -67,8 +69,8 @@ class LeadInSegment:
     cruise_speed: float
     ramp: float
     blend: float
-    join_rate: float
-    join_rate_slope: float
+    join_speed: float
+    join_speed_slope: float
 
     @property
     def r_start(self) -> float:
@@ -90,7 +92,7 @@ class LeadInSegment:
             u, h, self.phi[j : j + 2], self.dphi[j : j + 2], self.ddphi[j : j + 2], 0
         )
         # the joint speed s(r) and ds/dr: the ramp from s_0 to s_c, held at
-        # s_0 before r_start (S'(0) = 0, so that is C^1 too)
+        # s_0 before r_start (S'(0) = 0, so that is C^1 too) ...
         s, ds = self.cruise_speed, 0.0
         if value < self.r_start:
             s = self.start_speed
@@ -98,19 +100,19 @@ class LeadInSegment:
             S, dS = _smoothstep((r - self.r_start) / self.ramp)
             rise = self.cruise_speed - self.start_speed
             s, ds = self.start_speed + rise * S, rise * dS / self.ramp
+        # ... blended into sigma + sigma' (r - r_join) before the join
+        if self.r_join - value < self.blend:
+            H, dH = _smoothstep((r - (self.r_join - self.blend)) / self.blend)
+            dH = dH / self.blend
+            linear = self.join_speed + self.join_speed_slope * (r - self.r_join)
+            s, ds = (
+                (1.0 - H) * s + H * linear,
+                (1.0 - H) * ds + H * self.join_speed_slope + dH * (linear - s),
+            )
         norm2 = dphi.dot(dphi)
         norm = np.sqrt(norm2)
         v = s / norm
         dv = ds / norm - s * dphi.dot(ddphi) / (norm2 * norm)
-        # the blend into the path's own rate law, v(r_join) + v'(r_join) dr
-        if self.r_join - value < self.blend:
-            H, dH = _smoothstep((r - (self.r_join - self.blend)) / self.blend)
-            dH = dH / self.blend
-            linear = self.join_rate + self.join_rate_slope * (r - self.r_join)
-            v, dv = (
-                (1.0 - H) * v + H * linear,
-                (1.0 - H) * dv + H * self.join_rate_slope + dH * (linear - v),
-            )
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
 
 
