@@ -56,6 +56,7 @@ from diagrams.atomic_files import (
     write_text_atomically,
 )
 from diagrams.benchmark import ClosedLoopRun, controller_evaluation_us
+from diagrams.lead_in import NoLeadIn
 from diagrams.monte_carlo import (
     CONVERGED_ERROR,
     add_pool_options,
@@ -300,11 +301,17 @@ def run_metrics(
     speed_law: str,
     sample_period: float,
     torque_limit: float | None = None,
+    lead_in: bool = False,
 ) -> dict:
     """The compared metrics of one run (DEFINITIONS), from its logged data
-    and its summary (the summary.json keys)."""
+    and its summary (the summary.json keys). With `lead_in` (path.lead_in)
+    the time to converge is the summary's reached_path_after: the error of
+    a lead-in run is below the threshold from t = 0."""
     tr = trajectory
-    converged = time_to_converge(tr, summary)
+    if lead_in:
+        converged = summary["reached_path_after"]
+    else:
+        converged = time_to_converge(tr, summary)
     speed = tr.speed if speed_law == "task" else np.linalg.norm(tr.v, axis=1)
     peak = np.abs(tr.torque).max(axis=0)
     rate = max_torque_rate(tr.t, tr.torque, sample_period=sample_period)
@@ -419,6 +426,7 @@ def aggregate(runs: Sequence[dict]) -> dict:
     result = {
         "runs": len(runs),
         "failed": len(runs) - len(done),
+        "no_lead_in": sum("no_lead_in" in m for m in runs),
         "collisions": sum(m["collided"] for m in done),
         "converged": sum(m["time_to_converge"] is not None for m in done),
         "actuator_saturated": sum(m.get("actuator_saturated", False) for m in done),
@@ -575,6 +583,7 @@ def _run_one(scenario: Scenario, variant: Variant, item: dict):
         speed_law=path.speed_law,
         sample_period=simulation.scenario.implementation.sample_period,
         torque_limit=item["torque_limit"],
+        lead_in=path.lead_in,
     )
     return simulation, result, metrics
 
@@ -607,6 +616,15 @@ def run_start(scenario: Scenario, item: dict) -> dict:
     except SimulationError as error:
         # Recorded, not raised: one failing run must not end the comparison.
         outcome["metrics"] = failed_metrics(str(error))
+        return outcome
+    except NoLeadIn as error:
+        # a start with no lead-in: counted apart from the runs (no_lead_in)
+        outcome["metrics"] = {
+            "no_lead_in": str(error),
+            "failed": f"NoLeadIn: {error}",
+            "collided": False,
+            "time_to_converge": None,
+        }
         return outcome
     except Exception as error:  # noqa: BLE001 - any other error, named
         outcome["metrics"] = failed_metrics(f"{type(error).__name__}: {error}")
