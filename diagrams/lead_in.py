@@ -90,7 +90,7 @@ LEAD_IN_ACCELERATION = 2.0
 acceleration along it (``path.lead_in_acceleration`` null: the larger of this
 and the path's own largest joint acceleration)."""
 
-ACCELERATION_SLACK = 2.0
+ACCELERATION_SLACK = 5.0
 """The lead-in's joint acceleration ||qdd|| may exceed its bound by this
 factor (where the spline rounds a corner) before its speed is lowered."""
 
@@ -98,7 +98,7 @@ LEAD_IN_SPEED = 0.5
 """[rad/s, or m/s] The default joint speed ||qdot|| of the lead-in, when the
 path's own joint speed at the join is lower."""
 
-REVERSAL_COSINE = 0.3
+REVERSAL_COSINE = -0.5
 """A route whose leg into the approach point makes an angle with the path's
 tangent whose cosine is below this turns beside the path first."""
 

@@ -726,10 +726,6 @@ STALL_SPEED = 1e-2
 STALL_WINDOW = 1.0
 """[s] See STALL_SPEED."""
 
-PLATEAU_GAP = 1e-3
-"""``stall`` case ``plateau``: k - kU at the end at most this (kU within 1e-3
-of k: beta(kU) = 0 and r frozen by (34), the force close to zero)."""
-
 MINIMUM_GRADIENT = 1e-2
 """``stall`` case ``spurious_minimum``: ||d(kU)/dq|| at the end at most this,
 with kU < gamma4 (r moves, but the robot rests at a critical point of kU)."""
@@ -750,8 +746,10 @@ def stall_report(
         None when the run is still moving over its last STALL_WINDOW; else
         {"time": the end [s], "q": q there, "tracking_error", "navigation_value"
         (kU there), "gradient_norm" (||d(kU)/dq||, None under cbf_qp),
-        "case"}: "plateau" (k - kU <= PLATEAU_GAP), "spurious_minimum" (kU <
-        gamma4 and the gradient at most MINIMUM_GRADIENT), else "other". The
+        "case"}: "plateau" (kU >= gamma4, where beta(kU) = 0 and (34) holds r
+        still; U tends to 1 there, so kU is close to k and the force small),
+        "spurious_minimum" (kU < gamma4 and the gradient at most
+        MINIMUM_GRADIENT), else "other". The
         cases are those of the proposed law's potential; under another law
         they describe kU as the controller computes it.
     """
@@ -761,7 +759,7 @@ def stall_report(
         return None
     if np.max(np.linalg.norm(tr.v[last], axis=1)) > STALL_SPEED:
         return None
-    if k - navigation_value <= PLATEAU_GAP and law != "quadratic":
+    if navigation_value >= gamma4 and law != "quadratic":
         case = "plateau"
     elif (
         navigation_value < gamma4
