@@ -258,9 +258,22 @@ class ScenarioSimulation:
                 qp_infeasible=infeasible
                 and qp["first_infeasible_time"] <= collision["time"],
             )
+        lead_in = self.handles.lead_in
+        reached = reached_path_after(
+            trajectory,
+            collided=collision is not None,
+            r_join=None if lead_in is None else lead_in.segment.r_join,
+        )
+        stall = None
+        if collision is None and reached is None:
+            stall = self.stall(trajectory)
         summary = summarize(
             trajectory,
             law=self.scenario.controller.law,
+            lead_in=None if lead_in is None else lead_in.summary(),
+            reached_path_after=reached,
+            min_self_distance_links=self.self_distance(trajectory.q),
+            stall=stall,
             collision=collision,
             wall_time_s=wall_time,
             actuator_saturated=saturation is not None,
@@ -274,15 +287,6 @@ class ScenarioSimulation:
                 self.handles.plant, trajectory.q
             ),
         )
-        lead_in = self.handles.lead_in
-        summary["lead_in"] = None if lead_in is None else lead_in.summary()
-        summary["reached_path_after"] = reached_path_after(
-            trajectory,
-            collided=collision is not None,
-            r_join=None if lead_in is None else lead_in.segment.r_join,
-        )
-        summary["min_self_distance_links"] = self.self_distance(trajectory.q)
-        summary["stall"] = self.stall(trajectory, summary)
         kinematics = self.handles.kinematics
         return Result(
             scenario=self.scenario,
@@ -323,11 +327,9 @@ class ScenarioSimulation:
         found = self._self_distance.min_distance(q)
         return None if found is None else found["distance"]
 
-    def stall(self, trajectory: Trajectory, summary: dict) -> dict | None:
-        """summary.json ``stall``: where a run that ends at rest away from its
-        path stopped (stall_report), or None."""
-        if summary["collided"] or summary["reached_path_after"] is not None:
-            return None
+    def stall(self, trajectory: Trajectory) -> dict | None:
+        """summary.json ``stall`` of a run that stayed in F and did not reach
+        its path: where it stopped if it ended at rest (stall_report)."""
         controller = self.handles.controller
         gradient = None
         if hasattr(controller, "potential"):  # cbf_qp has none of its own
@@ -791,6 +793,10 @@ def summarize(
     min_signed_distance_links: float | None = None,
     lam: float | None = None,
     min_joint_limit_margin: list | None = None,
+    lead_in: dict | None = None,
+    reached_path_after: float | None = None,
+    min_self_distance_links: float | None = None,
+    stall: dict | None = None,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
@@ -834,6 +840,10 @@ def summarize(
         "min_signed_distance_links": min_signed_distance_links,
         "lambda": None if lam is None else float(lam),
         "min_joint_limit_margin": list(min_joint_limit_margin or []),
+        "lead_in": lead_in,
+        "reached_path_after": reached_path_after,
+        "min_self_distance_links": min_self_distance_links,
+        "stall": stall,
     }
 
 

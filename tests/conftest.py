@@ -39,6 +39,10 @@ SUMMARY_KEYS = {
     "min_signed_distance_links",
     "lambda",
     "min_joint_limit_margin",
+    "lead_in",
+    "reached_path_after",
+    "min_self_distance_links",
+    "stall",
 }
 
 
