@@ -1425,4 +1425,9 @@ def _main(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # As diagrams.monte_carlo does: the importable module's main, whose task
+    # functions a Dask worker imports by name rather than receiving this
+    # __main__ module's by value, with its globals.
+    from diagrams.compare import main as module_main
+
+    sys.exit(module_main())

@@ -1388,4 +1388,11 @@ def _main(args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run as `python -m`, this file is the module __main__, whose functions
+    # Dask's serializer sends by value with this module's globals, the
+    # thread-local cache of simulations among them, which cannot be pickled.
+    # The importable module's main submits its own functions, which a worker
+    # imports by name.
+    from diagrams.monte_carlo import main as module_main
+
+    sys.exit(module_main())
