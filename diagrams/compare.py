@@ -1196,7 +1196,9 @@ def scenario_figures(comparison: Comparison, name: str) -> dict:
 
 
 def _given_figures(scenario, name, runs, first, angular) -> dict:
-    world = scenario.workspace.sphere_world()
+    # A SphereWorld for the paper's case, a ShapeWorld for any other: both
+    # are drawn by figures.draw_workspace.
+    world = scenario.world()
     zoom = blocks.zoom_window(runs)
     return {
         "workspace": blocks.figure_traces(

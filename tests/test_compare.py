@@ -329,6 +329,35 @@ def test_command_line_smoke(tmp_path):
     assert set(entry["figures"]) == {*compare.SCENARIO_FIGURES, "monte_carlo"}
 
 
+SHIPPED_EXAMPLES = sorted((REPO / "models").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("example", SHIPPED_EXAMPLES, ids=lambda path: path.stem)
+def test_every_shipped_example_compares_and_draws(example, tmp_path):
+    # Superellipsoids, collision spheres, 3-D and redundant arms among them:
+    # the figures of the runs as given are drawn for any world. The fewest
+    # runs the flags allow: the scenario as given, one alpha, 0.05 s.
+    completed = run_command_line(
+        "--scenario",
+        str(example),
+        "--duration",
+        "0.05",
+        "--alphas",
+        "10",
+        "--workers",
+        "1",
+        "--output",
+        str(tmp_path),
+    )
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    data = json.loads((tmp_path / "comparison.json").read_text())
+    entry = data["scenarios"][example.stem]
+    assert list(entry["runs"]) == data["settings"]["laws"]
+    assert set(entry["figures"]) == set(compare.SCENARIO_FIGURES)
+    for figure in entry["figures"].values():
+        assert (tmp_path / figure).stat().st_size > 10_000
+
+
 def test_scenario_names_are_unique():
     assert scenario_names(["a/x.yaml", "b/x.yaml", "y.yaml", "x.yaml"]) == [
         "x",
