@@ -23,7 +23,10 @@ is best for which metric is computed, not chosen.
 Writes to --output: comparison.json (everything, with the command line),
 comparison.md (the tables) and PNG figures per scenario: the traces in the
 workspace (one panel per law), the least clearance, tracking error, speed
-and torques against time, and box plots of the distributions.
+and torques against time, and box plots of the distributions. Finished runs
+are saved as they come in (comparison.partial.jsonl, removed once
+comparison.json is written); after an interruption (Ctrl-C) or an error,
+--resume continues where the run stopped.
 
 The runs go to the Monte Carlo tool's process pool (one process per core)
 or to a Dask cluster (--dask-scheduler).
@@ -36,13 +39,17 @@ Example:
 from __future__ import annotations
 
 import argparse
+import base64
+import json
 import math
+import os
 import shlex
 import signal
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from contextlib import nullcontext
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -63,9 +70,11 @@ from diagrams.monte_carlo import (
     apply_simulation_options,
     cached_simulation,
     check_pool_options,
+    code_digest,
     require_dask,
     run_tasks,
     sample_initial_positions,
+    scenario_digest,
     time_to_converge,
 )
 from diagrams.paper_experiment import STUDY_POINTS, r0_grid
@@ -695,6 +704,140 @@ def common_torque_limit(
     return next(iter(own.values()))
 
 
+# ---------------------------------------------------------------------------
+# The runs finished so far: comparison.partial.jsonl.
+
+PARTIAL_NAME = "comparison.partial.jsonl"
+"""In the output folder: a header naming the comparison, then one line per
+finished run (run_start's outcome and its scenario's name), appended as the
+runs finish; write_outputs removes it once comparison.json is written."""
+
+
+def partial_header(
+    scenarios: Mapping[str, Scenario],
+    *,
+    alphas: Sequence[float],
+    torque_limit: float | None,
+    samples: int,
+    seed: int,
+    r0_study: bool,
+) -> dict:
+    """What a comparison's runs depend on: the first line of its partial file.
+
+    Args:
+        torque_limit: the limit compared under (common_torque_limit's).
+    """
+    return {
+        "scenario_digests": {name: scenario_digest(s) for name, s in scenarios.items()},
+        "code_digest": code_digest(),
+        "alphas": [float(a) for a in alphas],
+        "torque_limit": torque_limit,
+        "samples": samples,
+        "seed": seed,
+        "r0_study": bool(r0_study),
+        "cbf_qp_available": cbf_qp_available(),
+    }
+
+
+def _run_key(name: str, kind: str, index: int, variant: str) -> tuple:
+    return (name, kind, index, variant)
+
+
+def _item_key(name: str, item: dict) -> tuple:
+    start = item["start"]
+    return _run_key(
+        name, start["kind"], start["index"], Variant(**item["variant"]).name
+    )
+
+
+def _encode_array(array) -> dict | None:
+    """An array as JSON, exactly: dtype, shape and its bytes in base64."""
+    if array is None:
+        return None
+    array = np.ascontiguousarray(array)
+    return {
+        "dtype": array.dtype.str,
+        "shape": list(array.shape),
+        "base64": base64.b64encode(array.tobytes()).decode("ascii"),
+    }
+
+
+def _decode_array(data: dict | None) -> np.ndarray | None:
+    if data is None:
+        return None
+    raw = base64.b64decode(data["base64"])
+    return np.frombuffer(raw, dtype=data["dtype"]).reshape(data["shape"]).copy()
+
+
+def partial_line(name: str, outcome: dict) -> str:
+    """One finished run of scenario `name` as a line of the partial file; its
+    logged data, where kept, to the last bit."""
+    line = {"scenario": name}
+    for key, value in outcome.items():
+        if key == "trajectory":
+            value = {
+                f.name: _encode_array(getattr(value, f.name)) for f in fields(value)
+            }
+        elif key in ("reference_points", "angular"):
+            value = _encode_array(value)
+        line[key] = value
+    return json.dumps(line)
+
+
+def _outcome_of_line(line: dict) -> tuple[str, dict]:
+    """(scenario name, outcome) of a line that partial_line wrote."""
+    outcome = dict(line)
+    name = outcome.pop("scenario")
+    if "trajectory" in outcome:
+        outcome["trajectory"] = Trajectory(
+            **{key: _decode_array(data) for key, data in outcome["trajectory"].items()}
+        )
+        for key in ("reference_points", "angular"):
+            outcome[key] = _decode_array(outcome[key])
+    return name, outcome
+
+
+def read_partial(path: Path, header: dict) -> dict:
+    """The finished runs of a partial file written by the same comparison, by
+    (scenario, kind, index, variant); {} when there is no file.
+
+    Raises:
+        ScenarioError: naming --resume, the file is from a different
+            comparison (scenarios, code, --alphas, --torque-limit, --samples,
+            --seed or --r0-study differ) or its header is unreadable.
+    """
+    if not path.exists():
+        return {}
+    lines = path.read_text().splitlines()
+    try:
+        same = bool(lines) and json.loads(lines[0]) == header
+    except json.JSONDecodeError:
+        same = False
+    if not same:
+        raise ScenarioError(
+            f"--resume: {path} belongs to a different comparison (the scenarios, "
+            "the code, --alphas, --torque-limit, --samples, --seed or --r0-study "
+            "differ); remove it or run without --resume"
+        )
+    finished = {}
+    for text in lines[1:]:
+        try:
+            name, outcome = _outcome_of_line(json.loads(text))
+        except json.JSONDecodeError:
+            continue  # a line cut short when the run was killed
+        key = _run_key(name, outcome["kind"], outcome["index"], outcome["variant"])
+        finished[key] = outcome
+    return finished
+
+
+def _start_partial(path: Path, header: dict, finished: dict) -> None:
+    """(Re)writes the partial file: the header and each finished run once,
+    dropping a line that a killed run left cut short."""
+    lines = [json.dumps(header)]
+    lines += [partial_line(key[0], outcome) for key, outcome in finished.items()]
+    write_text_atomically("\n".join(lines) + "\n", path)
+
+
 def run(
     *,
     scenarios: Mapping[str, Scenario],
@@ -707,8 +850,11 @@ def run(
     dask_scheduler: str | None = None,
     command: str | None = None,
     progress: Callable | None = None,
+    output_dir: Path | str | None = None,
+    resume: bool = False,
 ) -> Comparison:
-    """Runs every law on every scenario; nothing is printed or written.
+    """Runs every law on every scenario; nothing is printed, and nothing is
+    written without `output_dir`.
 
     Args:
         scenarios: by name (the name of its results and figures), each run
@@ -725,9 +871,18 @@ def run(
         dask_scheduler: run on the Dask scheduler at this address instead.
         command: the command line, recorded in the result.
         progress: called as progress(done, total, outcome) after each run.
+        output_dir: where to save the runs as they finish (PARTIAL_NAME),
+            for `resume`; None saves nothing.
+        resume: run only the runs that the partial file in `output_dir`
+            does not hold; the others are read from it.
 
     Returns:
-        The Comparison.
+        The Comparison. The runs' results, and with them comparison.json,
+        are the same whether the runs were resumed or not; the wall times
+        and the controller's cost are measured again.
+
+    Raises:
+        ScenarioError: `resume` with a partial file of another comparison.
     """
     if dask_scheduler is not None:
         require_dask()
@@ -752,35 +907,62 @@ def run(
         ]
         plans[name] = (items, rejected)
     total = sum(len(items) for items, _ in plans.values())
-    done = 0
-    outcomes = {}
-    for name, (items, _) in plans.items():
-        outcomes[name] = []
-        stream = run_tasks(
-            scenarios[name],
-            items,
-            task=run_start,
-            workers=workers,
-            dask_scheduler=dask_scheduler,
+    finished = {}
+    partial_path = None
+    if output_dir is not None:
+        partial_path = Path(output_dir) / PARTIAL_NAME
+        header = partial_header(
+            scenarios,
+            alphas=alphas,
+            torque_limit=torque_limit,
+            samples=samples,
+            seed=seed,
+            r0_study=r0_study,
         )
-        try:
-            for outcome in stream:
-                outcomes[name].append(outcome)
-                done += 1
-                if progress is not None:
-                    progress(done, total, outcome)
-        finally:
-            stream.close()  # stops the pool or cancels the cluster's futures
-        # Timed here, one law after another, with no worker competing.
-        for outcome in outcomes[name]:
-            if "trajectory" in outcome:
-                variant = next(v for v in compared if v.name == outcome["variant"])
-                outcome["metrics"]["us_per_evaluation"] = evaluation_us(
-                    variant_scenario(
-                        scenarios[name], variant, torque_limit=torque_limit
-                    ),
-                    outcome["trajectory"],
+        finished = read_partial(partial_path, header) if resume else {}
+        partial_path.parent.mkdir(parents=True, exist_ok=True)
+        _start_partial(partial_path, header, finished)
+    done = len(finished)
+    outcomes = {}
+    with open(partial_path, "a") if partial_path else nullcontext() as partial:
+        for name, (items, _) in plans.items():
+            pending = [item for item in items if _item_key(name, item) not in finished]
+            # No pool (or cluster client) for a scenario whose runs are all saved.
+            stream = None
+            if pending:
+                stream = run_tasks(
+                    scenarios[name],
+                    pending,
+                    task=run_start,
+                    workers=workers,
+                    dask_scheduler=dask_scheduler,
                 )
+            try:
+                for outcome in stream or ():
+                    if partial is not None:
+                        partial.write(partial_line(name, outcome) + "\n")
+                        partial.flush()
+                        os.fsync(partial.fileno())
+                    key = (outcome["kind"], outcome["index"], outcome["variant"])
+                    finished[_run_key(name, *key)] = outcome
+                    done += 1
+                    if progress is not None:
+                        progress(done, total, outcome)
+            finally:
+                if stream is not None:
+                    stream.close()  # stops the pool or cancels the cluster's futures
+            # In the order of the runs, however they finished or were saved.
+            outcomes[name] = [finished[_item_key(name, item)] for item in items]
+            # Timed here, one law after another, with no worker competing.
+            for outcome in outcomes[name]:
+                if "trajectory" in outcome:
+                    variant = next(v for v in compared if v.name == outcome["variant"])
+                    outcome["metrics"]["us_per_evaluation"] = evaluation_us(
+                        variant_scenario(
+                            scenarios[name], variant, torque_limit=torque_limit
+                        ),
+                        outcome["trajectory"],
+                    )
     data = {
         "command": command,
         "settings": {
@@ -1222,7 +1404,9 @@ def _given_figures(scenario, name, runs, first, angular) -> dict:
 
 
 def write_outputs(comparison: Comparison, output_dir) -> list[Path]:
-    """Writes the figures, comparison.md and, last, comparison.json.
+    """Writes the figures, comparison.md and, last, comparison.json, and
+    then removes the runs saved in `output_dir` (PARTIAL_NAME), which it
+    holds in full.
 
     Every file is rendered first and then written atomically, so an
     interruption leaves no partial file, and comparison.json exists only
@@ -1245,6 +1429,7 @@ def write_outputs(comparison: Comparison, output_dir) -> list[Path]:
         write_bytes_atomically(png, path)
     write_text_atomically(report, output_dir / "comparison.md")
     write_json_atomically(comparison.data, output_dir / "comparison.json")
+    (output_dir / PARTIAL_NAME).unlink(missing_ok=True)
     return [*files, output_dir / "comparison.md", output_dir / "comparison.json"]
 
 
@@ -1323,6 +1508,12 @@ def main(argv=None) -> int:
     )
     add_pool_options(parser)
     add_simulation_options(parser)
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted comparison in --output (the same command "
+        "otherwise): only the runs it had not finished are run",
+    )
     parser.add_argument("--output", required=True, help="folder for the results")
     args = parser.parse_args(argv)
     args.started = time.time()
@@ -1335,27 +1526,36 @@ def main(argv=None) -> int:
         return 130
 
 
-NOTHING_SAVED = (
-    "nothing is saved (the files are written only when every run has finished)"
-)
-
-
 def _interrupted_message(args) -> str:
+    """What a Ctrl-C left on disk, for any moment of a comparison."""
+    return f"interrupted: {_saved_message(args)}"
+
+
+def _saved_message(args) -> str:
+    """What a comparison that ended early left on disk, for any moment of it."""
     output = Path(args.output)
     result = output / "comparison.json"
     if result.exists() and result.stat().st_mtime >= args.started:
-        return f"interrupted: the results in {result} were already complete"
-    written = [
-        path
-        for path in (output.iterdir() if output.is_dir() else [])
-        if path.stat().st_mtime >= args.started
-    ]
-    if written:
-        return (
-            f"interrupted while the results were written: {output} holds "
-            f"{len(written)} of them but no comparison.json, an incomplete set"
-        )
-    return f"interrupted: {NOTHING_SAVED}"
+        return f"the results in {result} were already complete"
+    partial = output / PARTIAL_NAME
+    if partial.exists():
+        try:
+            lines = partial.read_text().splitlines()[1:]
+        except OSError:
+            lines = []
+        done = 0
+        for line in lines:
+            try:
+                json.loads(line)
+                done += 1
+            except json.JSONDecodeError:
+                pass  # a line cut short by the interruption
+        if done:
+            return (
+                f"the finished runs ({done}) are saved in {partial}; run the "
+                "same command with --resume to continue"
+            )
+    return "no run had finished: nothing is saved"
 
 
 def _print_progress(done: int, total: int, outcome: dict) -> None:
@@ -1393,6 +1593,18 @@ def _main(args) -> int:
             scenarios[name] = scenario
         limit = common_torque_limit(scenarios, limit)
         output_dir = prepare_output_folder(args.output)
+        if args.resume:  # refused here, before anything runs
+            read_partial(
+                output_dir / PARTIAL_NAME,
+                partial_header(
+                    scenarios,
+                    alphas=alphas,
+                    torque_limit=limit,
+                    samples=args.samples,
+                    seed=args.seed,
+                    r0_study=args.r0_study,
+                ),
+            )
     except (ScenarioError, OutputFolderError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -1414,11 +1626,21 @@ def _main(args) -> int:
             dask_scheduler=args.dask_scheduler,
             command=args.command,
             progress=_print_progress,
+            output_dir=output_dir,
+            resume=args.resume,
         )
     except (OSError, RuntimeError) as error:  # WorkerDied, a Dask scheduler
-        print(f"error: {error}; {NOTHING_SAVED}", file=sys.stderr)
+        print(f"error: {error}; {_saved_message(args)}", file=sys.stderr)
         return 1
-    written = write_outputs(comparison, output_dir)
+    try:
+        written = write_outputs(comparison, output_dir)
+    except Exception:
+        # A bug: its traceback follows; the runs are kept for --resume.
+        print(
+            f"error while writing the results: {_saved_message(args)}",
+            file=sys.stderr,
+        )
+        raise
     print(f"wrote {len(written)} files to {output_dir}: comparison.json, comparison.md")
     # The results are complete: a Ctrl-C from here on, while the interpreter
     # shuts down, would otherwise kill it by the signal without a word.

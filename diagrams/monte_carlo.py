@@ -385,7 +385,7 @@ def cached_simulation(variant: Scenario) -> ScenarioSimulation:
     cache = getattr(_local, "cache", None)
     if cache is None:
         cache = _local.cache = {}
-    key = _scenario_digest(variant)
+    key = scenario_digest(variant)
     if key not in cache:
         cache[key] = ScenarioSimulation(variant)
     return cache[key]
@@ -431,7 +431,7 @@ def end_effector_only_scenario(scenario: Scenario) -> Scenario:
     cache = getattr(_local, "end_effector_only", None)
     if cache is None:
         cache = _local.end_effector_only = {}
-    key = _scenario_digest(scenario)
+    key = scenario_digest(scenario)
     if key not in cache:
         variant = scenario.copy()
         variant.arm.guard_collision_spheres = False
@@ -446,7 +446,8 @@ def end_effector_only_scenario(scenario: Scenario) -> Scenario:
     return cache[key].copy()
 
 
-def _scenario_digest(scenario: Scenario) -> str:
+def scenario_digest(scenario: Scenario) -> str:
+    """A fingerprint of the scenario (its every key, as to_dict gives them)."""
     text = json.dumps(scenario.to_dict(), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -815,8 +816,8 @@ def _run_dask(scenario, pending, address, task):
             raise
 
 
-def _code_digest() -> str:
-    """A fingerprint of the code that computes a sample (systems/, diagrams/)."""
+def code_digest() -> str:
+    """A fingerprint of the code that computes a run (systems/, diagrams/)."""
     digest = hashlib.sha256()
     for package in ("systems", "diagrams"):
         folder = Path(__file__).resolve().parent.parent / package
@@ -830,8 +831,8 @@ def _header(
     scenario: Scenario, samples: int, seed: int, end_effector_only: bool = False
 ) -> dict:
     return {
-        "scenario_digest": _scenario_digest(scenario),
-        "code_digest": _code_digest(),
+        "scenario_digest": scenario_digest(scenario),
+        "code_digest": code_digest(),
         "converged_error": CONVERGED_ERROR,
         "samples": samples,
         "seed": seed,

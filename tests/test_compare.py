@@ -7,6 +7,7 @@ import os
 import re
 import subprocess
 import sys
+from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -439,7 +440,9 @@ def test_bad_input_exits_2_from_the_command_line(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_ctrl_c_with_worker_processes_leaves_nothing(tmp_path):
+def test_ctrl_c_with_worker_processes_saves_the_finished_runs(tmp_path):
+    # The proposed law's run finishes, every other run stalls: the Ctrl-C
+    # leaves that run saved and no result, and --resume runs the other three.
     out = tmp_path / "out"
     arguments = [
         "--scenario",
@@ -458,8 +461,17 @@ def test_ctrl_c_with_worker_processes_leaves_nothing(tmp_path):
     )
     assert returncode == 130, stdout + stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
-    assert "interrupted: nothing is saved" in stderr, stderr
-    assert list(out.iterdir()) == [], stdout + stderr
+    assert "interrupted: the finished runs (1) are saved in " in stderr, stderr
+    assert "--resume" in stderr, stderr
+    assert [path.name for path in out.iterdir()] == [compare.PARTIAL_NAME]
+    completed = run_command_line(*arguments, "--resume")
+    assert completed.returncode == 0, completed.stderr
+    assert completed.stdout.count("[") == 3  # only the three missing runs ran
+    data = json.loads((out / "comparison.json").read_text())
+    assert (
+        list(data["scenarios"]["paper_experiment"]["runs"]) == data["settings"]["laws"]
+    )
+    assert not (out / compare.PARTIAL_NAME).exists()
 
 
 def test_a_worker_that_dies_ends_the_comparison_with_one_sentence(tmp_path):
@@ -495,10 +507,9 @@ def test_a_worker_that_dies_ends_the_comparison_with_one_sentence(tmp_path):
     # of 10 here), that of another worker the executor stopped (SIGTERM):
     # the executor does not say which worker broke the pool.
     assert re.search(r"a worker process was killed by SIG(ABRT|TERM)", line), line
-    assert line.endswith(
-        "nothing is saved (the files are written only when every run has finished)"
-    ), line
-    assert list(out.iterdir()) == []
+    # The proposed law's run may or may not have finished before the abort.
+    assert " are saved in " in line or line.endswith("nothing is saved"), line
+    assert not (out / "comparison.json").exists()
 
 
 def without_timings(data):
@@ -535,6 +546,94 @@ def test_a_dask_cluster_gives_the_same_results(paper_scenario):
         remote = compare.run(dask_scheduler=cluster.scheduler_address, **options)
     assert without_timings(remote.data) == without_timings(serial.data)
     assert list(remote.given["paper"]) == [v.name for v in serial.variants]
+
+
+def test_an_interrupted_comparison_resumes_to_the_same_output(paper_scenario, tmp_path):
+    # As the Monte Carlo's resume is tested: interrupted after five of its
+    # eight runs (the four as given, with their logged data, and one Monte
+    # Carlo start), a line cut short appended, resumed: the same results,
+    # figures included, as one uninterrupted comparison.
+    paper_scenario.simulation.duration = 0.05
+    options = dict(
+        scenarios={"paper": paper_scenario},
+        alphas=[10.0],
+        samples=1,
+        seed=2,
+        workers=1,
+    )
+    whole = compare.run(**options)
+    expected = without_timings(whole.data)
+    compare.write_outputs(whole, tmp_path / "whole")  # adds the figures' names
+
+    def interrupt_after_five(done, total, outcome):
+        if done == 5:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        compare.run(output_dir=out, progress=interrupt_after_five, **options)
+    partial = out / compare.PARTIAL_NAME
+    assert len(partial.read_text().splitlines()) == 1 + 5  # the header, five runs
+    with open(partial, "a") as stream:
+        stream.write('{"scenario": "paper", "kind": "monte_ca')
+    with pytest.raises(ScenarioError, match="--resume"):
+        compare.run(output_dir=out, resume=True, **{**options, "alphas": [3.0]})
+    done = []
+    dut = compare.run(
+        output_dir=out,
+        resume=True,
+        progress=lambda *args: done.append(args[0]),
+        **options,
+    )
+    assert done == [6, 7, 8]  # only the missing runs ran
+    for name, outcome in whole.given["paper"].items():
+        resumed = dut.given["paper"][name]
+        for key in ("trajectory", "reference_points", "angular"):
+            assert type(resumed[key]) is type(outcome[key])
+        for f in fields(outcome["trajectory"]):
+            np.testing.assert_array_equal(
+                getattr(resumed["trajectory"], f.name),
+                getattr(outcome["trajectory"], f.name),
+            )
+        np.testing.assert_array_equal(
+            resumed["reference_points"], outcome["reference_points"]
+        )
+        np.testing.assert_array_equal(resumed["angular"], outcome["angular"])
+    assert without_timings(dut.data) == expected
+    compare.write_outputs(dut, out)
+    assert not partial.exists()
+    written = json.loads((out / "comparison.json").read_text())
+    complete = json.loads((tmp_path / "whole" / "comparison.json").read_text())
+    assert without_timings(written) == without_timings(complete)
+    for figure in written["scenarios"]["paper"]["figures"].values():
+        assert (out / figure).read_bytes() == (tmp_path / "whole" / figure).read_bytes()
+
+
+def test_the_runs_survive_an_error_while_the_results_are_written(
+    paper_scenario, monkeypatch, tmp_path
+):
+    # An error after every run has finished (here in a figure) leaves the
+    # runs saved; --resume then runs nothing and writes the results.
+    paper_scenario.simulation.duration = 0.05
+    options = dict(scenarios={"paper": paper_scenario}, alphas=[10.0], workers=1)
+    dut = compare.run(output_dir=tmp_path, **options)
+
+    def failing(comparison, name):
+        raise ValueError("a figure failed")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(compare, "scenario_figures", failing)
+        with pytest.raises(ValueError, match="a figure failed"):
+            compare.write_outputs(dut, tmp_path)
+    assert not (tmp_path / "comparison.json").exists()
+    done = []
+    resumed = compare.run(
+        output_dir=tmp_path, resume=True, progress=done.append, **options
+    )
+    assert done == []
+    compare.write_outputs(resumed, tmp_path)
+    assert (tmp_path / "comparison.json").exists()
+    assert not (tmp_path / compare.PARTIAL_NAME).exists()
 
 
 def test_runs_that_all_fail_are_reported(paper_scenario, monkeypatch, tmp_path):
