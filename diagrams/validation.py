@@ -39,6 +39,7 @@ from systems.navigation_function import (
 )
 from systems.path_tracking_controller import joint_damping
 from systems.reference_path import CirclePath, TwoLinkKinematics, minimize_over_r
+from systems.shapes import MAX_EVALUATED_EXPONENT
 
 MAX_SAMPLES = 1e8
 """The most zero-order-hold samples a run may take (a day of CPU at 1 us each)."""
@@ -558,6 +559,12 @@ def _check_shape(shape, key: str, d: int):
             p >= 2 and p % 2 == 0,
             f"{key}.exponent",
             f"must be an even integer >= 2, got {shape.exponent}",
+        )
+        _check(
+            p <= MAX_EVALUATED_EXPONENT,
+            f"{key}.exponent",
+            f"must be at most {MAX_EVALUATED_EXPONENT} (beyond it a double cannot "
+            f"evaluate the shape's function near it), got {shape.exponent}",
         )
         if shape.rotation is not None:
             size = 1 if d == 2 else 3

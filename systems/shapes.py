@@ -401,6 +401,19 @@ def _positive_number(value, name: str) -> float:
     return number
 
 
+MAX_EVALUATED_EXPONENT = 1000
+"""The largest exponent a scenario may give a superellipsoid: beyond it a
+double cannot evaluate shape_function near the shape.
+
+shape_function divides y / a by a power of two s that puts the largest
+|v_j| in [1/2, 1), so S = sum_j v_j^p is at least 2^-p, and the gradient
+carries the factor 2 s S^(2/p - 1), up to 2^(p - 1) s. On the surface along
+an axis (|v_j| = 1/2 exactly, s = 2) S underflows to 0 above p = 1074
+(measured: O there is the centre's value from p = 1076) and the gradient
+overflows from p = 1024 (measured: nan there). At p = 1000 the gradient is
+finite up to 2^24 (1.7e7) semi-axes from the centre."""
+
+
 def _even_exponent(value) -> int:
     integral = isinstance(value, Integral) or (
         isinstance(value, Real) and math.isfinite(value) and float(value).is_integer()

@@ -3,10 +3,12 @@
 import copy
 import warnings
 
+import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump, yaml_load
 
 from diagrams.scenario import NavigationFunctionWarning, ScenarioError, load_scenario
+from systems.shapes import MAX_EVALUATED_EXPONENT, shape_function
 from tests.conftest import PAPER_SCENARIO
 
 BASE = yaml_load(filename=str(PAPER_SCENARIO))
@@ -757,3 +759,60 @@ def test_validation_does_not_import_the_diagram():
             imported.update(f"{node.module}.{alias.name}" for alias in node.names)
     assert "diagrams.robot" in imported  # the walk sees the imports
     assert not any(name.startswith("diagrams.path_tracking") for name in imported)
+
+
+SHAPES = yaml_load(filename=str(PAPER_SCENARIO.parent / "paper_arm_shapes.yaml"))
+
+
+def box_exponent(exponent):
+    """paper_arm_shapes.yaml with its rounded box (obstacles[1], exponent 8)
+    given another exponent."""
+
+    def mutate(data):
+        box = data["workspace"]["obstacles"][1]
+        assert box["exponent"] == 8
+        box["exponent"] = exponent
+
+    return mutate
+
+
+@pytest.mark.parametrize("exponent", [MAX_EVALUATED_EXPONENT + 2, 2000])
+def test_an_exponent_a_double_cannot_evaluate_is_refused(tmp_path, exponent):
+    # Refused by the exponent's own check, before any later check evaluates
+    # the shape (and numpy's overflow warnings leak from systems/shapes.py).
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(ScenarioError) as raised:
+            load_from(SHAPES, tmp_path, box_exponent(exponent))
+    message = str(raised.value)
+    assert message.startswith(
+        f"workspace.obstacles[1].exponent: must be at most {MAX_EVALUATED_EXPONENT}"
+    ), message
+    assert message.endswith(f"got {exponent}") and "\n" not in message, message
+
+
+def test_the_largest_exponent_is_accepted_and_evaluates(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        scenario = load_from(SHAPES, tmp_path, box_exponent(MAX_EVALUATED_EXPONENT))
+    dut = scenario.workspace.obstacles[1].shape()
+    assert dut.exponent == MAX_EVALUATED_EXPONENT
+    R, a = dut.rotation, dut.semi_axes
+    # Along an axis the scaled coordinate is exactly 1/2 (shape_function's
+    # worst case: the least S); on the surface, inside, outside, far away.
+    for local, sign in (
+        ([a[0], 0.0], 0),
+        ([0.0, -a[1]], 0),
+        ([0.5 * a[0], 0.25 * a[1]], -1),
+        ([1.5 * a[0], 0.9 * a[1]], 1),
+        ([1e3 * a[0], -1e3 * a[1]], 1),
+    ):
+        x = dut.center + R @ np.asarray(local)
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            value, gradient = shape_function(dut, x, wall=False)
+        assert np.isfinite(value) and np.all(np.isfinite(gradient)), (local, value)
+        if sign == 0:
+            assert abs(value) < 1e-15, value  # O = a_min^2 (n^2 - 1), n^2 rounded
+        else:
+            assert np.sign(value) == sign, (local, value)
+        assert np.linalg.norm(gradient) > 0.0
