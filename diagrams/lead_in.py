@@ -60,6 +60,9 @@ JOINT_MARGIN = 0.05
 SELF_DISTANCE_MARGIN = 0.01
 """[m] The planner's least signed distance between two links."""
 
+SMOOTHING_STEPS = 5
+"""OMPL's PathSimplifier.smoothBSpline passes over a planned route."""
+
 REFINEMENTS = 4
 """How often the route's legs are halved when the spline through it fails."""
 
@@ -85,7 +88,7 @@ long (at most a third of the distance to the join): the spline then turns
 onto the path at a corner between two short legs, rather than over the whole
 lead-in."""
 
-LEAD_IN_ACCELERATION = 2.0
+LEAD_IN_ACCELERATION = 5.0
 """[rad/s^2, or m/s^2] The least default bound on the lead-in's joint
 acceleration along it (``path.lead_in_acceleration`` null: the larger of this
 and the path's own largest joint acceleration)."""
@@ -94,7 +97,7 @@ ACCELERATION_SLACK = 5.0
 """The lead-in's joint acceleration ||qdd|| may exceed its bound by this
 factor (where the spline rounds a corner) before its speed is lowered."""
 
-LEAD_IN_SPEED = 0.5
+LEAD_IN_SPEED = 0.8
 """[rad/s, or m/s] The default joint speed ||qdot|| of the lead-in, when the
 path's own joint speed at the join is lower."""
 
@@ -391,7 +394,12 @@ def plan_route(check: FreeSpaceCheck, plant, q0, goals, margins: Margins, time_b
                 f"(OMPL RRT-Connect: {solved})"
             )
         route = setup.getSolutionPath()
-        og.PathSimplifier(info).simplifyMax(route)
+        simplifier = og.PathSimplifier(info)
+        simplifier.simplifyMax(route)
+        # rounds the shortcut route's corners (a B-spline's control points
+        # moved where they stay valid): the lead-in's curvature, and so its
+        # acceleration at speed, is what the corners leave
+        simplifier.smoothBSpline(route, SMOOTHING_STEPS)
         waypoints = np.array(
             [[s[i] for i in range(n)] for s in route.getStates()], dtype=float
         )
@@ -598,11 +606,16 @@ class _Join:
 
 def _end_along_path(check, route: np.ndarray, join: _Join, margins) -> np.ndarray:
     """`route` (from q(0), its goal left off) ended along the path: from the
-    last of its waypoints from which the leg to the ending that
-    _Join.waypoints gives is clear, else from its last waypoint (the spline's
-    check then decides)."""
+    last of its waypoints at least twice the approach leg away from which the
+    leg to the ending that _Join.waypoints gives is clear, else from its last
+    waypoint (the spline's check then decides)."""
     for k in range(len(route) - 1, -1, -1):
         ending = join.waypoints(route[k])
+        # a leg into the ending shorter than twice the approach leg would
+        # make the turn onto the path a tight one
+        near = np.linalg.norm(ending[0] - route[k]) < 2.0 * join.length
+        if k > 0 and near:
+            continue
         if _leg_clear(check, route[k], ending[0], margins):
             return np.vstack([route[: k + 1], ending])
     return np.vstack([route, join.waypoints(route[-1])])
