@@ -22,7 +22,7 @@ from tests.paper_model import forward_kinematics
 def paper():
     """The paper's scenario (continuous), its model and two lead-ins: one
     planned around O_1 (join at r = 60 degrees, the scenario's r(0)), one
-    straight (join at 270 degrees)."""
+    straight (join at r = 0, just ahead of the start)."""
     scenario = load_continuous_paper_scenario()
     scenario.path.lead_in = True
     model = check_arm(scenario)
@@ -31,7 +31,7 @@ def paper():
         scenario, model.plant, model.path, model.q0, math.pi / 3, check=check
     )
     straight = lead_in.make_lead_in(
-        scenario, model.plant, model.path, model.q0, 1.5 * math.pi, check=check
+        scenario, model.plant, model.path, model.q0, 0.0, check=check
     )
     return SimpleNamespace(
         scenario=scenario, model=model, planned=planned, straight=straight
@@ -63,13 +63,17 @@ def test_the_lead_in_starts_at_q0_and_joins_the_path_c2(paper, which):
 
 @pytest.mark.parametrize("which", ["planned", "straight"])
 def test_phi_prime_phi_second_and_v_prime_are_the_derivatives(paper, which):
-    """Central differences with h = 1e-5 (truncation h^2 |phi'''| ~ 1e-8 for
-    the third derivatives of order 100 seen here; rounding 1e-16 / h)."""
+    """Central differences with a step 1e-4 of the sample's knot interval w:
+    on a quintic of that interval the truncation h^2 |d4 phi| / 6 is about
+    1e-8 / 6 of |phi''| (d4 phi ~ |phi''| / w^2), rounding 1e-16 / h."""
     dut = _path(paper, which)
     segment = getattr(paper, which).segment
-    h = 1e-5
+    knots = segment.knots
     rng = np.random.default_rng(3)
-    for r in rng.uniform(segment.r_start + h, segment.r_join - h, 40):
+    for j in rng.integers(0, len(knots) - 1, 40):
+        width = knots[j + 1] - knots[j]
+        h = 1e-4 * width
+        r = knots[j] + rng.uniform(0.1, 0.9) * width
         p, lo, hi = dut.evaluate(r), dut.evaluate(r - h), dut.evaluate(r + h)
         scale = 1.0 + np.abs(p.ddphi).max()
         np.testing.assert_allclose(
@@ -85,10 +89,15 @@ def test_phi_prime_phi_second_and_v_prime_are_the_derivatives(paper, which):
 
 @pytest.mark.parametrize("which", ["planned", "straight"])
 def test_the_lead_in_is_c2_across_its_knots(paper, which):
+    """Both sides of each interior knot: the left piece at the end of its
+    interval, evaluated 1e-9 of it before the knot (phi''' times that step,
+    at most about 1e-4 here, is the tolerance's scale), against the right
+    piece at the knot."""
     dut = _path(paper, which)
-    segment = getattr(paper, which).segment
-    for knot in segment.knots[1:-1]:
-        lo, hi = dut.evaluate(knot - 1e-10), dut.evaluate(knot + 1e-10)
+    knots = getattr(paper, which).segment.knots
+    for j in range(1, len(knots) - 1):
+        step = 1e-9 * (knots[j] - knots[j - 1])
+        lo, hi = dut.evaluate(knots[j] - step), dut.evaluate(knots[j])
         for a, b in zip(lo, hi, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
 
@@ -102,7 +111,9 @@ def test_autodiff_evaluation_matches_float(paper):
     np.testing.assert_allclose([x.value() for x in p.phi], q.phi, rtol=1e-14)
     np.testing.assert_allclose([x.derivatives()[0] for x in p.phi], q.dphi, rtol=1e-12)
     assert p.v.value() == pytest.approx(q.v, rel=1e-14)
-    assert p.v.derivatives()[0] == pytest.approx(q.dv, rel=1e-12)
+    # v' is a difference of terms of order 1 (s' / ||phi'|| and s phi' . phi''
+    # / ||phi'||^3), evaluated in another order by AutoDiffXd: 1e-9 absolute
+    assert p.v.derivatives()[0] == pytest.approx(q.dv, abs=1e-9)
 
 
 @pytest.mark.parametrize("which", ["planned", "straight"])
@@ -129,12 +140,11 @@ def test_the_lead_in_stays_clear_by_an_independent_check(paper, which):
 
 def test_a_clear_segment_is_straight_and_a_blocked_one_planned(paper):
     assert paper.straight.planner == "straight"
-    # q(0) lies ahead of the 270-degree join along the path: the straight leg
-    # meets the path earlier and follows it (lead_in._Join.waypoints)
+    # q(0), the approach point on the path's tangent, the join
     route = paper.straight.waypoints
-    for point in route[2:]:
-        r = lead_in.nearest_join(paper.model.path, point)
-        assert np.linalg.norm(paper.model.path.phi(r) - point) < 1e-6
+    assert len(route) == 3
+    np.testing.assert_array_equal(route[0], paper.model.q0)
+    np.testing.assert_allclose(route[-1], paper.model.path.phi(0.0), atol=1e-15)
     assert paper.planned.planner == "RRTConnect"
     # the straight route from q(0) to the 60-degree join crosses O_1
     join = paper.model.path.phi(math.pi / 3)
@@ -276,3 +286,21 @@ def test_a_start_with_no_lead_in_is_refused_naming_the_key():
     lead_in._PLANS.clear()
     with pytest.raises(ScenarioError, match="path.lead_in: from q\\(0\\): no clear"):
         validate_scenario(scenario, check_navigation_function=False)
+
+
+def test_a_route_that_would_reverse_follows_the_path(paper):
+    """At r = 270 degrees the path moves towards q(0): a route into the
+    approach point would turn back on itself, so the ending meets the path
+    earlier and follows it (its points lie on the path)."""
+    join = lead_in._join(paper.model.path, paper.model.q0, 1.5 * math.pi, 8.0)
+    ending = join.waypoints(paper.model.q0)
+    assert len(ending) > 2
+    for point in ending[1:]:
+        r = lead_in.nearest_join(paper.model.path, point)
+        assert np.linalg.norm(paper.model.path.phi(r) - point) < 1e-6
+    # and the route's first leg runs along the path's tangent where it meets it
+    start = paper.model.path.evaluate(lead_in.nearest_join(paper.model.path, ending[1]))
+    leg = ending[0] - paper.model.q0
+    assert leg @ start.dphi / np.linalg.norm(leg) / np.linalg.norm(start.dphi) >= (
+        lead_in.REVERSAL_COSINE
+    )
