@@ -1341,3 +1341,67 @@ def figure_png(fig: Figure) -> bytes:
 def save_figure(fig: Figure, filename: Path) -> None:
     """Saves `fig` as a PNG at FIGURE_DPI, atomically."""
     write_bytes_atomically(figure_png(fig), filename)
+
+
+def figure_lead_in(
+    *,
+    trajectory,
+    lead_in: dict,
+    lead_in_points: np.ndarray,
+    reference_points: np.ndarray,
+    threshold: float = 1e-3,
+) -> Figure:
+    """The lead-in (summary.json ``lead_in``): where it runs and how closely
+    it is tracked.
+
+    Left, in the two task coordinates the path and the lead-in spread over
+    most: the path's lap, the
+    lead-in f(phi(r)) for r in [r(0), r_join] and the end effector's
+    trajectory. Right: ||q - phi(r)|| against time (log scale), with the
+    threshold of ``reached_path_after`` and the moment r passes r_join.
+
+    Args:
+        trajectory: the run's Trajectory.
+        lead_in: summary.json ``lead_in``.
+        lead_in_points: f(phi(r)) along the lead-in, shape (N, d).
+        reference_points: f(phi(r)) over one lap of the path, shape (M, d).
+        threshold: ``reached_path_after``'s error threshold [rad].
+    """
+    fig = Figure(figsize=(11.0, 4.6), layout="constrained")
+    space, error = fig.subplots(1, 2)
+    spread = np.ptp(np.vstack([reference_points, lead_in_points]), axis=0)
+    axes = np.sort(np.argsort(spread)[::-1][:2])
+    space.plot(*reference_points[:, axes].T, color="0.55", lw=1.5, label="path")
+    space.plot(
+        *lead_in_points[:, axes].T, color="tab:orange", lw=2.0, ls="--", label="lead-in"
+    )
+    space.plot(
+        *trajectory.p_WE[:, axes].T, color="tab:blue", lw=1.0, label="end effector"
+    )
+    space.plot(*trajectory.p_WE[0, axes], "ko", ms=5, label="x(0)")
+    space.set_aspect("equal", adjustable="datalim")
+    names = "xyz"
+    space.set_xlabel(f"{names[axes[0]]} [m]")
+    space.set_ylabel(f"{names[axes[1]]} [m]")
+    space.set_title(
+        f"lead-in: {lead_in['planner']}, {lead_in['length']:.2f} rad, "
+        f"{lead_in['duration']:.2f} s"
+    )
+    space.legend(loc="best", fontsize=8)
+    floor = 1e-16  # an error of exactly 0 at t = 0 has no logarithm
+    error.semilogy(trajectory.t, np.maximum(trajectory.tracking_error, floor))
+    error.axhline(threshold, color="tab:red", lw=1.0, ls=":", label="1e-3 rad")
+    past = np.nonzero(trajectory.r >= lead_in["r_join"])[0]
+    if past.size:
+        error.axvline(
+            trajectory.t[past[0]],
+            color="tab:orange",
+            lw=1.0,
+            ls="--",
+            label="r = r_join",
+        )
+    error.set_xlabel("t [s]")
+    error.set_ylabel("||q - phi(r)|| [rad]")
+    error.set_title("tracking error along the lead-in and after")
+    error.legend(loc="best", fontsize=8)
+    return fig

@@ -60,6 +60,8 @@ class Result:
             controller tracks, shape (M, d).
         reference: f(phi(r(t))) at each logged step, shape (N, d).
         angular: which joint coordinates are angles (the rest are lengths).
+        lead_in_points: f(phi(r)) along the lead-in, r(0) to r_join, shape
+            (N, d), or None without one.
     """
 
     scenario: Scenario
@@ -70,6 +72,7 @@ class Result:
     reference_points: np.ndarray | None = None
     reference: np.ndarray | None = None
     angular: np.ndarray | None = None
+    lead_in_points: np.ndarray | None = None
 
 
 class SimulationError(RuntimeError):
@@ -297,7 +300,18 @@ class ScenarioSimulation:
             reference_points=self.reference_points,
             reference=np.array([kinematics.forward(phi) for phi in trajectory.phi]),
             angular=kinematics.angular,
+            lead_in_points=self._lead_in_points(),
         )
+
+    def _lead_in_points(self) -> np.ndarray | None:
+        """f(phi(r)) at 401 points of the current start's lead-in, or None."""
+        lead_in = self.handles.lead_in
+        if lead_in is None:
+            return None
+        segment = lead_in.segment
+        r = np.linspace(segment.r_start, segment.r_join, 401)
+        forward = self.handles.kinematics.forward
+        return np.array([forward(segment.evaluate(float(x)).phi) for x in r])
 
     def link_distance(self, q: np.ndarray) -> float | None:
         """summary.json ``min_signed_distance_links``: the least signed
@@ -900,6 +914,16 @@ def write_figures(result: Result, output_dir: Path) -> list[Path]:
         gamma4=scenario.controller.gamma4,
         angular=result.angular,
     )
+    lead_in = result.summary.get("lead_in")
+    if lead_in is not None:
+        from diagrams.figures import figure_lead_in
+
+        figures["lead_in"] = figure_lead_in(
+            trajectory=result.trajectory,
+            lead_in=lead_in,
+            lead_in_points=result.lead_in_points,
+            reference_points=result.reference_points,
+        )
     return write_standard_figures(figures, output_dir)
 
 

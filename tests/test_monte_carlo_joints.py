@@ -353,3 +353,52 @@ def test_the_convergence_figure_counts_each_law():
     assert "naive: 2 left F" in labels and "naive: 2 converged" in labels
     duration = scenario.simulation.duration
     assert f"end effector only: 3 not within {duration:g} s" in labels
+
+
+def test_with_a_lead_in_starts_whose_links_touch_are_rejected(panda):
+    """With path.lead_in the sampler also rejects draws whose links are within
+    1 mm of each other, checked here by Drake's own query at full range (no
+    max_distance) on every accepted start; the rest of the stream is the
+    same, so the starts without the lead-in that pass the new test are kept
+    in order."""
+    from diagrams.scene_distance import SelfDistance
+
+    variant = panda.copy()
+    variant.path.lead_in = True
+    rejected = {}
+    dut = sample_initial_positions(variant, 30, seed=4, rejected=rejected)
+    assert "self_collision" in rejected
+    self_distance = SelfDistance(variant.arm.urdf)
+    for sample in dut:
+        assert self_distance.distance(sample["initial_joints"])["distance"] > 1e-3
+    plain = sample_initial_positions(panda, 30 + rejected["self_collision"], seed=4)
+    kept = [
+        s["initial_joints"]
+        for s in plain
+        if self_distance.distance(s["initial_joints"])["distance"] > 1e-3
+    ]
+    np.testing.assert_array_equal(kept[:30], [s["initial_joints"] for s in dut])
+
+
+def test_a_start_with_no_lead_in_is_counted(panda, monkeypatch):
+    """A start the planner cannot serve is recorded as no_lead_in for each
+    law and counted in the totals, not raised."""
+    from diagrams import lead_in
+
+    variant = panda.copy()
+    variant.path.lead_in = True
+    sample = sample_initial_positions(variant, 1, seed=2)[0]
+
+    def refuse(*args, **kwargs):
+        raise lead_in.NoLeadIn("no clear lead-in found within 0 s of planning")
+
+    simulation = monte_carlo._simulation(variant, "proposed", None)  # built first
+    assert simulation.handles.lead_in_path is not None
+    monkeypatch.setattr(lead_in, "make_lead_in", refuse)
+    entry = monte_carlo.run_sample(variant, sample)
+    for law in monte_carlo.LAWS:
+        assert entry[law]["no_lead_in"].startswith("no clear lead-in")
+        assert entry[law]["time_to_converge"] is None
+    totals = monte_carlo.totals([entry])
+    assert totals["proposed"]["no_lead_in"] == 1
+    assert totals["proposed"]["failed"] == 0
