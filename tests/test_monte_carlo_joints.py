@@ -392,8 +392,9 @@ def test_a_start_with_no_lead_in_is_counted(panda, monkeypatch):
     def refuse(*args, **kwargs):
         raise lead_in.NoLeadIn("no clear lead-in found within 0 s of planning")
 
-    simulation = monte_carlo._simulation(variant, "proposed", None)  # built first
-    assert simulation.handles.lead_in_path is not None
+    for law in monte_carlo.LAWS:  # built (and their own start planned) first
+        simulation = monte_carlo._simulation(variant, law, None)
+        assert simulation.handles.lead_in_path is not None
     monkeypatch.setattr(lead_in, "make_lead_in", refuse)
     entry = monte_carlo.run_sample(variant, sample)
     for law in monte_carlo.LAWS:
