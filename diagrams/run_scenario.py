@@ -742,9 +742,15 @@ STALL_SPEED = 1e-2
 STALL_WINDOW = 1.0
 """[s] See STALL_SPEED."""
 
+PLATEAU_GAP = 0.01
+"""``stall`` case ``plateau``: k - kU at the end at most this fraction of k
+(U within 1 % of 1, where U is flat: its gradient and the force vanish, and
+beta(kU) = 0 holds r still)."""
+
 MINIMUM_GRADIENT = 1e-2
 """``stall`` case ``spurious_minimum``: ||d(kU)/dq|| at the end at most this,
-with kU < gamma4 (r moves, but the robot rests at a critical point of kU)."""
+with kU below the plateau: the robot rests at a critical point of kU other
+than the target."""
 
 
 def stall_report(
@@ -762,10 +768,10 @@ def stall_report(
         None when the run is still moving over its last STALL_WINDOW; else
         {"time": the end [s], "q": q there, "tracking_error", "navigation_value"
         (kU there), "gradient_norm" (||d(kU)/dq||, None under cbf_qp),
-        "case"}: "plateau" (kU >= gamma4, where beta(kU) = 0 and (34) holds r
-        still; U tends to 1 there, so kU is close to k and the force small),
-        "spurious_minimum" (kU < gamma4 and the gradient at most
-        MINIMUM_GRADIENT), else "other". The
+        "case"}: "plateau" (k - kU <= PLATEAU_GAP k: U flat near 1, the force
+        small, r frozen by (34)), "spurious_minimum" (below the plateau, the
+        gradient at most MINIMUM_GRADIENT: a critical point of kU other than
+        the target; r moves there only while kU < gamma4), else "other". The
         cases are those of the proposed law's potential; under another law
         they describe kU as the controller computes it.
     """
@@ -775,13 +781,9 @@ def stall_report(
         return None
     if np.max(np.linalg.norm(tr.v[last], axis=1)) > STALL_SPEED:
         return None
-    if navigation_value >= gamma4 and law != "quadratic":
+    if k - navigation_value <= PLATEAU_GAP * k and law != "quadratic":
         case = "plateau"
-    elif (
-        navigation_value < gamma4
-        and gradient_norm is not None
-        and gradient_norm <= MINIMUM_GRADIENT
-    ):
+    elif gradient_norm is not None and gradient_norm <= MINIMUM_GRADIENT:
         case = "spurious_minimum"
     else:
         case = "other"

@@ -226,10 +226,10 @@ def test_the_stall_report_names_its_case():
     moving = SimpleNamespace(**{**vars(at_rest), "v": np.full((31, 2), 0.1)})
     kwargs = {"k": 10.0, "gamma4": 5.0, "law": "proposed"}
     plateau = stall_report(
-        at_rest, navigation_value=10.0 - 1e-4, gradient_norm=0.0, **kwargs
+        at_rest, navigation_value=10.0 - 0.05, gradient_norm=0.02, **kwargs
     )
     assert plateau["case"] == "plateau"
-    minimum = stall_report(at_rest, navigation_value=2.0, gradient_norm=1e-4, **kwargs)
+    minimum = stall_report(at_rest, navigation_value=7.5, gradient_norm=1e-4, **kwargs)
     assert minimum["case"] == "spurious_minimum"
     other = stall_report(at_rest, navigation_value=3.0, gradient_norm=1.0, **kwargs)
     assert other["case"] == "other"
@@ -304,3 +304,40 @@ def test_a_route_that_would_reverse_follows_the_path(paper):
     assert leg @ start.dphi / np.linalg.norm(leg) / np.linalg.norm(start.dphi) >= (
         lead_in.REVERSAL_COSINE
     )
+
+
+def test_a_start_at_a_spurious_minimum_reports_it():
+    """paper_arm_shapes at its kappa 8: the spurious-minimum search
+    (validation.find_spurious_minima) finds minima of kU other than the
+    target; the arm started at the first one (kU = 7.54 there, below the
+    plateau, r frozen since kU >= gamma4) rests there, at a gradient of
+    order 1e-8 (measured)."""
+    import warnings
+
+    from diagrams.scenario import load_scenario
+    from diagrams.validation import find_spurious_minima
+    from tests.conftest import REPO
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario(
+            REPO / "models" / "paper_arm_shapes.yaml", check_navigation_function=False
+        )
+    scenario.implementation.filter_time_constant = 0.0
+    scenario.implementation.sample_period = 0.0
+    scenario.simulation.duration = 3.0
+    model = check_arm(scenario)
+    c = scenario.controller
+    found = find_spurious_minima(
+        scenario.world(),
+        model.path,
+        model.two_link,
+        kappa=c.kappa,
+        lam=c.lambda_,
+        k=c.k,
+    )
+    r, x, W = found[0]
+    assert W < c.k * (1 - 0.01)
+    summary = ScenarioSimulation(scenario).run(end_effector=x, r0=float(r)).summary
+    assert summary["stall"]["case"] == "spurious_minimum"
+    assert summary["stall"]["navigation_value"] == pytest.approx(W, rel=1e-3)
