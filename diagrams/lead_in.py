@@ -60,6 +60,9 @@ JOINT_MARGIN = 0.05
 SELF_DISTANCE_MARGIN = 0.01
 """[m] The planner's least signed distance between two links."""
 
+PLANNERS = ("RRTConnect",)
+"""OMPL's planners, tried in turn, each with its share of the budget."""
+
 SMOOTHING_STEPS = 5
 """OMPL's PathSimplifier.smoothBSpline passes over a planned route."""
 
@@ -77,10 +80,8 @@ joint velocity limit (so every |qdot_i| is too)."""
 START_SPEED_FRACTION = 0.1
 """s_0 / s_c: the robot starts at rest, so the lead-in's speed ramps up."""
 
-RAMP_LENGTH = 0.2
-"""[rad] The joint-space length over which the speed ramps from s_0 to s_c,
-and the length of the blend into the path's rate law (each at most a third of
-the lead-in)."""
+SPEED_SPACING = 0.05
+"""[rad, or m] The joint-space spacing of the lead-in's speed knots."""
 
 APPROACH_LENGTH = 0.15
 """[rad] The route's last leg runs along the path's tangent at the join, this
@@ -97,7 +98,7 @@ ACCELERATION_SLACK = 5.0
 """The lead-in's joint acceleration ||qdd|| may exceed its bound by this
 factor (where the spline rounds a corner) before its speed is lowered."""
 
-LEAD_IN_SPEED = 0.8
+LEAD_IN_SPEED = 1.0
 """[rad/s, or m/s] The default joint speed ||qdot|| of the lead-in, when the
 path's own joint speed at the join is lower."""
 
@@ -141,7 +142,7 @@ class LeadIn:
         segment: the spline and its rate law (the controller's path before
             r_join).
         waypoints: the route, q(0) first and phi(r_join) last, shape (m+1, n).
-        planner: "straight" or "RRTConnect".
+        planner: "straight", or the OMPL planner that found the route.
         length: the spline's joint-space length [rad, or m].
         duration: the time the lead-in takes at its assigned rate v [s].
         least_clearance, least_joint_margin, least_self_distance: the least
@@ -340,7 +341,8 @@ def plan_route(check: FreeSpaceCheck, plant, q0, goals, margins: Margins, time_b
     simplified by OMPL's shortcutting.
 
     Returns:
-        (waypoints (m+1, n), the index of the goal reached).
+        (waypoints (m+1, n), the index of the goal reached, the planner's
+        name).
 
     Raises:
         NoLeadIn: no route within the time budget, or OMPL is missing.
@@ -382,16 +384,23 @@ def plan_route(check: FreeSpaceCheck, plant, q0, goals, margins: Margins, time_b
             state[i] = float(row[i])
         goal.addState(state)
     setup.setGoal(goal)
-    setup.setPlanner(og.RRTConnect(info))
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LogLevel.LOG_NONE)  # the reseeding's warning
     try:
-        ou.RNG.setSeed(_seed(q0, goals))
-        solved = setup.solve(float(time_budget))
-        if not setup.haveExactSolutionPath():
+        # each planner in turn, with its share of the budget (RRT-Connect
+        # alone: splitting its 30 s with LBKPIECE1 lost three routes of the
+        # Panda that RRT-Connect finds in 20 to 32 s, and gained none)
+        for name in PLANNERS:
+            setup.clear()
+            setup.setPlanner(getattr(og, name)(info))
+            ou.RNG.setSeed(_seed(q0, goals))
+            solved = setup.solve(float(time_budget) / len(PLANNERS))
+            if setup.haveExactSolutionPath():
+                break
+        else:
             raise NoLeadIn(
                 f"no clear lead-in found within {time_budget:g} s of planning "
-                f"(OMPL RRT-Connect: {solved})"
+                f"(OMPL {' then '.join(PLANNERS)}: {solved})"
             )
         route = setup.getSolutionPath()
         simplifier = og.PathSimplifier(info)
@@ -407,7 +416,7 @@ def plan_route(check: FreeSpaceCheck, plant, q0, goals, margins: Margins, time_b
         ou.setLogLevel(level)
     reached = int(np.argmin(np.linalg.norm(goals - waypoints[-1], axis=1)))
     waypoints[0], waypoints[-1] = q0, goals[reached]
-    return waypoints, reached
+    return waypoints, reached, name
 
 
 def _spline(waypoints, point, r_join: float):
@@ -477,31 +486,68 @@ def _join_speed(point) -> tuple[float, float]:
 def _segment(
     knots, phi, dphi, ddphi, point, speed, length, acceleration
 ) -> LeadInSegment:
-    """The lead-in's segment, its ramp and blend long enough that s ds/dlambda
-    (the joint acceleration along the lead-in) stays within `acceleration`:
-    a smoothstep from s_a to s_b over a length l peaks at 1.5 max(s) |s_b -
-    s_a| / l; both are squeezed into the lead-in when it is shorter."""
-    c = float(np.linalg.norm(point.dphi))
+    """The lead-in's segment with its speed profile (systems.lead_in_path):
+    the joint speed s at knots SPEED_SPACING apart in joint-space length, at
+    most `speed`, at most sqrt(acceleration / kappa) where the lead-in bends
+    with curvature kappa (the acceleration across it), a tenth of `speed` at
+    r(0) and the path's sigma at the join; then a forward and a backward pass
+    keep |s_{i+1}^2 - s_i^2| <= acceleration dlambda / 1.5 between knots,
+    which bounds the acceleration along it, s ds/dlambda, of the cubic
+    Hermite piece with flat ends by `acceleration` (its slope peaks at 1.5
+    |ds| / dlambda). The path's sigma is kept where the lead-in is too short
+    to reach it within the bound (the feedforward check then decides)."""
     sigma, slope = _join_speed(point)
-    start = START_SPEED_FRACTION * speed
-    ramp = max(RAMP_LENGTH, 1.5 * speed * (speed - start) / acceleration)
-    blend = max(
-        RAMP_LENGTH, 1.5 * max(speed, sigma) * abs(sigma - speed) / acceleration
+    geometry = _geometry(knots, phi, dphi, ddphi)
+    count = max(int(math.ceil(length / SPEED_SPACING)), 2)
+    r = np.linspace(knots[0], knots[-1], count + 1)
+    points = [geometry.evaluate(float(x)) for x in r]
+    # the largest curvature over each knot's two intervals, sampled finer
+    fine = np.linspace(knots[0], knots[-1], 8 * count + 1)
+    bends = np.array([_curvature(geometry.evaluate(float(x))) for x in fine])
+    curvature = np.array(
+        [float(bends[max(0, 8 * k - 8) : 8 * k + 9].max()) for k in range(len(r))]
     )
-    if ramp + blend > length:
-        ramp, blend = ramp * length / (ramp + blend), blend * length / (ramp + blend)
+    cap = np.minimum(speed, np.sqrt(acceleration / np.maximum(curvature, 1e-12)))
+    speeds = cap.copy()
+    speeds[0] = min(START_SPEED_FRACTION * speed, cap[0])
+    steps = np.linalg.norm(np.diff([p.phi for p in points], axis=0), axis=1)
+    budget = acceleration * steps / 1.5
+    for k in range(1, len(r)):  # speeding up within the bound
+        speeds[k] = min(speeds[k], math.sqrt(speeds[k - 1] ** 2 + budget[k - 1]))
+    speeds[-1] = sigma
+    for k in range(len(r) - 2, -1, -1):  # and slowing down
+        speeds[k] = min(speeds[k], math.sqrt(speeds[k + 1] ** 2 + budget[k]))
+    slopes = np.zeros(len(r))
+    slopes[-1] = slope
     return LeadInSegment(
         knots=knots,
         phi=phi,
         dphi=dphi,
         ddphi=ddphi,
-        start_speed=start,
-        cruise_speed=speed,
-        ramp=ramp / c,
-        blend=blend / c,
-        join_speed=sigma,
-        join_speed_slope=slope,
+        speed_knots=r,
+        speeds=speeds,
+        speed_slopes=slopes,
     )
+
+
+def _geometry(knots, phi, dphi, ddphi) -> LeadInSegment:
+    """The spline alone, with a constant speed (for its phi, phi', phi'')."""
+    return LeadInSegment(
+        knots=knots,
+        phi=phi,
+        dphi=dphi,
+        ddphi=ddphi,
+        speed_knots=np.array([knots[0], knots[-1]]),
+        speeds=np.ones(2),
+        speed_slopes=np.zeros(2),
+    )
+
+
+def _curvature(p) -> float:
+    """||phi''_perp|| / ||phi'||^2, the curvature of phi in joint space."""
+    norm2 = float(p.dphi @ p.dphi)
+    normal = p.ddphi - (p.ddphi @ p.dphi) / norm2 * p.dphi
+    return float(np.linalg.norm(normal)) / norm2
 
 
 def path_acceleration(path: ReferencePath) -> float:
@@ -656,7 +702,7 @@ def _fit(check: FreeSpaceCheck, route: np.ndarray, join: _Join, speed, margins):
     """The spline through `route` onto the path at `join` and its samples,
     with its least margins, or None when it does not keep `margins`."""
     knots, phi, dphi, ddphi, _ = _spline(route, join.point, join.r)
-    segment = _segment(knots, phi, dphi, ddphi, join.point, speed, 1.0, 1.0)
+    segment = _geometry(knots, phi, dphi, ddphi)
     length = _spline_length(segment)
     r = _samples(segment, length)
     q = np.array([segment.evaluate(float(x)).phi for x in r])
@@ -753,11 +799,10 @@ def _make_lead_in(scenario, plant, path, q0, r_join, check) -> LeadIn | None:
         if fitted is not None:
             break
     if fitted is None:
-        planner = "RRTConnect"
         # each join's route from q(0) ends along the path (_Join.waypoints):
         # the planner goes to its first waypoint
         endings = [j.waypoints(q0) for j in joins]
-        route, reached = plan_route(
+        route, reached, planner = plan_route(
             check,
             plant,
             q0,

@@ -200,13 +200,13 @@ class PathConfig:
     epsilon: float = 0.005  # (as2): the least clearance of phi_x to F's boundary [m]
     # the lead-in from q(0) onto the path (diagrams/lead_in.py): whether,
     # its joint speed [rad/s] (null: the path's own at the join, at least
-    # 0.8), its joint acceleration bound [rad/s^2] (null: the path's own, at
+    # 1.0), its joint acceleration bound [rad/s^2] (null: the path's own, at
     # least 5), the planner's clearance margin [m] and its time budget [s]
     lead_in: bool = False
     lead_in_speed: float | None = None
     lead_in_acceleration: float | None = None
     lead_in_clearance: float = 0.02
-    lead_in_planning_time: float = 10.0
+    lead_in_planning_time: float = 30.0
 
     @property
     def kind(self) -> str | None:

@@ -22,14 +22,15 @@ own scale at the join (a spline whose slopes do not match its knot spacing
 loops or overshoots).
 
 Its rate law is the joint speed law v = s(r) / ||phi'(r)||, with a joint
-speed s [rad/s] that rises from s_0 to s_c (a C^1 cubic smoothstep, so the
-robot, at rest at t = 0, is not asked for a step in velocity) and, over the
-last stretch before the join, blends by the same smoothstep into the
-first-order expansion sigma + sigma' (r - r_join) of the path's own joint
-speed sigma(r) = v(r) ||phi'(r)||. At r_join, s = sigma and s' = sigma', and
-phi is C^2, so v = s / ||phi'|| and v' take the path's values there: v is C^1
-throughout. The bounds iota_6 and iota_7 are checked where the lead-in is
-made (diagrams/lead_in.py), with the clearance of every factor of Psi.
+speed s [rad/s] given at speed knots and interpolated by cubic Hermite
+pieces (so s is C^1): the values come from diagrams/lead_in.py (a start at
+a tenth of the cruise speed, since the robot is at rest at t = 0, slower
+where the lead-in bends, and the path's own joint speed sigma(r) = v(r)
+||phi'(r)|| at the join), the slopes are 0 except at the join, where it is
+sigma'(r_join). At r_join, s = sigma and s' = sigma', and phi is C^2, so
+v = s / ||phi'|| and v' take the path's values there: v is C^1 throughout.
+The bounds iota_6 and iota_7 are checked where the lead-in is made
+(diagrams/lead_in.py), with the clearance of every factor of Psi.
 """
 
 from dataclasses import dataclass
@@ -37,12 +38,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from systems.reference_path import PathPoint, ReferencePath, _quintic_hermite_any
-
-
-def _smoothstep(x):
-    """(S, dS/dx) of S(x) = 3 x^2 - 2 x^3 on [0, 1]: S(0) = 0, S(1) = 1,
-    S'(0) = S'(1) = 0."""
-    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
 
 
 @dataclass(frozen=True)
@@ -53,24 +48,20 @@ class LeadInSegment:
         knots: r at the waypoints, increasing, shape (m + 1,); knots[-1] is
             r_join and knots[0] is r(0).
         phi, dphi, ddphi: phi, phi' and phi'' at the knots, shape (m + 1, n).
-        start_speed, cruise_speed: s_0 and s_c, the joint speed [rad/s, or m/s
-            for a prismatic joint] at r(0) and after the ramp.
-        ramp, blend: the lengths in r of the speed's ramp and of its blend
-            into the path's joint speed before the join.
-        join_speed, join_speed_slope: sigma(r_join) and sigma'(r_join), the
-            path's joint speed v ||phi'|| and its derivative in r.
+        speed_knots: r at the speed knots, increasing, from knots[0] to
+            knots[-1], shape (k,).
+        speeds: the joint speed s [rad/s, or m/s for a prismatic joint] at
+            them, > 0; the last is the path's sigma(r_join).
+        speed_slopes: ds/dr at them (0 but for the last, sigma'(r_join)).
     """
 
     knots: np.ndarray
     phi: np.ndarray
     dphi: np.ndarray
     ddphi: np.ndarray
-    start_speed: float
-    cruise_speed: float
-    ramp: float
-    blend: float
-    join_speed: float
-    join_speed_slope: float
+    speed_knots: np.ndarray
+    speeds: np.ndarray
+    speed_slopes: np.ndarray
 
     @property
     def r_start(self) -> float:
@@ -91,29 +82,41 @@ class LeadInSegment:
         phi, dphi, ddphi = _quintic_hermite_any(
             u, h, self.phi[j : j + 2], self.dphi[j : j + 2], self.ddphi[j : j + 2], 0
         )
-        # the joint speed s(r) and ds/dr: the ramp from s_0 to s_c, held at
-        # s_0 before r_start (S'(0) = 0, so that is C^1 too) ...
-        s, ds = self.cruise_speed, 0.0
-        if value < self.r_start:
-            s = self.start_speed
-        elif value - self.r_start < self.ramp:
-            S, dS = _smoothstep((r - self.r_start) / self.ramp)
-            rise = self.cruise_speed - self.start_speed
-            s, ds = self.start_speed + rise * S, rise * dS / self.ramp
-        # ... blended into sigma + sigma' (r - r_join) before the join
-        if self.r_join - value < self.blend:
-            H, dH = _smoothstep((r - (self.r_join - self.blend)) / self.blend)
-            dH = dH / self.blend
-            linear = self.join_speed + self.join_speed_slope * (r - self.r_join)
-            s, ds = (
-                (1.0 - H) * s + H * linear,
-                (1.0 - H) * ds + H * self.join_speed_slope + dH * (linear - s),
-            )
+        s, ds = self.speed(r, value)
         norm2 = dphi.dot(dphi)
         norm = np.sqrt(norm2)
         v = s / norm
         dv = ds / norm - s * dphi.dot(ddphi) / (norm2 * norm)
         return PathPoint(phi=phi, dphi=dphi, ddphi=ddphi, v=v, dv=dv)
+
+    def speed(self, r, value: float):
+        """(s, ds/dr) at r (float or AutoDiffXd, `value` its float value):
+        the cubic Hermite piece through the speed knots, held at the first
+        speed before r_start (its slope is 0 there, so that is C^1 too)."""
+        knots = self.speed_knots
+        if value <= knots[0]:
+            return float(self.speeds[0]), 0.0
+        i = int(np.searchsorted(knots, value, side="right")) - 1
+        i = min(max(i, 0), len(knots) - 2)
+        h = float(knots[i + 1] - knots[i])
+        t = (r - knots[i]) / h
+        t2 = t * t
+        t3 = t2 * t
+        s0, s1 = self.speeds[i], self.speeds[i + 1]
+        m0, m1 = self.speed_slopes[i], self.speed_slopes[i + 1]
+        s = (
+            (2.0 * t3 - 3.0 * t2 + 1.0) * s0
+            + (t3 - 2.0 * t2 + t) * h * m0
+            + (-2.0 * t3 + 3.0 * t2) * s1
+            + (t3 - t2) * h * m1
+        )
+        ds = (
+            (6.0 * t2 - 6.0 * t) / h * s0
+            + (3.0 * t2 - 4.0 * t + 1.0) * m0
+            + (-6.0 * t2 + 6.0 * t) / h * s1
+            + (3.0 * t2 - 2.0 * t) * m1
+        )
+        return s, ds
 
 
 class LeadInPath(ReferencePath):

@@ -145,7 +145,7 @@ def test_a_clear_segment_is_straight_and_a_blocked_one_planned(paper):
     assert len(route) == 3
     np.testing.assert_array_equal(route[0], paper.model.q0)
     np.testing.assert_allclose(route[-1], paper.model.path.phi(0.0), atol=1e-15)
-    assert paper.planned.planner == "RRTConnect"
+    assert paper.planned.planner in lead_in.PLANNERS
     # the straight route from q(0) to the 60-degree join crosses O_1
     join = paper.model.path.phi(math.pi / 3)
     world = paper.scenario.world()
