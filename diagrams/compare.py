@@ -72,6 +72,7 @@ from diagrams.monte_carlo import (
     cached_simulation,
     check_pool_options,
     code_digest,
+    partial_entries,
     require_dask,
     run_tasks,
     sample_initial_positions,
@@ -824,25 +825,13 @@ def read_partial(path: Path, header: dict) -> dict:
             comparison (scenarios, code, --alphas, --torque-limit, --samples,
             --seed or --r0-study differ) or its header is unreadable.
     """
-    if not path.exists():
-        return {}
-    lines = path.read_text().splitlines()
-    try:
-        same = bool(lines) and json.loads(lines[0]) == header
-    except json.JSONDecodeError:
-        same = False
-    if not same:
-        raise ScenarioError(
-            f"--resume: {path} belongs to a different comparison (the scenarios, "
-            "the code, --alphas, --torque-limit, --samples, --seed or --r0-study "
-            "differ); remove it or run without --resume"
-        )
+    differs = (
+        "comparison (the scenarios, the code, --alphas, --torque-limit, "
+        "--samples, --seed or --r0-study"
+    )
     finished = {}
-    for text in lines[1:]:
-        try:
-            name, outcome = _outcome_of_line(json.loads(text))
-        except json.JSONDecodeError:
-            continue  # a line cut short when the run was killed
+    for line in partial_entries(path, header, differs):
+        name, outcome = _outcome_of_line(line)
         key = _run_key(name, outcome["kind"], outcome["index"], outcome["variant"])
         finished[key] = outcome
     return finished

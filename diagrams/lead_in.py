@@ -5,31 +5,35 @@
 that lead-in for a start q(0) and a join point r_join on the scenario's path:
 
 1. **Where it joins.** A number in ``initial.r0`` is r_join. ``r0: nearest``
-   takes the point of the path nearest to q(0) in joint space (a 720-point
-   scan per lap, refined by golden-section search).
+   tries the point of the path nearest to q(0) in joint space, then
+   JOIN_CANDIDATES points spread over it, nearest first (join_candidates).
 2. **The route.** The straight joint-space segment from q(0) to a point
    APPROACH_LENGTH before phi(r_join) along the path's tangent, and on to
    phi(r_join) along that tangent, where it is clear; otherwise OMPL's
-   RRT-Connect, its solution simplified by OMPL's shortcutting
-   (``PathSimplifier.simplifyMax``). A configuration is valid when every factor
+   RRT-Connect, its solution shortcut (``PathSimplifier.simplifyMax``) and
+   smoothed (``smoothBSpline``). A configuration is valid when every factor
    of Psi is above the clearance margin (the factor's level in metres, the
    free-space monitor's witness, or the end effector's clearance for a
-   SphereWorld), every guarded joint is inside its limits by the joint margin,
-   and no two links are closer than the self-distance margin (SceneGraph,
-   diagrams.scene_distance.SelfDistance). A start closer than a margin to its
-   constraint lowers that margin to half its own value, so that the route can
-   leave it.
+   SphereWorld), every guarded joint is inside its limits by the joint
+   margin, and no two links are closer than the self-distance margin
+   (SceneGraph, diagrams.scene_distance.SelfDistance). A start closer than a
+   margin to its constraint lowers that margin to half its own value, so that
+   the route can leave it. A route that would turn back on itself at the
+   join meets the path earlier and follows it (_Join.waypoints).
 3. **The spline.** A quintic Hermite spline through the route's waypoints
    that joins phi C^2 at r_join (systems.lead_in_path.LeadInSegment). It is
    checked at points at most CHECK_STEP apart in joint space against half
    the planner's margins (the spline rounds the route's corners); where it
    fails, every leg of the route is halved and the spline made again, up to
    REFINEMENTS times.
-4. **Its speed.** The joint speed s_c is ``path.lead_in_speed``, else the
-   larger of LEAD_IN_SPEED and the path's own joint speed at the join, at most
-   VELOCITY_FRACTION of the least joint velocity limit; it is lowered until the
-   feedforward torque M(phi) qdd + C qd - tau_g along the lead-in is within
-   EFFORT_FRACTION of every effort limit.
+4. **Its speed.** A profile of the joint speed (_segment): at most the
+   cruise speed, ``path.lead_in_speed`` or else the larger of LEAD_IN_SPEED
+   and the path's own joint speed at the join, at most VELOCITY_FRACTION of
+   the least joint velocity limit; slower where the lead-in bends; its
+   acceleration within ``path.lead_in_acceleration``. The cruise speed is
+   lowered until the feedforward torque M(phi) qdd + C qd - tau_g along the
+   lead-in is within EFFORT_FRACTION of every effort limit and its joint
+   acceleration within ACCELERATION_SLACK times the bound.
 
 The planner is seeded from q(0) and r_join, so a start's lead-in is the same
 in every process and in every order of a Monte Carlo's runs.
@@ -37,6 +41,7 @@ in every process and in every order of a Monte Carlo's runs.
 
 import hashlib
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -444,7 +449,7 @@ def _spline(waypoints, point, r_join: float):
     dphi[m], ddphi[m] = point.dphi, point.ddphi
     waypoints = waypoints.copy()
     waypoints[m] = point.phi
-    return knots, waypoints, dphi, ddphi, float(arc[-1])
+    return knots, waypoints, dphi, ddphi
 
 
 def _samples(segment: LeadInSegment, length: float) -> np.ndarray:
@@ -701,7 +706,7 @@ def _join(path: ReferencePath, q0: np.ndarray, r: float, acceleration) -> _Join:
 def _fit(check: FreeSpaceCheck, route: np.ndarray, join: _Join, speed, margins):
     """The spline through `route` onto the path at `join` and its samples,
     with its least margins, or None when it does not keep `margins`."""
-    knots, phi, dphi, ddphi, _ = _spline(route, join.point, join.r)
+    knots, phi, dphi, ddphi = _spline(route, join.point, join.r)
     segment = _geometry(knots, phi, dphi, ddphi)
     length = _spline_length(segment)
     r = _samples(segment, length)
@@ -761,8 +766,6 @@ _PLANS: dict = {}
 
 
 def _make_lead_in(scenario, plant, path, q0, r_join, check) -> LeadIn | None:
-    import time
-
     started = time.perf_counter()
     p = scenario.path
     margins = check.margins_at_start(q0, p.lead_in_clearance)

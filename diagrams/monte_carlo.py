@@ -61,7 +61,12 @@ from diagrams.atomic_files import (
 from diagrams.figures import draw_workspace, save_figure
 from diagrams.lead_in import NoLeadIn
 from diagrams.robot import is_redundant, load_plant, plant_kinematics
-from diagrams.run_scenario import ScenarioSimulation, SimulationError
+from diagrams.run_scenario import (
+    REACHED_ERROR,
+    ScenarioSimulation,
+    SimulationError,
+    converged_after,
+)
 from diagrams.scenario import (
     Scenario,
     ScenarioError,
@@ -85,7 +90,9 @@ from systems.navigation_function import (
     shape_clearances,
 )
 
-CONVERGED_ERROR = 1e-3  # [rad], "converged": ||q - phi(r)|| below this for good
+CONVERGED_ERROR = (
+    REACHED_ERROR  # [rad], "converged": ||q - phi(r)|| below this for good
+)
 LAWS = ("proposed", "naive")
 END_EFFECTOR_ONLY = "end_effector_only"
 """The third law entry (--end-effector-only): the proposed law with
@@ -375,17 +382,6 @@ def sample_initial_joints(
     return result
 
 
-def converged_after(t, error, threshold: float) -> float | None:
-    """The first time after which `error` stays below `threshold` until the
-    end (the last sample), or None when the last sample is not below it."""
-    above = np.nonzero(np.asarray(error) >= threshold)[0]
-    if above.size == 0:
-        return 0.0
-    if above[-1] == len(t) - 1:
-        return None
-    return float(t[above[-1] + 1])
-
-
 def time_to_converge(trajectory, summary: dict) -> float | None:
     """First time after which ||q - phi(r)|| stays below CONVERGED_ERROR, or None."""
     if summary["collided"]:
@@ -498,19 +494,10 @@ def run_sample(
                 result = simulation.run(joints=joints)
             else:
                 result = simulation.run(end_effector=sample["initial_end_effector"])
-        except SimulationError as error:
+        except (SimulationError, NoLeadIn) as error:
             # Recorded, not raised: one failing start must not end the study.
             entry[law] = {
-                "failed": str(error),
-                "collided": False,
-                "time_to_converge": None,
-                "initial_tracking_error": None,
-                "initial_navigation_value": None,
-            }
-            continue
-        except NoLeadIn as error:
-            entry[law] = {
-                "no_lead_in": str(error),
+                "no_lead_in" if isinstance(error, NoLeadIn) else "failed": str(error),
                 "collided": False,
                 "time_to_converge": None,
                 "initial_tracking_error": None,
@@ -877,15 +864,19 @@ def _header(
     }
 
 
-def _read_partial(path: Path, header: dict) -> dict:
-    """Finished entries by index from a partial file written by the same run.
+def partial_entries(path: Path, header: dict, differs: str) -> list[dict]:
+    """The entries after the header of a partial file written by the same run
+    (a line cut short when the run was killed is skipped); [] when there is
+    no file.
+
+    Args:
+        differs: what differs when the header does not match, for the message.
 
     Raises:
-        ScenarioError: the file is from a different run (scenario, code,
-            samples or seed) or its header is unreadable.
+        ScenarioError: naming --resume, the header differs or is unreadable.
     """
     if not path.exists():
-        return {}
+        return []
     lines = path.read_text().splitlines()
     try:
         same = bool(lines) and json.loads(lines[0]) == header
@@ -893,18 +884,27 @@ def _read_partial(path: Path, header: dict) -> dict:
         same = False
     if not same:
         raise ScenarioError(
-            f"--resume: {path} belongs to a different run (the scenario, the code, "
-            "--samples, --seed or --end-effector-only differ); remove it or run "
-            "without --resume"
+            f"--resume: {path} belongs to a different {differs} differ); remove "
+            "it or run without --resume"
         )
-    finished = {}
+    entries = []
     for line in lines[1:]:
         try:
-            entry = json.loads(line)
+            entries.append(json.loads(line))
         except json.JSONDecodeError:
             continue  # a line cut short when the run was killed
-        finished[entry["index"]] = entry
-    return finished
+    return entries
+
+
+def _read_partial(path: Path, header: dict) -> dict:
+    """Finished entries by index from a partial file written by the same run.
+
+    Raises:
+        ScenarioError: the file is from a different run (scenario, code,
+            samples or seed) or its header is unreadable.
+    """
+    differs = "run (the scenario, the code, --samples, --seed or --end-effector-only"
+    return {e["index"]: e for e in partial_entries(path, header, differs)}
 
 
 def _start_partial(path: Path, header: dict, finished: dict) -> None:

@@ -34,6 +34,7 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
+from diagrams import lead_in as lead_ins
 from diagrams import robot
 from diagrams.scenario import Scenario
 from diagrams.workspace_geometry import register_workspace_geometry
@@ -187,9 +188,7 @@ def make_path_tracking_diagram(
     controller_path = lead_in_path or path
     lead_in_check = None
     if lead_in_path is not None:
-        from diagrams.lead_in import FreeSpaceCheck
-
-        lead_in_check = FreeSpaceCheck(scenario, plant)
+        lead_in_check = lead_ins.FreeSpaceCheck(scenario, plant)
     # The default context is the scenario's start: q(0) as the plant's
     # default positions and (g(0), r(0)) as the controller's default state,
     # so that Simulator(diagram), MonteCarloSimulation or
@@ -346,17 +345,15 @@ def initial_configuration(
 
 def _set_lead_in(scenario, handles, q0, r0) -> float:
     """Plans the lead-in from q0 and sets it on the controller's path; r(0)."""
-    from diagrams.lead_in import make_lead_in, nearest_join
-
     handles.lead_in_path.set_segment(None)
     handles.lead_in = None
     r_join = None if r0 == "nearest" else float(r0)
-    lead_in = make_lead_in(
+    lead_in = lead_ins.make_lead_in(
         scenario, handles.plant, handles.path, q0, r_join, check=handles.lead_in_check
     )
     handles.lead_in = lead_in
     if lead_in is None:  # already on the path
-        return r_join if r_join is not None else nearest_join(handles.path, q0)
+        return r_join if r_join is not None else lead_ins.nearest_join(handles.path, q0)
     handles.lead_in_path.set_segment(lead_in.segment)
     return lead_in.segment.r_start
 

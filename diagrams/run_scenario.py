@@ -715,24 +715,31 @@ REACHED_ERROR = 1e-3
 (monte_carlo.CONVERGED_ERROR, the same threshold)."""
 
 
+def converged_after(t, error, threshold: float) -> float | None:
+    """The first time after which `error` stays below `threshold` until the
+    end (the last sample), or None when the last sample is not below it."""
+    above = np.nonzero(np.asarray(error) >= threshold)[0]
+    if above.size == 0:
+        return 0.0
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
 def reached_path_after(
     trajectory: Trajectory, *, collided: bool, r_join: float | None
 ) -> float | None:
     """summary.json ``reached_path_after``: the first time after which r is
-    past the lead-in (r >= r_join) and ||q - phi(r)|| <= REACHED_ERROR for the
-    rest of the run; None when that never holds or the run left F. Without a
-    lead-in (r_join None) it is the time to converge of monte_carlo."""
+    past the lead-in (r >= r_join) and ||q - phi(r)|| stays below
+    REACHED_ERROR for the rest of the run; None when that never holds or the
+    run left F. Without a lead-in (r_join None) it is monte_carlo's time to
+    converge."""
     if collided:
         return None
-    away = trajectory.tracking_error > REACHED_ERROR
-    if r_join is not None:
-        away = away | (trajectory.r < r_join)
-    later = np.nonzero(away)[0]
-    if later.size == 0:
-        return float(trajectory.t[0])
-    if later[-1] == len(trajectory.t) - 1:
-        return None
-    return float(trajectory.t[later[-1] + 1])
+    error = trajectory.tracking_error
+    if r_join is not None:  # on the lead-in counts as not yet there
+        error = np.where(trajectory.r < r_join, np.inf, error)
+    return converged_after(trajectory.t, error, REACHED_ERROR)
 
 
 STALL_SPEED = 1e-2

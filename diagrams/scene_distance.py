@@ -107,6 +107,16 @@ def _ellipse_prism(semi_axes: np.ndarray) -> tuple[np.ndarray, float]:
     return np.asfortranarray(vertices), error_bound
 
 
+def _model_with_scene_graph(urdf: str):
+    """(builder, plant, scene_graph): the model loaded and finalized on a
+    continuous plant with its SceneGraph, the diagram not yet built."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    load_arm(plant, urdf)
+    plant.Finalize()
+    return builder, plant, scene_graph
+
+
 def obstacle_geometry(obstacle, dimension: int):
     """The SceneGraph shape of one obstacle and its pose in the world.
 
@@ -203,10 +213,7 @@ class SceneDistance:
         """
         if dimension not in (2, 3):
             raise ValueError(f"dimension must be 2 or 3, got {dimension}")
-        builder = DiagramBuilder()
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        load_arm(plant, urdf)
-        plant.Finalize()
+        builder, plant, scene_graph = _model_with_scene_graph(urdf)
         self._plant = plant
         self.nq = plant.num_positions()
 
@@ -403,18 +410,14 @@ class SelfDistance:
     """
 
     def __init__(self, urdf: str):
-        builder = DiagramBuilder()
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        load_arm(plant, urdf)
-        plant.Finalize()
+        builder, plant, scene_graph = _model_with_scene_graph(urdf)
         self._plant = plant
         self.nq = plant.num_positions()
         self._diagram = builder.Build()
         self._context = self._diagram.CreateDefaultContext()
         self._plant_context = plant.GetMyContextFromRoot(self._context)
-        scene_graph_context = scene_graph.GetMyContextFromRoot(self._context)
+        self._scene_graph_context = scene_graph.GetMyContextFromRoot(self._context)
         self._query_port = scene_graph.get_query_output_port()
-        self._scene_graph_context = scene_graph_context
         inspector = self._query_object().inspector()
         self._body_of = {
             geometry_id: plant.GetBodyFromFrameId(
@@ -456,4 +459,4 @@ class SelfDistance:
                 best, index = found, k
         if best is None:
             return None
-        return {"distance": best["distance"], "time_index": index, **best}
+        return {**best, "time_index": index}

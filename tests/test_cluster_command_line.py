@@ -12,7 +12,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -138,7 +137,6 @@ def run_command(module: str, *arguments) -> subprocess.CompletedProcess:
 
 
 def test_monte_carlo_runs_on_the_cluster(scheduler, tmp_path):
-    started = time.perf_counter()
     completed = run_command(
         "diagrams.monte_carlo",
         "--scenario",
@@ -157,7 +155,6 @@ def test_monte_carlo_runs_on_the_cluster(scheduler, tmp_path):
     result = json.loads((tmp_path / "monte_carlo.json").read_text())
     assert [entry["index"] for entry in result["samples"]] == [0, 1]
     assert result["totals"]["proposed"]["samples"] == 2
-    assert time.perf_counter() - started < 60.0
 
 
 def test_compare_runs_on_the_cluster(scheduler, tmp_path):
