@@ -6,7 +6,9 @@ that lead-in for a start q(0) and a join point r_join on the scenario's path:
 
 1. **Where it joins.** A number in ``initial.r0`` is r_join. ``r0: nearest``
    tries the point of the path nearest to q(0) in joint space, then
-   JOIN_CANDIDATES points spread over it, nearest first (join_candidates).
+   JOIN_CANDIDATES points spread over it, nearest first (join_candidates);
+   where none gives a lead-in that keeps the bounds of 3 and 4, AHEAD_COUNT
+   points further along the path from the nearest (joins_ahead).
 2. **The route.** The straight joint-space segment from q(0) to a point
    APPROACH_LENGTH before phi(r_join) along the path's tangent, and on to
    phi(r_join) along that tangent, where it is clear; otherwise OMPL's
@@ -39,6 +41,7 @@ The planner is seeded from q(0) and r_join, so a start's lead-in is the same
 in every process and in every order of a Monte Carlo's runs.
 """
 
+import functools
 import hashlib
 import math
 import time
@@ -116,8 +119,15 @@ FOLLOW_SPACING = 0.1
 
 JOIN_CANDIDATES = 12
 """``r0: nearest`` tries the nearest point of the path, then this many points
-spread over it: the first whose straight lead-in is clear, else the planner
-routes to whichever it reaches first."""
+spread over it: the first whose straight lead-in is clear and keeps the speed
+law's bounds, else the planner routes to whichever it reaches first."""
+
+AHEAD_SPACING = 0.2
+AHEAD_COUNT = 8
+"""``r0: nearest`` with no lead-in onto those joins: then AHEAD_COUNT points
+further along the path from its nearest one, AHEAD_SPACING [rad] of joint
+arc apart (joins_ahead). A start close to the path but across it has too
+little room there to turn onto the path at the path's speed."""
 
 JOIN_TOLERANCE = 1e-9
 """[rad] A start closer than this to phi(r_join) needs no lead-in."""
@@ -319,6 +329,27 @@ def join_candidates(path: ReferencePath, q0: np.ndarray) -> list[float]:
     distances = [float(np.linalg.norm(path.phi(float(r)) - q0)) for r in grid]
     order = np.argsort(distances, kind="stable")
     return [nearest_join(path, q0)] + [float(grid[i]) for i in order]
+
+
+def joins_ahead(path: ReferencePath, q0: np.ndarray) -> list[float]:
+    """``r0: nearest``'s second try: AHEAD_COUNT points of the path further
+    along it from the nearest one, AHEAD_SPACING apart in joint-space arc
+    length (within a lap, or the domain)."""
+    r = nearest_join(path, q0)
+    end = r + path.period if path.period is not None else path.curve.domain[1]
+    out, arc, previous = [], 0.0, path.phi(float(r))
+    while len(out) < AHEAD_COUNT:
+        speed = float(np.linalg.norm(path.evaluate(float(r)).dphi))
+        step = 0.1 * AHEAD_SPACING / max(speed, 1e-9)
+        r += step
+        if r >= end:
+            break
+        point = path.phi(float(r))
+        arc += float(np.linalg.norm(point - previous))
+        previous = point
+        if arc >= AHEAD_SPACING * (len(out) + 1):
+            out.append(float(r))
+    return out
 
 
 def _seed(q0: np.ndarray, goals: np.ndarray) -> int:
@@ -783,6 +814,34 @@ def _make_lead_in(scenario, plant, path, q0, r_join, check) -> LeadIn | None:
             "limit or another link than the lead-in's margins"
             + (f" (r = {r_join:.6g})" if r_join is not None else " everywhere tried")
         )
+    plan = functools.partial(
+        _plan_onto, scenario, plant, check, q0, margins, acceleration, started
+    )
+    try:
+        return plan(joins)
+    except NoLeadIn as error:
+        if r_join is not None:
+            raise
+        first = error
+    # r0: nearest, and no lead-in onto the joins above: a start close to the
+    # path but across it has too little room to turn onto the path and reach
+    # its speed within the acceleration bound; further along there is room
+    ahead = [_join(path, q0, r, acceleration) for r in joins_ahead(path, q0)]
+    ahead = [j for j in ahead if check.valid(j.point.phi, margins)]
+    if not ahead:
+        raise NoLeadIn(str(first))
+    try:
+        return plan(ahead)
+    except NoLeadIn as error:
+        raise NoLeadIn(f"{error}, also for joins further along the path") from None
+
+
+def _plan_onto(scenario, plant, check, q0, margins, acceleration, started, joins):
+    """The lead-in from q(0) onto the first of `joins` (a straight route
+    where one is clear, else the planner's to the nearest it reaches) whose
+    spline keeps the margins and whose speed profile keeps the feedforward
+    and acceleration bounds; raises NoLeadIn when there is none."""
+    p = scenario.path
     # the speed: given, else the path's joint speed at the join, capped
     velocity = np.asarray(plant.GetVelocityUpperLimits(), dtype=float)
 
@@ -795,61 +854,86 @@ def _make_lead_in(scenario, plant, path, q0, r_join, check) -> LeadIn | None:
             speed = min(speed, VELOCITY_FRACTION * float(np.min(velocity)))
         return speed
 
-    fitted, planner = None, "straight"
+    refusal = None
     for join in joins:
         route = np.vstack([q0, join.waypoints(q0)])
         fitted = _fit(check, route, join, speed_at(join), margins.halved())
-        if fitted is not None:
-            break
-    if fitted is None:
-        # each join's route from q(0) ends along the path (_Join.waypoints):
-        # the planner goes to its first waypoint
-        endings = [j.waypoints(q0) for j in joins]
-        route, reached, planner = plan_route(
-            check,
-            plant,
-            q0,
-            np.array([ending[0] for ending in endings]),
-            margins,
-            p.lead_in_planning_time,
-        )
-        join = joins[reached]
-        # the planned route ended along the path, then as planned
-        routes = (
-            _end_along_path(check, route[:-1], join, margins),
-            np.vstack([route, endings[reached][1:]]),
-        )
-        for route in routes:
-            for _ in range(REFINEMENTS + 1):
-                fitted = _fit(check, route, join, speed_at(join), margins.halved())
-                if fitted is not None:
-                    break
-                route = _halve_legs(route)
+        if fitted is None:
+            continue
+        try:
+            return _timed(
+                plant,
+                fitted,
+                join,
+                route,
+                "straight",
+                speed_at(join),
+                acceleration,
+                started,
+            )
+        except NoLeadIn as error:
+            refusal = error
+    # each join's route from q(0) ends along the path (_Join.waypoints):
+    # the planner goes to its first waypoint
+    endings = [j.waypoints(q0) for j in joins]
+    route, reached, planner = plan_route(
+        check,
+        plant,
+        q0,
+        np.array([ending[0] for ending in endings]),
+        margins,
+        p.lead_in_planning_time,
+    )
+    join = joins[reached]
+    # the planned route ended along the path, then as planned
+    routes = (
+        _end_along_path(check, route[:-1], join, margins),
+        np.vstack([route, endings[reached][1:]]),
+    )
+    fitted = None
+    for route in routes:
+        for _ in range(REFINEMENTS + 1):
+            fitted = _fit(check, route, join, speed_at(join), margins.halved())
             if fitted is not None:
                 break
-        else:
-            raise NoLeadIn(
-                "the spline through the planned route comes closer to an "
-                "obstacle, a joint limit or another link than half the "
-                f"lead-in's margins, after {REFINEMENTS} refinements"
-            )
+            route = _halve_legs(route)
+        if fitted is not None:
+            break
+    else:
+        raise refusal or NoLeadIn(
+            "the spline through the planned route comes closer to an "
+            "obstacle, a joint limit or another link than half the "
+            f"lead-in's margins, after {REFINEMENTS} refinements"
+        )
+    return _timed(
+        plant, fitted, join, route, planner, speed_at(join), acceleration, started
+    )
+
+
+def _timed(plant, fitted, join, route, planner, speed, acceleration, started):
+    """The LeadIn of a fitted spline with the fastest speed profile (cruise
+    speed lowered by 0.8 up to 40 times) that keeps the feedforward torque
+    and the joint acceleration within their bounds; raises NoLeadIn when no
+    cruise speed does (near the join the speed is the path's own)."""
     arrays, length, r, least = fitted
-    speed = speed_at(join)
     limits = _effort_limits(plant)
     for _ in range(40):
         segment = _segment(*arrays, join.point, speed, length, acceleration)
         torque, rates, largest = _feedforward(plant, segment, r)
-        if (
-            np.all(torque <= EFFORT_FRACTION * limits[np.newaxis, :])
-            and largest <= ACCELERATION_SLACK * acceleration
-        ):
+        torque_ok = bool(np.all(torque <= EFFORT_FRACTION * limits[np.newaxis, :]))
+        if torque_ok and largest <= ACCELERATION_SLACK * acceleration:
             break
         speed *= 0.8
     else:
+        if not torque_ok:
+            raise NoLeadIn(
+                f"the lead-in's feedforward torque exceeds {EFFORT_FRACTION:g} of "
+                "an effort limit at every speed tried"
+            )
         raise NoLeadIn(
-            f"the lead-in's feedforward torque exceeds {EFFORT_FRACTION:g} of an "
-            f"effort limit, or its joint acceleration {ACCELERATION_SLACK:g} times "
-            f"the bound of {acceleration:.4g}, at every speed tried"
+            f"the lead-in's joint acceleration exceeds {ACCELERATION_SLACK:g} "
+            f"times the bound of {acceleration:.4g} rad/s^2 at every speed tried "
+            f"(it reaches {largest:.4g} where it turns onto the path)"
         )
     if not np.all(rates > 0.0):
         raise NoLeadIn("the lead-in's rate law is not positive along it")

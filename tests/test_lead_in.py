@@ -2,6 +2,7 @@
 q(0) onto the scenario's path, clear of every obstacle, and runs along it."""
 
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,7 +11,7 @@ from pydrake.autodiffutils import AutoDiffXd
 
 from diagrams import lead_in
 from diagrams.run_scenario import ScenarioSimulation, reached_path_after, stall_report
-from diagrams.scenario import ScenarioError, validate_scenario
+from diagrams.scenario import ScenarioError, load_scenario, validate_scenario
 from diagrams.validation import check_arm
 from systems.lead_in_path import LeadInPath
 from systems.navigation_function import clearances
@@ -341,3 +342,67 @@ def test_a_start_at_a_spurious_minimum_reports_it():
     summary = ScenarioSimulation(scenario).run(end_effector=x, r0=float(r)).summary
     assert summary["stall"]["case"] == "spurious_minimum"
     assert summary["stall"]["navigation_value"] == pytest.approx(W, rel=1e-3)
+
+
+def test_a_start_close_across_the_path_joins_elsewhere():
+    """spatial_arm_links from x(0) = (0.598, -0.121, 0.403) (the 8th start of
+    its 200-start Monte Carlo, seed 0): the nearest point of the path is
+    0.1 rad away, too close to turn onto the path at its speed, so the
+    lead-in joins elsewhere. Its joint acceleration
+    phi'' v^2 + phi' v' v, taken here from central differences of phi and v
+    in r (step 1e-5 of the lead-in: truncation ~1e-10 relative, rounding
+    ~1e-16 / 1e-10), stays within the planner's bound."""
+    scenario = load_scenario(
+        Path(__file__).resolve().parent.parent / "models" / "spatial_arm_links.yaml"
+    )
+    scenario.path.lead_in = True
+    scenario.initial.end_effector = [
+        0.5981994315921104,
+        -0.12078232030864644,
+        0.40319692677381563,
+    ]
+    scenario.initial.r0 = "nearest"
+    model = check_arm(scenario)
+    check = lead_in.FreeSpaceCheck(scenario, model.plant)
+    nearest = lead_in.nearest_join(model.path, model.q0)
+    assert np.linalg.norm(model.path.phi(nearest) - model.q0) < 0.15
+    with pytest.raises(lead_in.NoLeadIn, match="acceleration"):
+        lead_in.make_lead_in(
+            scenario, model.plant, model.path, model.q0, nearest, check=check
+        )
+    found = lead_in.make_lead_in(
+        scenario, model.plant, model.path, model.q0, check=check
+    )
+    segment = found.segment
+    # further along the path, within half a lap
+    assert 0.0 < (segment.r_join - nearest) % model.path.period < math.pi
+    bound = max(lead_in.LEAD_IN_ACCELERATION, lead_in.path_acceleration(model.path))
+    h = 1e-5 * (segment.r_join - segment.r_start)
+    largest = 0.0
+    for r in np.linspace(segment.r_start + h, segment.r_join - h, 3000):
+        lo, mid, hi = (segment.evaluate(float(x)) for x in (r - h, r, r + h))
+        dphi = (hi.phi - lo.phi) / (2 * h)
+        ddphi = (hi.phi - 2 * mid.phi + lo.phi) / h**2
+        dv = (hi.v - lo.v) / (2 * h)
+        largest = max(
+            largest, float(np.linalg.norm(ddphi * mid.v**2 + dphi * dv * mid.v))
+        )
+    assert largest <= lead_in.ACCELERATION_SLACK * bound
+
+
+def test_joins_ahead_are_further_along_at_their_spacing(paper):
+    """Joint arc between consecutive candidates (polylines of 2000 points):
+    AHEAD_SPACING, overshot by at most one of joins_ahead's steps (a tenth
+    of the spacing)."""
+    path, q0 = paper.model.path, paper.model.q0
+    ahead = [lead_in.nearest_join(path, q0)] + lead_in.joins_ahead(path, q0)
+    assert len(ahead) == lead_in.AHEAD_COUNT + 1
+    assert np.all(np.diff(ahead) > 0)
+    arcs = []
+    for a, b in zip(ahead[:-1], ahead[1:], strict=True):
+        phi = np.array([path.phi(float(x)) for x in np.linspace(a, b, 2000)])
+        arcs.append(np.sum(np.linalg.norm(np.diff(phi, axis=0), axis=1)))
+    ends = np.cumsum(arcs)
+    for k, end in enumerate(ends, start=1):
+        assert lead_in.AHEAD_SPACING * k - 1e-9 <= end
+        assert end <= lead_in.AHEAD_SPACING * (k + 0.11)
