@@ -69,6 +69,7 @@ from diagrams.path_tracking import (
     set_initial_conditions,
 )
 from diagrams.scenario import Scenario, load_scenario
+from diagrams.timing import ClosedLoopRun, best_microseconds, controller_evaluation_us
 from diagrams.workspace_geometry import register_workspace_geometry
 from models import load_arm
 from systems import float_kernel
@@ -91,39 +92,6 @@ OBSTACLE_COUNTS = (1, 4, 16, 64)
 # 10 rad/s natural frequency, well inside what the 5 ms filter and 1 ms hold
 # allow. Any stable choice serves: the twin only sets the cost of a step.
 TWIN_KP, TWIN_KD = 100.0, 20.0
-
-
-@dataclass
-class ClosedLoopRun:
-    """One timed simulation.
-
-    Attributes:
-        wall_time_s: wall time of Simulator.Initialize and AdvanceTo [s].
-        steps: integrator steps taken.
-        t: logged times, shape (N,).
-        x: logged plant state (q, v), shape (N, nq + nv).
-        reference: logged (phi, phi_dot) of our controller, shape (N, 2 n),
-            or None for the C++ twin.
-        g_r: logged controller state (g, r), shape (N, 2), or None.
-    """
-
-    wall_time_s: float
-    steps: int
-    t: np.ndarray
-    x: np.ndarray
-    reference: np.ndarray | None = None
-    g_r: np.ndarray | None = None
-
-    @classmethod
-    def from_trajectory(cls, trajectory) -> "ClosedLoopRun":
-        """The logged states of a run_scenario Trajectory (no timing)."""
-        return cls(
-            wall_time_s=0.0,
-            steps=0,
-            t=trajectory.t,
-            x=np.hstack([trajectory.q, trajectory.v]),
-            g_r=np.column_stack([trajectory.g, trajectory.r]),
-        )
 
 
 def chain_configuration(scenario: Scenario) -> Scenario:
@@ -370,64 +338,6 @@ def compare_with_inverse_dynamics(
     return figures, ours[0]
 
 
-def _best_microseconds(loop, calls: int, batches: int) -> float:
-    """Microseconds per call: the best of `batches` timings of loop().
-
-    loop() makes `calls` calls. The best batch is the one least disturbed by
-    other processes (timeit's convention); a first call warms up.
-    """
-    loop()
-    timings = []
-    for _ in range(batches):
-        start = time.perf_counter()
-        loop()
-        timings.append(time.perf_counter() - start)
-    return 1e6 * min(timings) / calls
-
-
-def controller_evaluation_us(
-    run: ClosedLoopRun,
-    controller,
-    samples: int,
-    batches: int,
-    *,
-    with_force: bool = True,
-) -> float:
-    """Microseconds for generalized_force plus time derivatives at one context.
-
-    The input, time and state come from `samples` logged samples of `run`,
-    a new one on every call, so that no cache entry survives between calls.
-    The cost of writing them into the context is measured alone and removed.
-    With with_force=False, the time derivatives alone (what an integrator stage
-    needs behind a zero-order hold).
-    """
-    context = controller.CreateDefaultContext()
-    state_port = controller.get_input_port()
-    force_port = controller.GetOutputPort("generalized_force")
-    indices = np.linspace(0, run.t.size - 1, min(samples, run.t.size)).astype(int)
-    inputs = [(run.t[i], run.x[i], run.g_r[i]) for i in indices]
-
-    def write_inputs():
-        for t, x, g_r in inputs:
-            state_port.FixValue(context, x)
-            context.SetTime(t)
-            context.SetContinuousState(g_r)
-
-    def write_inputs_and_evaluate():
-        for t, x, g_r in inputs:
-            state_port.FixValue(context, x)
-            context.SetTime(t)
-            context.SetContinuousState(g_r)
-            if with_force:
-                force_port.Eval(context)
-            controller.EvalTimeDerivatives(context)
-
-    n = len(inputs)
-    return _best_microseconds(
-        write_inputs_and_evaluate, n, batches
-    ) - _best_microseconds(write_inputs, n, batches)
-
-
 class KinematicsFloor(LeafSystem):
     """The least a Python controller of this design does at a stage.
 
@@ -503,7 +413,7 @@ def navigation_function_us(
                     qbar, p, J, world, kappa=c.kappa, lam=c.lambda_, k=c.k
                 )
 
-        result[str(count)] = _best_microseconds(loop, samples, batches)
+        result[str(count)] = best_microseconds(loop, samples, batches)
     return result
 
 
@@ -543,7 +453,7 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
         for _ in range(samples):
             float_kernel.navigation_interior(qbar, p, J, *arguments, 8.0, 256.0, 10.0)
 
-    result["today"] = _best_microseconds(today, samples, batches)
+    result["today"] = best_microseconds(today, samples, batches)
     for count in counts:
         spheres = tuple(
             CollisionSphere("forearm", np.zeros(3), 0.01) for _ in range(count - 1)
@@ -581,7 +491,7 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
 
         # the wall (for the end effector) plus one obstacle per point
         factors = len(world.pairs)
-        result[str(factors)] = _best_microseconds(loop, samples, batches)
+        result[str(factors)] = best_microseconds(loop, samples, batches)
     return result
 
 

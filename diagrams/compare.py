@@ -62,7 +62,6 @@ from diagrams.atomic_files import (
     write_json_atomically,
     write_text_atomically,
 )
-from diagrams.benchmark import ClosedLoopRun, controller_evaluation_us
 from diagrams.lead_in import NoLeadIn
 from diagrams.monte_carlo import (
     CONVERGED_ERROR,
@@ -82,6 +81,7 @@ from diagrams.monte_carlo import (
 from diagrams.paper_experiment import STUDY_POINTS, r0_grid
 from diagrams.run_scenario import SimulationError
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from diagrams.timing import ClosedLoopRun, controller_evaluation_us
 from diagrams.trajectory import Trajectory
 
 LAWS = ("proposed", "naive", "quadratic")
@@ -140,7 +140,7 @@ DEFINITIONS = {
     "value applied on (t_i, t_(i+1)]: sum of |u(t_(i+1))|^2 (t_(i+1) - t_i)",
     "us_per_evaluation": "wall-clock microseconds of one evaluation of the "
     "controller's generalized_force and time derivatives "
-    "(benchmark.controller_evaluation_us) at "
+    "(timing.controller_evaluation_us) at "
     f"{EVALUATION_SAMPLES} logged states of the run, a new one each call so "
     f"no cache survives, best of {EVALUATION_BATCHES} batches, the cost of "
     "writing the inputs removed; measured in the main process once every run "

@@ -29,7 +29,7 @@ infeasible QP those of the least-violation problem: duals in [0, penalty],
 
 Then the cost of one cbf_qp evaluation with each backend of
 systems.qp_solvers, as ``diagrams.compare`` measures it
-(benchmark.controller_evaluation_us on 200 logged states of the first
+(timing.controller_evaluation_us on 200 logged states of the first
 case's run, best of 3 batches), beside its parts on the same states: the
 nominal (quadratic) law's evaluation, the barrier rows and
 SafetyFilterQp.solve; and with --summaries the first case's summary over
@@ -61,8 +61,8 @@ from diagrams.atomic_files import (
     write_json_atomically,
     write_text_atomically,
 )
-from diagrams.benchmark import ClosedLoopRun, controller_evaluation_us
 from diagrams.scenario import Scenario, load_scenario
+from diagrams.timing import ClosedLoopRun, controller_evaluation_us
 from systems import cbf_qp_controller
 from systems.qp_solvers import (
     BACKENDS,

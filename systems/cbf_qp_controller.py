@@ -107,47 +107,6 @@ NO_AUTODIFF = (
 )
 """The one error every scalar conversion of a CbfQpController raises."""
 
-OSQP_OPTIONS = {
-    "eps_abs": 1e-10,
-    "eps_rel": 1e-10,
-    "eps_prim_inf": 1e-10,
-    "eps_dual_inf": 1e-10,
-    "max_iter": 20000,
-    "polishing": 1,
-    "rho": 1.0,
-}
-"""OSQP settings of every solve, by the names drake's OsqpSolver takes (it
-bundles OSQP 1.0 and rejects unknown names: the 0.6 names ``polish`` and
-``warm_start`` are refused). With OSQP's default eps_abs = eps_rel = 1e-3
-and no polishing, the force of the paper scenario's first 2 s (continuous)
-differs from this setting's by up to 0.016 N m and the joint path by 1.1e-5
-rad. At 1e-10 with polishing (an equality-constrained solve on the active
-set that ADMM found) the solutions meet primal feasibility to 1e-13 N m on
-the normalised rows, and the KKT tests of tests/test_cbf_qp_controller.py
-at 1e-8. The infeasibility tolerances are as tight, so that OSQP does not
-call a QP at the edge of feasibility infeasible. rho = 1 (OSQP's default is 0.1): on
-30958 QPs recorded from runs of the paper scenario (alpha from 1 to 1000,
-torque limits none, 1, 3, 10 N m), the default reached max_iter on 4 and
-failed on one; rho = 1 solved all, in at most 2500 iterations (median 75).
-max_iter is the safety net: a QP that reaches it goes to the least-violation
-problem (SafetyFilterQp)."""
-
-_OSQP_SOLVED = 1  # OsqpSolverDetails.status_val of an accurate solution
-
-CLARABEL_OPTIONS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
-"""Clarabel's tolerances for the least-violation problem when OSQP does not
-solve it within max_iter. The problem is always feasible (the slacks absorb
-any violation), but with the penalty 1e4 against a cost of order 1 it is
-badly scaled for ADMM: in Monte Carlo runs with alpha = 1 OSQP reached
-max_iter on it; an interior-point method does not depend on that scaling
-(it ships with drake but takes no initial guess, so it is the fallback,
-not the first choice). At 1e-10 its solution of the test problem was off
-by 1.6e-7 N m (the penalty makes the cost 1e5); at 1e-12 it meets the
-1e-8 of the KKT tests."""
-
-FEASIBILITY_TOLERANCE = 1e-8
-"""The largest violation of a normalised row (N m) that still counts as met."""
-
 
 @dataclass(frozen=True)
 class CbfParameters:
@@ -409,10 +368,6 @@ class QpSolution(NamedTuple):
     fallback: bool = False
 
 
-class QpDidNotConverge(RuntimeError):
-    """OSQP ended without an accurate solution (not an infeasible QP)."""
-
-
 class SafetyFilterQp:
     """u = argmin ||u - u_nom||^2 s.t. A u >= b (and |u_j| <= limit).
 
@@ -428,7 +383,7 @@ class SafetyFilterQp:
         s.t. A u + s >= b,  s >= 0,  |u_j| <= limit,
 
     counted infeasible when it violates a normalised row by more than
-    FEASIBILITY_TOLERANCE.
+    qp_solvers.FEASIBILITY_TOLERANCE.
 
     The backend (``solver``, else the environment variable
     NAVTRACK_QP_SOLVER, else ``auto``; systems.qp_solvers.resolve_solver):
@@ -505,7 +460,7 @@ class SafetyFilterQp:
         """Filters u_nom through the rows A u >= b (and the torque limits).
 
         Raises:
-            QpDidNotConverge: neither OSQP nor Clarabel solved the
+            qp_solvers.QpDidNotConverge: neither OSQP nor Clarabel solved the
                 least-violation problem.
         """
         start = time.perf_counter()
@@ -672,8 +627,9 @@ class CbfQpController(PathTrackingController_[float]):
     p_j, J_j and Jdot_j qdot of every point) come from the controller's own
     float copy of the plant.
 
-    Solver: Drake's MathematicalProgram with OSQP (:data:`OSQP_OPTIONS`:
-    eps_abs = eps_rel = 1e-10, polishing on, rho = 1, max_iter 20000),
+    Solver: Drake's MathematicalProgram with OSQP
+    (:data:`systems.qp_solvers.OSQP_OPTIONS`: eps_abs = eps_rel = 1e-10,
+    polishing on, rho = 1, max_iter 20000),
     warm-started from the previous solution. OSQP, not Clarabel, because it
     takes an initial guess (Clarabel, an interior-point method, does not);
     with polishing its solutions meet the KKT conditions to 1e-8 and better.

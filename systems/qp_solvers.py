@@ -22,7 +22,7 @@ Backends (``solver`` of SafetyFilterQp, or the environment variable
 NAVTRACK_QP_SOLVER; the argument wins):
 
 - ``mathematicalprogram``: the reference, always available. Drake's
-  MathematicalProgram with OSQP (OSQP_OPTIONS of cbf_qp_controller),
+  MathematicalProgram with OSQP (OSQP_OPTIONS below),
   warm-started from the previous solution, and the least-violation problem
   by OSQP, then Clarabel when OSQP reaches max_iter on it.
 - ``daqp``: DAQP (Arnstrom, Bemporad & Axehill 2022, a dual active-set
@@ -51,6 +51,58 @@ import os
 from typing import NamedTuple
 
 import numpy as np
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    OsqpSolver,
+    SolverOptions,
+)
+
+OSQP_OPTIONS = {
+    "eps_abs": 1e-10,
+    "eps_rel": 1e-10,
+    "eps_prim_inf": 1e-10,
+    "eps_dual_inf": 1e-10,
+    "max_iter": 20000,
+    "polishing": 1,
+    "rho": 1.0,
+}
+"""OSQP settings of every solve, by the names drake's OsqpSolver takes (it
+bundles OSQP 1.0 and rejects unknown names: the 0.6 names ``polish`` and
+``warm_start`` are refused). With OSQP's default eps_abs = eps_rel = 1e-3
+and no polishing, the force of the paper scenario's first 2 s (continuous)
+differs from this setting's by up to 0.016 N m and the joint path by 1.1e-5
+rad. At 1e-10 with polishing (an equality-constrained solve on the active
+set that ADMM found) the solutions meet primal feasibility to 1e-13 N m on
+the normalised rows, and the KKT tests of tests/test_cbf_qp_controller.py
+at 1e-8. The infeasibility tolerances are as tight, so that OSQP does not
+call a QP at the edge of feasibility infeasible. rho = 1 (OSQP's default is 0.1): on
+30958 QPs recorded from runs of the paper scenario (alpha from 1 to 1000,
+torque limits none, 1, 3, 10 N m), the default reached max_iter on 4 and
+failed on one; rho = 1 solved all, in at most 2500 iterations (median 75).
+max_iter is the safety net: a QP that reaches it goes to the least-violation
+problem (SafetyFilterQp)."""
+
+_OSQP_SOLVED = 1  # OsqpSolverDetails.status_val of an accurate solution
+
+CLARABEL_OPTIONS = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12}
+"""Clarabel's tolerances for the least-violation problem when OSQP does not
+solve it within max_iter. The problem is always feasible (the slacks absorb
+any violation), but with the penalty 1e4 against a cost of order 1 it is
+badly scaled for ADMM: in Monte Carlo runs with alpha = 1 OSQP reached
+max_iter on it; an interior-point method does not depend on that scaling
+(it ships with drake but takes no initial guess, so it is the fallback,
+not the first choice). At 1e-10 its solution of the test problem was off
+by 1.6e-7 N m (the penalty makes the cost 1e5); at 1e-12 it meets the
+1e-8 of the KKT tests."""
+
+FEASIBILITY_TOLERANCE = 1e-8
+"""The largest violation of a normalised row (N m) that still counts as met."""
+
+
+class QpDidNotConverge(RuntimeError):
+    """OSQP ended without an accurate solution (not an infeasible QP)."""
+
 
 SOLVER_VARIABLE = "NAVTRACK_QP_SOLVER"
 """The environment variable that names the backend when ``solver`` is not
@@ -188,27 +240,16 @@ class MathematicalProgramBackend:
         torque_limit: float | None = None,
         slack_penalty: float = 1e4,
     ):
-        # Imported here: systems.cbf_qp_controller imports this module.
-        from pydrake.solvers import (
-            ClarabelSolver,
-            MathematicalProgram,
-            OsqpSolver,
-            SolverOptions,
-        )
-
-        from systems import cbf_qp_controller as settings
-
-        self._settings = settings
         n, m = num_inputs, num_rows
         self._n, self._m = n, m
         self.delegations = 0
         self._solver = OsqpSolver()
         self.options = SolverOptions()
-        for name, value in settings.OSQP_OPTIONS.items():
+        for name, value in OSQP_OPTIONS.items():
             self.options.SetOption(OsqpSolver.id(), name, value)
         self._fallback = ClarabelSolver()
         self._fallback_options = SolverOptions()
-        for name, value in settings.CLARABEL_OPTIONS.items():
+        for name, value in CLARABEL_OPTIONS.items():
             self._fallback_options.SetOption(ClarabelSolver.id(), name, value)
         infinite = np.full(m, np.inf)
 
@@ -264,7 +305,7 @@ class MathematicalProgramBackend:
         result = self._solver.Solve(self._prog, guess, self.options)
         details = result.get_solver_details()
         iterations = details.iter
-        if result.is_success() and details.status_val == self._settings._OSQP_SOLVED:
+        if result.is_success() and details.status_val == _OSQP_SOLVED:
             return BackendSolution(
                 u=result.GetSolution(self._prog.decision_variables()),
                 duals=result.GetDualSolution(self._rows),
@@ -278,9 +319,7 @@ class MathematicalProgramBackend:
         u, duals, limit_duals, more, fallback = self._least_violation(
             Q, cost_b, cost_c, A_hat, b_hat, guess
         )
-        feasible = bool(
-            np.max(b_hat - A_hat.dot(u)) <= self._settings.FEASIBILITY_TOLERANCE
-        )
+        feasible = bool(np.max(b_hat - A_hat.dot(u)) <= FEASIBILITY_TOLERANCE)
         return BackendSolution(
             u=u,
             duals=duals,
@@ -301,16 +340,14 @@ class MathematicalProgramBackend:
         start = np.concatenate([guess, np.maximum(b_hat - A_hat.dot(guess), 0.0)])
         result = self._solver.Solve(self._slack_prog, start, self.options)
         details = result.get_solver_details()
-        fallback = not (
-            result.is_success() and details.status_val == self._settings._OSQP_SOLVED
-        )
+        fallback = not (result.is_success() and details.status_val == _OSQP_SOLVED)
         if fallback:
             osqp_result = result
             result = self._fallback.Solve(
                 self._slack_prog, None, self._fallback_options
             )
             if not result.is_success():
-                raise self._settings.QpDidNotConverge(
+                raise QpDidNotConverge(
                     "neither OSQP nor Clarabel solved the cbf_qp least-violation "
                     f"problem: OSQP {osqp_result.get_solution_result()} (status "
                     f"{details.status_val}) after {details.iter} iterations, "
