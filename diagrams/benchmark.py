@@ -19,8 +19,9 @@ run, so that the ratios compare runs made under the same machine load:
    obstacles inside the wall;
 6. Monte Carlo throughput on all local cores (cores x repeats samples of
    20 s, initial end-effector positions uniform in F, r0 nearest) and the
-   peak memory of a worker, with the plant's kinematics and with the
-   compiled chain model;
+   peak memory of a worker, with the default (implementation.chain_model:
+   auto, the compiled chain on these models) and with the chain model
+   asked for;
 7. the QP solvers side by side on the paper scenario's recorded QPs, and
    one cbf_qp evaluation with each (diagrams.qp_study.qp_solver_times),
    and with the plant's kinematics against the chain model;
@@ -99,6 +100,14 @@ def chain_configuration(scenario: Scenario) -> Scenario:
     chain = scenario.copy()
     chain.implementation.chain_model = True
     return chain
+
+
+def plant_configuration(scenario: Scenario) -> Scenario:
+    """The scenario with implementation.chain_model false: the plant's calls
+    (the default, auto, takes the chain where it covers the model)."""
+    plant = scenario.copy()
+    plant.implementation.chain_model = False
+    return plant
 
 
 def evaluation_counts(scenario: Scenario, duration: float) -> dict:
@@ -536,8 +545,8 @@ def study_configuration(scenario: Scenario, duration: float) -> Scenario:
 
 def studies(scenario: Scenario, *, samples: int, duration: float) -> dict:
     """The README's two long studies on `samples` starts, on all local cores:
-    diagrams.monte_carlo (both laws; the plant's kinematics and the chain
-    model) and diagrams.compare's Monte Carlo comparison (every law, the
+    diagrams.monte_carlo (both laws; the default, auto, and the chain
+    model asked for) and diagrams.compare's Monte Carlo comparison (every law, the
     cbf_qp law at alpha 1, 3, 10 and 30, on the scenario's own start and
     `samples` drawn starts). Both are linear in the starts (each start is
     the same runs, spread over the same workers), so the time of the
@@ -606,7 +615,7 @@ def cbf_qp_evaluation(
     nominal.controller.law = "quadratic"
     result = {}
     for key, variant in (
-        ("plant_us", study),
+        ("plant_us", plant_configuration(study)),
         ("chain_us", chain_configuration(study)),
         ("chain_quadratic_us", nominal),
     ):
@@ -1006,7 +1015,10 @@ def _later_rows(details: dict) -> list:
         ]
         return rows
     n = long_studies["samples"]
-    for key, what in (("monte_carlo", "plant"), ("monte_carlo_chain", "chain model")):
+    for key, what in (
+        ("monte_carlo", "default: auto"),
+        ("monte_carlo_chain", "chain model"),
+    ):
         entry = long_studies[key]
         rows.append(
             (

@@ -289,6 +289,7 @@ class ScenarioSimulation:
             min_joint_limit_margin=joint_limit_summary(
                 self.handles.plant, trajectory.q
             ),
+            chain_model=self.handles.controller.uses_chain_model,
         )
         kinematics = self.handles.kinematics
         return Result(
@@ -820,13 +821,15 @@ def summarize(
     reached_path_after: float | None = None,
     min_self_distance_links: float | None = None,
     stall: dict | None = None,
+    chain_model: bool | None = None,
 ) -> dict:
     """The summary.json contract, from a run's logged data.
 
     Extremes are over every logged integrator step. speed_last_5s's mean is
     the time average (trapezoidal rule) over the last 5 s of simulated time.
     ``qp`` is the cbf_qp law's QP statistics (QpStatistics.summary()), None
-    for the other laws.
+    for the other laws. ``chain_model``: whether the controller took its
+    terms from the compiled chain model (implementation.chain_model).
     """
     tr = trajectory
     t_end = float(tr.t[-1])
@@ -867,6 +870,7 @@ def summarize(
         "reached_path_after": reached_path_after,
         "min_self_distance_links": min_self_distance_links,
         "stall": stall,
+        "chain_model": chain_model,
     }
 
 

@@ -293,10 +293,11 @@ class Implementation:
     coulomb_friction: list[float] = field(default_factory=list)  # [] is none
     friction_compensation: bool = False
     friction_smoothing_velocity: float = 0.01
-    # true: the controller's kinematics and dynamics terms from the compiled
-    # model of the chain (systems/chain_model.py) instead of the plant's
-    # calls, for the models it covers, with numba
-    chain_model: bool = False
+    # where the controller's kinematics and dynamics terms come from: auto,
+    # the compiled model of the chain (systems/chain_model.py) where it
+    # covers the model, else the plant's calls; true: the chain, or a
+    # refusal; false: the plant
+    chain_model: bool | str = "auto"
 
 
 def _default_simulator_config() -> SimulatorConfig:

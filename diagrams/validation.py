@@ -28,6 +28,7 @@ from diagrams import robot
 from diagrams.robot import task_curve
 from systems import float_kernel
 from systems.cbf_qp_controller import CBF_QP, CONTROLLER_LAWS
+from systems.chain_model import unsupported_reason
 from systems.kinematics import IKError
 from systems.navigation_function import (
     SphereWorld,
@@ -332,6 +333,11 @@ def check_values(scenario) -> None:
             f"simulation.duration = {duration:g} s; at most {MAX_SAMPLES:.0e} are "
             "allowed",
         )
+    _check(
+        impl.chain_model in (True, False, "auto"),
+        "implementation.chain_model",
+        f"must be true, false or auto, got {_describe(impl.chain_model)}",
+    )
     _check(
         all(x >= 0 for x in impl.coulomb_friction),
         "implementation.coulomb_friction",
@@ -828,6 +834,16 @@ def _first_line(error: Exception) -> str:
     return text.splitlines()[0] if text else type(error).__name__
 
 
+def chain_model_refusal(plant) -> str | None:
+    """Why the compiled chain model cannot serve `plant`, or None."""
+    if not float_kernel.ENABLED:
+        return "the compiled kernel is off (NAVTRACK_KERNEL=numpy)"
+    reason = unsupported_reason(plant)
+    if reason is not None:
+        return f"the compiled chain model does not cover this model: {reason}"
+    return None
+
+
 def check_arm(scenario):
     """Loads the model file and checks it, the path and the start against it.
 
@@ -877,6 +893,15 @@ def check_arm(scenario):
         "arm.end_effector_frame",
         f"the URDF has no frame named {frame!r}",
     )
+
+    if scenario.implementation.chain_model is True:
+        reason = chain_model_refusal(plant)
+        _check(
+            reason is None,
+            "implementation.chain_model",
+            f"true, but {reason}; give auto (the chain where it covers the "
+            "model, else the plant) or false",
+        )
 
     c = scenario.controller
     for name in ("D1", "D2"):

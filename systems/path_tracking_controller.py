@@ -71,10 +71,12 @@ class ControllerParameters:
             ValueError. For diagrams whose FreeSpaceMonitor's witness
             function localises the crossing, where (26) is defined (float
             only).
-        chain_model: take the kinematics and the dynamics terms from the
-            compiled model of the chain (systems.chain_model, equal to the
-            plant's to about 1e-15) instead of calling the plant (float, with
-            numba, for the models it covers; otherwise the plant serves).
+        chain_model: where the kinematics and the dynamics terms come
+            from. ``"auto"``: the compiled model of the chain
+            (systems.chain_model, equal to the plant's to about 1e-15) where
+            it covers the model (float, a tree of revolute, prismatic and
+            weld joints), else the plant's calls; True: the chain, or
+            ValueError; False: the plant. AutoDiffXd always uses the plant.
     """
 
     law: str = "proposed"
@@ -90,11 +92,17 @@ class ControllerParameters:
     friction_coefficients: np.ndarray = field(default_factory=lambda: np.zeros(2))
     friction_smoothing_velocity: float = 0.01
     continue_outside_F: bool = False
-    chain_model: bool = False
+    chain_model: bool | str = "auto"
 
     def __post_init__(self):
         if self.law not in LAWS:
             raise ValueError(f"law must be one of {LAWS}, got {self.law!r}")
+        if not any(self.chain_model is x for x in (True, False, "auto")) and not (
+            self.chain_model == "auto"
+        ):
+            raise ValueError(
+                f"chain_model must be True, False or 'auto', got {self.chain_model!r}"
+            )
 
     @cached_property
     def compensates_friction(self) -> bool:
@@ -500,9 +508,13 @@ class _StageArguments(NamedTuple):
     arguments: tuple  # the chain's and the world's, after the point
     size: int  # stage_kernel.rate_layout(n)
     points_shape: tuple  # (the chain's points, d)
+    jacobians_shape: tuple  # (the chain's points, d, n)
+    force_arguments: tuple  # reflected inertia, gravity, D, D1, with_gravity
 
 
-def _stage_arguments(path, chain, kernel_arguments, pair_arguments) -> _StageArguments:
+def _stage_arguments(
+    path, chain, kernel_arguments, pair_arguments, D, D1, with_gravity
+) -> _StageArguments:
     """The stage kernel's arguments for this path, chain and world."""
     n = chain.nv
     if type(path) is CirclePath:
@@ -529,6 +541,8 @@ def _stage_arguments(path, chain, kernel_arguments, pair_arguments) -> _StageArg
         arguments=(*chain_arguments, *world_arguments),
         size=stage_kernel.rate_layout(n),
         points_shape=(chain.count, chain.dimension),
+        jacobians_shape=(chain.count, chain.dimension, n),
+        force_arguments=(chain.reflected_inertia, chain.gravity, D, D1, with_gravity),
     )
 
 
@@ -667,7 +681,13 @@ def PathTrackingController_(T):
             self._chain = None
             self._chain_positions = None  # q of _chain_points, see robot_points
             self._chain_points = None
-            if kernel and params.chain_model:
+            self._chain_jacobians = None  # with _chain_points
+            if T is float and params.chain_model is True and not kernel:
+                raise ValueError(
+                    "chain_model is True, but the compiled kernel is off "
+                    "(NAVTRACK_KERNEL=numpy)"
+                )
+            if kernel and params.chain_model in (True, "auto"):
                 from systems.chain_model import ChainModel, UnsupportedModel
 
                 try:
@@ -677,7 +697,12 @@ def PathTrackingController_(T):
                         world.spheres if self._points is not None else (),
                         self._dimension,
                     )
-                except UnsupportedModel:
+                except UnsupportedModel as error:
+                    if params.chain_model is True:
+                        raise ValueError(
+                            "chain_model is True, but the compiled chain model "
+                            f"does not cover this model: {error}"
+                        ) from None
                     self._chain = None  # the plant serves
             self._kernel_arguments = None
             self._pair_kernel_arguments = None
@@ -713,6 +738,9 @@ def PathTrackingController_(T):
                     self._chain,
                     self._kernel_arguments,
                     self._pair_kernel_arguments,
+                    self._D,
+                    self._D1,
+                    self._has_gravity,
                 )
             # the quadratic law has no use for f(q) and df/dq
             self._no_kinematics = (
@@ -775,6 +803,12 @@ def PathTrackingController_(T):
         @property
         def params(self) -> ControllerParameters:
             return self._params
+
+        @property
+        def uses_chain_model(self) -> bool:
+            """Whether the terms come from the compiled chain model (else
+            from the plant's calls)."""
+            return self._chain is not None
 
         def EvalControlTerms(self, context) -> ControlTerms:
             """The cached ControlTerms (rddot, gdot, qbar, ...) at `context`."""
@@ -915,7 +949,25 @@ def PathTrackingController_(T):
                 )
             else:
                 point, given = None, stage.no_point
-            out, points = np.empty(stage.size), np.empty(stage.points_shape)
+            out = np.empty(stage.size)
+            # the points' kinematics at q, kept when the witness asked for q
+            # last (robot_points); else computed in the call
+            kept = (
+                self._chain_jacobians is not None
+                and self._params.law != "quadratic"
+                and q.tolist() == self._chain_positions
+            )
+            if kept:
+                points, jacobians = self._chain_points, self._chain_jacobians
+            else:
+                points = np.empty(stage.points_shape)
+                jacobians = np.empty(stage.jacobians_shape)
+                if self._params.law != "quadratic":
+                    self.kinematics_updates += 1
+            # the force too: the plant, a logger or the hold reads it at
+            # most stages, and a call of its own would cost a second crossing
+            # and a second kinematics update
+            u = np.empty(self._nq)
             code = stage.function(
                 t,
                 q,
@@ -927,7 +979,12 @@ def PathTrackingController_(T):
                 *given,
                 *stage.arguments,
                 points,
+                jacobians,
+                kept,
                 out,
+                *stage.force_arguments,
+                True,
+                u,
             )
             if code != stage_kernel.OK:
                 return None
@@ -935,6 +992,7 @@ def PathTrackingController_(T):
                 # robot_points at this q (the free-space monitor's witness at
                 # the end of a step, where the integrator's last stage is)
                 self._chain_points, self._chain_positions = points, q.tolist()
+                self._chain_jacobians = jacobians
             W, rdot, gdot, rddot, path_v, path_dv = out[: stage_kernel.SCALARS].tolist()
             blocks = out[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, -1)
             if point is None:
@@ -954,7 +1012,17 @@ def PathTrackingController_(T):
                 phi_dot=blocks[7],
                 phi_ddot=blocks[8],
                 point=point,
+                u=self._compensated(u, v),
             )
+
+        def _compensated(self, u, v) -> np.ndarray:
+            """u less the Coulomb friction the law compensates (if any)."""
+            p = self._params
+            if p.compensates_friction:
+                return u - coulomb_friction_force(
+                    v, p.friction_coefficients, p.friction_smoothing_velocity
+                )
+            return u
 
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.
@@ -982,7 +1050,11 @@ def PathTrackingController_(T):
                 # as the plant context keeps q: the latest q's points are kept
                 positions = q.tolist()
                 if positions != self._chain_positions:
-                    self._chain_points = self._chain.positions(q)
+                    self.kinematics_updates += 1
+                    # with the Jacobians, for the next stage at this q
+                    self._chain_points, self._chain_jacobians = (
+                        self._chain.positions_and_jacobians(q)
+                    )
                     self._chain_positions = positions
                 points = self._chain_points
                 return points if self._points is not None else points[0]
@@ -1076,10 +1148,15 @@ def PathTrackingController_(T):
                 # The kernel computed rddot and phi_ddot with the rate terms;
                 # u depends on the same inputs, so it joins the same object.
                 terms = rate_terms
+            if self._chain is not None and terms.u is not None:
+                # the stage computed u with the rate terms
+                abstract_value.set_value(terms)
+                return
             if self._chain is not None:
                 # generalized_force's arithmetic, compiled with the chain's
                 # M, C phi_dot and tau_g in one call
-                chain, p = self._chain, self._params
+                chain = self._chain
+                self.kinematics_updates += 1
                 u = np.empty(self._nq)
                 # (every argument is a float64 array already: numba takes
                 # any layout, and _floats would cost 0.6 us each)
@@ -1099,11 +1176,7 @@ def PathTrackingController_(T):
                     self._has_gravity,
                     u,
                 )
-                if p.compensates_friction:
-                    u = u - coulomb_friction_force(
-                        v, p.friction_coefficients, p.friction_smoothing_velocity
-                    )
-                terms.u = u
+                terms.u = self._compensated(u, v)
                 abstract_value.set_value(terms)
                 return
             plant, plant_context = self._plant, self._plant_context

@@ -151,12 +151,24 @@ def sphere_rate_stage(
     gamma4,
     D2,
     P,
+    Jp,
+    kinematics_given,
     out,
+    reflected,
+    gravity,
+    D,
+    D1,
+    with_gravity,
+    with_force,
+    u,
 ):
     """The rate terms of a SphereWorld (the end effector among spheres):
     the path point, f(q) and df/dq from the chain (none for the quadratic
-    law), then float_kernel.rate_and_acceleration. Returns a code."""
-    n = q.size
+    law), then float_kernel.rate_and_acceleration; with `with_force`, also
+    the force (force_stage's, from the same terms) into u. With
+    `kinematics_given`, P and Jp hold the points' positions and Jacobians at
+    q already (points_into's, kept from the free-space monitor's witness).
+    Returns a code."""
     ok, phi, dphi, ddphi, path_v, path_dv = _path_point(
         r,
         path_kind,
@@ -169,11 +181,11 @@ def sphere_rate_stage(
     )
     if not ok:
         return PATH_DECLINED
-    Jp = np.zeros((point_bodies.size, dimension, n))
-    if law != 2:
-        points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
-    else:  # the quadratic law has no use for f(q) and df/dq
+    if law == 2:  # the quadratic law has no use for f(q) and df/dq
         P[:] = 0.0
+        Jp[:] = 0.0
+    elif not kinematics_given:
+        points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
     results = rate_and_acceleration(
         t,
         q,
@@ -203,6 +215,20 @@ def sphere_rate_stage(
     if not results[0]:
         return KERNEL_DECLINED
     _write(out, results, phi, dphi, ddphi, path_v, path_dv)
+    if with_force:
+        _force_from_rates(
+            q,
+            v,
+            results,
+            topology,
+            geometry,
+            reflected,
+            gravity,
+            D,
+            D1,
+            with_gravity,
+            u,
+        )
     return OK
 
 
@@ -247,12 +273,22 @@ def pairs_rate_stage(
     gamma4,
     D2,
     P,
+    Jp,
+    kinematics_given,
     out,
+    reflected,
+    gravity,
+    D,
+    D1,
+    with_gravity,
+    with_force,
+    u,
 ):
     """The rate terms of a ShapeWorld (every point against every shape, and
     the joint limits): the path point, every point's position and Jacobian
-    from the chain (into P), then float_kernel.pairs_rate_and_acceleration."""
-    n = q.size
+    from the chain (into P and Jp, unless `kinematics_given`), then
+    float_kernel.pairs_rate_and_acceleration; with `with_force`, also the
+    force (force_stage's) into u."""
     ok, phi, dphi, ddphi, path_v, path_dv = _path_point(
         r,
         path_kind,
@@ -265,8 +301,8 @@ def pairs_rate_stage(
     )
     if not ok:
         return PATH_DECLINED
-    Jp = np.empty((point_bodies.size, dimension, n))
-    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    if not kinematics_given:
+        points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
     results = pairs_rate_and_acceleration(
         t,
         q,
@@ -304,7 +340,50 @@ def pairs_rate_stage(
     if not results[0]:
         return KERNEL_DECLINED
     _write(out, results, phi, dphi, ddphi, path_v, path_dv)
+    if with_force:
+        _force_from_rates(
+            q,
+            v,
+            results,
+            topology,
+            geometry,
+            reflected,
+            gravity,
+            D,
+            D1,
+            with_gravity,
+            u,
+        )
     return OK
+
+
+@compiled
+def _force_from_rates(
+    q, v, results, topology, geometry, reflected, gravity, D, D1, with_gravity, u
+):
+    """force_stage on the rate terms just computed (the kernel's tuple)."""
+    dW_dqbar, qbar_dot, phi_dot, phi_ddot = (
+        results[6],
+        results[8],
+        results[9],
+        results[10],
+    )
+    force_stage(
+        q,
+        v,
+        phi_dot,
+        phi_ddot,
+        dW_dqbar,
+        qbar_dot,
+        topology,
+        geometry,
+        reflected,
+        gravity,
+        D,
+        D1,
+        with_gravity,
+        u,
+    )
 
 
 @compiled

@@ -43,6 +43,7 @@ SUMMARY_KEYS = {
     "reached_path_after",
     "min_self_distance_links",
     "stall",
+    "chain_model",
 }
 
 

@@ -479,6 +479,7 @@ def test_the_controller_on_the_chain_model_runs_as_on_the_plant(name):
         result = simulate(scenario=scenario, duration=0.5)
         summaries.append(result.summary)
     plant_run, chain_run = summaries
+    assert (plant_run["chain_model"], chain_run["chain_model"]) == (False, True)
     np.testing.assert_allclose(
         chain_run["max_abs_torque"], plant_run["max_abs_torque"], rtol=1e-9
     )
@@ -490,3 +491,84 @@ def test_the_controller_on_the_chain_model_runs_as_on_the_plant(name):
         plant_run["min_clearance"]["obstacles"],
         rtol=1e-9,
     )
+
+
+def test_auto_is_the_default_and_the_summary_says_which():
+    """implementation.chain_model: auto (the default) takes the chain on a
+    model it covers; the controller says so, and so does summary.json."""
+    from diagrams.path_tracking import make_path_tracking_diagram
+    from diagrams.scenario import load_scenario
+
+    scenario = load_scenario(
+        ROOT / "models" / "paper_experiment.yaml", check_navigation_function=False
+    )
+    assert scenario.implementation.chain_model == "auto"
+    _, handles = make_path_tracking_diagram(scenario)
+    assert handles.controller.uses_chain_model
+    scenario.implementation.chain_model = False
+    _, handles = make_path_tracking_diagram(scenario)
+    assert not handles.controller.uses_chain_model
+
+
+def test_a_model_the_chain_does_not_cover_is_named_in_one_sentence():
+    from diagrams.validation import chain_model_refusal
+
+    reason = chain_model_refusal(_one_body_plant(_planar))
+    assert reason.startswith("the compiled chain model does not cover this model")
+    assert "planar joint" in reason and "\n" not in reason
+
+
+_KERNEL_OFF = """
+import sys
+from diagrams.scenario import ScenarioError, load_scenario
+from diagrams.path_tracking import make_path_tracking_diagram
+from tests.conftest import REPO
+scenario = load_scenario(
+    REPO / "models" / "paper_experiment.yaml", check_navigation_function=False
+)
+assert scenario.implementation.chain_model == "auto"
+_, handles = make_path_tracking_diagram(scenario)
+assert not handles.controller.uses_chain_model  # auto: the plant serves
+text = (REPO / "models" / "paper_experiment.yaml").read_text()
+path = sys.argv[1]
+open(path, "w").write(text.replace(
+    "implementation: {", "implementation: {chain_model: true, "))
+try:
+    load_scenario(path, check_navigation_function=False)
+except ScenarioError as error:
+    print(error)
+"""
+
+
+def test_true_with_the_kernel_off_is_refused_naming_the_key(tmp_path):
+    """NAVTRACK_KERNEL=numpy: auto falls back to the plant, true is refused
+    in one sentence naming implementation.chain_model."""
+    text = (ROOT / "models" / "paper_experiment.yaml").read_text()
+    assert "implementation: {" in text
+    environment = dict(os.environ, NAVTRACK_KERNEL="numpy")
+    result = subprocess.run(
+        [sys.executable, "-c", _KERNEL_OFF, str(tmp_path / "on.yaml")],
+        cwd=ROOT,
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
+    message = result.stdout.strip()
+    assert message.count("\n") == 0
+    assert "implementation.chain_model: true, but the compiled kernel is off" in (
+        message
+    )
+
+
+def test_chain_model_takes_true_false_or_auto(tmp_path):
+    from diagrams.scenario import ScenarioError, load_scenario
+
+    text = (ROOT / "models" / "paper_experiment.yaml").read_text()
+    path = tmp_path / "bad.yaml"
+    path.write_text(
+        text.replace("implementation: {", "implementation: {chain_model: always, ")
+    )
+    with pytest.raises(ScenarioError, match="implementation.chain_model: must be"):
+        load_scenario(path, check_navigation_function=False)

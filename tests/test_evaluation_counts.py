@@ -20,14 +20,20 @@ from tests.conftest import REPO
         "panda.yaml",  # 7 joints, 44 spheres, joint limits
     ],
 )
-def test_one_rate_term_and_one_kinematics_update_per_derivative(name):
+@pytest.mark.parametrize("chain_model", ["auto", False])
+def test_one_rate_term_and_one_kinematics_update_per_derivative(name, chain_model):
+    """On the default path (auto: the compiled chain, one call per stage
+    that computes the kinematics, the rate terms and the force) and on the
+    plant's."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         scenario = load_scenario(
             REPO / "models" / name, check_navigation_function=False
         )
+    scenario.implementation.chain_model = chain_model
     simulation = ScenarioSimulation(scenario)
     controller = simulation.handles.controller
+    assert controller.uses_chain_model == (chain_model == "auto")
     simulation.prepare()
     controller.kinematics_updates = 0
     controller.rate_term_computations = 0
@@ -38,6 +44,8 @@ def test_one_rate_term_and_one_kinematics_update_per_derivative(name):
     assert evaluations > 100
     assert controller.rate_term_computations <= evaluations + 1
     assert controller.kinematics_updates <= evaluations + 1
+    # and they are counted: nearly every evaluation is at a new q
+    assert controller.kinematics_updates >= evaluations / 2
     # the witness ran at every step (and more while isolating), on the
     # controller's kinematics: it added no update of its own
     steps = simulation.simulator.get_integrator().get_num_steps_taken()

@@ -128,7 +128,12 @@ def test_where_the_stage_declines_the_general_code_serves():
         *stage.no_point,
         *stage.arguments,
         np.empty(stage.points_shape),
+        np.empty(stage.jacobians_shape),
+        False,
         out,
+        *stage.force_arguments,
+        False,
+        np.empty(0),
     )
     assert code == stage_kernel.KERNEL_DECLINED
     a = _terms(staged, 1.0, x, [0.5, r])[0]
@@ -158,7 +163,12 @@ def test_a_circle_point_out_of_reach_is_declined_and_named():
         *stage.no_point,
         *stage.arguments,
         np.empty(stage.points_shape),
+        np.empty(stage.jacobians_shape),
+        False,
         np.empty(stage.size),
+        *stage.force_arguments,
+        False,
+        np.empty(0),
     )
     assert code == stage_kernel.PATH_DECLINED
 
@@ -228,6 +238,7 @@ def _cbf_controllers(friction=False):
     if friction:
         scenario.implementation.coulomb_friction = [0.3, 0.1]
         scenario.implementation.friction_compensation = True
+    scenario.implementation.chain_model = False
     plant_path = make_path_tracking_diagram(scenario)[1].controller
     scenario.implementation.chain_model = True
     chain_path = make_path_tracking_diagram(scenario)[1].controller
