@@ -253,48 +253,18 @@ def _interior_value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):
 
 
 def _value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):
-    """navigation_value_and_gradients for float or AutoDiffXd, anywhere."""
+    """navigation_value_and_gradients for float or AutoDiffXd, anywhere: the
+    product potential of the sphere world's O_i, grad_q O_i = grad_x O_i J."""
     values, gradients = obstacle_functions(p_WE, world)
-    signs = np.where(values < 0.0, -1.0, 1.0)
-    magnitudes = values * signs
-    with np.errstate(divide="ignore"):
-        log_magnitudes = np.log(magnitudes)
-    # log |Psi_{-i}| = log lambda + sum_{j != i} log |O_j|, from a prefix and a
-    # suffix sum so that a vanishing O_i only affects its own term.
-    log_lam = np.log(lam)
-    prefix = np.concatenate([[0.0], np.cumsum(log_magnitudes)[:-1]])
-    suffix = np.concatenate([np.cumsum(log_magnitudes[::-1])[::-1][1:], [0.0]])
-    log_psi_without = log_lam + prefix + suffix
-    log_psi = log_psi_without[0] + log_magnitudes[0]
-    psi_sign = np.prod(signs)
-
-    s = qbar @ qbar
-    if s > 0.0:
-        log_s_kappa = kappa * np.log(s)
-        if psi_sign > 0.0:
-            log_a = _log_sum_exp2(log_s_kappa, log_psi)
-        elif log_s_kappa > log_psi:
-            log_a = _log_diff_exp2(log_s_kappa, log_psi)
-        else:
-            raise ValueError(
-                "the navigation function is undefined here: the end effector is "
-                "outside F and s^kappa + Psi <= 0"
-            )
-    else:
-        # d(s^kappa)/dqbar = 0 at qbar = 0, so dropping s^kappa keeps first
-        # derivatives exact there (AutoDiffXd linearisation at the target).
-        if not psi_sign > 0.0:
-            raise ValueError("the target of the navigation function is outside F")
-        log_a = log_psi
-
-    inv_root = np.exp(-log_a / kappa)  # A^(-1/kappa)
-    u = s * inv_root
-    psi_over_a = psi_sign * np.exp(log_psi - log_a)
-    weights = psi_sign * signs * np.exp(log_psi_without - log_a)  # Psi_{-i}/A
-    grad_psi_over_a = weights @ gradients  # grad_x Psi / A, shape (d,)
-    dphi_term = -(u / kappa) * (J_WE.T @ grad_psi_over_a)
-    dqbar = 2.0 * inv_root * psi_over_a * qbar + dphi_term
-    return k * u, k * dqbar, k * dphi_term
+    return product_potential(
+        qbar,
+        values,
+        gradients.dot(J_WE),
+        kappa=kappa,
+        lam=lam,
+        k=k,
+        outside="the end effector is outside F",
+    )
 
 
 def quadratic_value_and_gradients(qbar, *, k: float):
@@ -675,9 +645,19 @@ def shape_navigation_value_and_gradients(
     return product_potential(qbar, values, gradients_q, kappa=kappa, lam=lam, k=k)
 
 
-def product_potential(qbar, values, gradients_q, *, kappa: int, lam: float, k: float):
+def product_potential(
+    qbar,
+    values,
+    gradients_q,
+    *,
+    kappa: int,
+    lam: float,
+    k: float,
+    outside: str = "a point of the robot is outside F",
+):
     """k U of (26) for Psi = lambda prod_m values_m, with grad_q values_m the
-    rows of gradients_q (float or AutoDiffXd), in the log domain.
+    rows of gradients_q (float or AutoDiffXd), in the log domain; `outside`
+    names what left F in the error where s^kappa + Psi <= 0.
 
     Returns:
         (W, dW_dqbar, dW_dphi).
@@ -707,8 +687,8 @@ def product_potential(qbar, values, gradients_q, *, kappa: int, lam: float, k: f
             log_a = _log_diff_exp2(log_s_kappa, log_psi)
         else:
             raise ValueError(
-                "the navigation function is undefined here: a point of the robot "
-                "is outside F and s^kappa + Psi <= 0"
+                f"the navigation function is undefined here: {outside} and "
+                "s^kappa + Psi <= 0"
             )
     else:
         if not psi_sign > 0.0:

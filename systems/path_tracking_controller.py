@@ -717,12 +717,10 @@ def PathTrackingController_(T):
             elif kernel:
                 # the quadratic law reads no factor: an empty world serves
                 self._kernel_arguments = _kernel_arguments(_NO_SPHERES, params)
-            # potential() through the compiled pair kernel: for worlds with
-            # joint limits (a redundant arm's many factors make the numpy
-            # code's r(0) scan take seconds); the other worlds keep the numpy
-            # code, and so their r(0) and their numbers
+            # potential() through the compiled kernels (the generic code
+            # serves where they decline, and AutoDiffXd)
             self._potential_arguments = None
-            if kernel and self._points is not None and world.joint_limits:
+            if kernel and self._points is not None:
                 self._potential_arguments = (
                     float_kernel.pair_arrays(world),
                     float_kernel.limit_arrays(world),
@@ -854,6 +852,22 @@ def PathTrackingController_(T):
                         q=q,
                     )
                 p_WE, J_WE = self._task_kinematics(q)
+                if self._kernel_arguments is not None:
+                    centers, signs, squared_radii, near = self._kernel_arguments[:4]
+                    ok, W, dW_dqbar, dW_dphi = float_kernel.navigation_interior(
+                        _floats(qbar),
+                        _floats(p_WE),
+                        np.ascontiguousarray(J_WE, dtype=float),
+                        centers,
+                        signs,
+                        squared_radii,
+                        float(p.kappa),
+                        p.lam,
+                        p.k,
+                        near,
+                    )
+                    if ok:
+                        return W, dW_dqbar, dW_dphi
                 return navigation_value_and_gradients(
                     qbar, p_WE, J_WE, self._world, kappa=p.kappa, lam=p.lam, k=p.k
                 )
@@ -982,7 +996,7 @@ def PathTrackingController_(T):
                 jacobians,
                 kept,
                 out,
-                *stage.force_arguments,
+                stage.force_arguments,
                 True,
                 u,
             )

@@ -154,11 +154,7 @@ def sphere_rate_stage(
     Jp,
     kinematics_given,
     out,
-    reflected,
-    gravity,
-    D,
-    D1,
-    with_gravity,
+    force_arguments,
     with_force,
     u,
 ):
@@ -216,19 +212,7 @@ def sphere_rate_stage(
         return KERNEL_DECLINED
     _write(out, results, phi, dphi, ddphi, path_v, path_dv)
     if with_force:
-        _force_from_rates(
-            q,
-            v,
-            results,
-            topology,
-            geometry,
-            reflected,
-            gravity,
-            D,
-            D1,
-            with_gravity,
-            u,
-        )
+        _force_from_rates(q, v, results, topology, geometry, force_arguments, u)
     return OK
 
 
@@ -276,11 +260,7 @@ def pairs_rate_stage(
     Jp,
     kinematics_given,
     out,
-    reflected,
-    gravity,
-    D,
-    D1,
-    with_gravity,
+    force_arguments,
     with_force,
     u,
 ):
@@ -341,27 +321,15 @@ def pairs_rate_stage(
         return KERNEL_DECLINED
     _write(out, results, phi, dphi, ddphi, path_v, path_dv)
     if with_force:
-        _force_from_rates(
-            q,
-            v,
-            results,
-            topology,
-            geometry,
-            reflected,
-            gravity,
-            D,
-            D1,
-            with_gravity,
-            u,
-        )
+        _force_from_rates(q, v, results, topology, geometry, force_arguments, u)
     return OK
 
 
 @compiled
-def _force_from_rates(
-    q, v, results, topology, geometry, reflected, gravity, D, D1, with_gravity, u
-):
-    """force_stage on the rate terms just computed (the kernel's tuple)."""
+def _force_from_rates(q, v, results, topology, geometry, force_arguments, u):
+    """force_stage on the rate terms just computed (the kernel's tuple);
+    force_arguments: (reflected inertia, gravity, D, D1, with_gravity)."""
+    reflected, gravity, D, D1, with_gravity = force_arguments
     dW_dqbar, qbar_dot, phi_dot, phi_ddot = (
         results[6],
         results[8],

@@ -416,20 +416,24 @@ json.dump(worst, sys.stdout)
 """
 
 
-def test_without_numba_the_same_numbers():
-    """NAVTRACK_KERNEL=numpy (as without numba): the functions are plain
-    Python and give the plant's numbers."""
+def _without_kernel(code: str, *arguments) -> str:
+    """The standard output of `code` run with NAVTRACK_KERNEL=numpy."""
     environment = dict(os.environ, NAVTRACK_KERNEL="numpy")
-    result = subprocess.run(
-        [sys.executable, "-c", _WITHOUT_NUMBA],
+    return subprocess.run(
+        [sys.executable, "-c", code, *arguments],
         cwd=ROOT,
         env=environment,
         capture_output=True,
         text=True,
         timeout=600,
         check=True,
-    )
-    worst = json.loads(result.stdout)
+    ).stdout
+
+
+def test_without_numba_the_same_numbers():
+    """NAVTRACK_KERNEL=numpy (as without numba): the functions are plain
+    Python and give the plant's numbers."""
+    worst = json.loads(_without_kernel(_WITHOUT_NUMBA))
     assert max(worst.values()) <= TOLERANCE, worst
 
 
@@ -545,17 +549,7 @@ def test_true_with_the_kernel_off_is_refused_naming_the_key(tmp_path):
     in one sentence naming implementation.chain_model."""
     text = (ROOT / "models" / "paper_experiment.yaml").read_text()
     assert "implementation: {" in text
-    environment = dict(os.environ, NAVTRACK_KERNEL="numpy")
-    result = subprocess.run(
-        [sys.executable, "-c", _KERNEL_OFF, str(tmp_path / "on.yaml")],
-        cwd=ROOT,
-        env=environment,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=True,
-    )
-    message = result.stdout.strip()
+    message = _without_kernel(_KERNEL_OFF, str(tmp_path / "on.yaml")).strip()
     assert message.count("\n") == 0
     assert "implementation.chain_model: true, but the compiled kernel is off" in (
         message

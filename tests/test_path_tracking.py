@@ -307,13 +307,20 @@ def test_rddot_is_the_time_derivative_of_rdot_on_a_spline_path():
     assert sum(terms.rdot != 0.0 for _, _, terms in checked) >= 3
 
 
-def test_gravity_is_compensated_exactly():
+@pytest.mark.parametrize("chain_model", [False, "auto"])
+def test_gravity_is_compensated_exactly(chain_model):
     # At rest at q = phi(r) with the path frozen (speed 0), qbar = 0, so (19)
     # is u = -tau_g(q) alone: the spatial arm must stay put. Uncompensated, it
-    # would fall (tau_g is about 10 N m at the shoulder here); with it, the
-    # drift over 2 s is the integrator's error (accuracy 1e-7) only.
+    # would fall (tau_g is about 10 N m at the shoulder here). With the
+    # plant's own tau_g the balance is exact and nothing moves (1e-9); with
+    # the chain model's (equal to the plant's to ~1e-15) the arm is off its
+    # equilibrium by that rounding and the integrator steps: the drift over
+    # 2 s is then the integrator's error, within 10 x its accuracy (1e-7) in
+    # q (measured 5.2e-8 rad) and 1e-4 in v (measured 8.6e-6 rad/s).
     scenario = load_continuous("spatial_arm.yaml")
     scenario.path.speed = 0.0
+    scenario.implementation.chain_model = chain_model
+    exact = chain_model is False
     diagram, handles = make_path_tracking_diagram(scenario)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -329,5 +336,10 @@ def test_gravity_is_compensated_exactly():
     )
     np.testing.assert_allclose(u, -tau_g, atol=1e-12)
     simulator.AdvanceTo(2.0)
-    np.testing.assert_allclose(plant.GetPositions(plant_context), q0, atol=1e-9)
-    np.testing.assert_allclose(plant.GetVelocities(plant_context), 0.0, atol=1e-9)
+    accuracy = scenario.simulation.simulator_config.accuracy
+    np.testing.assert_allclose(
+        plant.GetPositions(plant_context), q0, atol=1e-9 if exact else 10 * accuracy
+    )
+    np.testing.assert_allclose(
+        plant.GetVelocities(plant_context), 0.0, atol=1e-9 if exact else 1e-4
+    )

@@ -131,7 +131,7 @@ def test_where_the_stage_declines_the_general_code_serves():
         np.empty(stage.jacobians_shape),
         False,
         out,
-        *stage.force_arguments,
+        stage.force_arguments,
         False,
         np.empty(0),
     )
@@ -166,7 +166,7 @@ def test_a_circle_point_out_of_reach_is_declined_and_named():
         np.empty(stage.jacobians_shape),
         False,
         np.empty(stage.size),
-        *stage.force_arguments,
+        stage.force_arguments,
         False,
         np.empty(0),
     )
