@@ -966,18 +966,19 @@ def PathTrackingController_(T):
             out = np.empty(stage.size)
             # the points' kinematics at q, kept when the witness asked for q
             # last (robot_points); else computed in the call
+            reads_points = self._params.law != "quadratic"
+            positions = q.tolist()
             kept = (
-                self._chain_jacobians is not None
-                and self._params.law != "quadratic"
-                and q.tolist() == self._chain_positions
+                reads_points
+                and self._chain_jacobians is not None
+                and positions == self._chain_positions
             )
             if kept:
                 points, jacobians = self._chain_points, self._chain_jacobians
             else:
                 points = np.empty(stage.points_shape)
                 jacobians = np.empty(stage.jacobians_shape)
-                if self._params.law != "quadratic":
-                    self.kinematics_updates += 1
+                self.kinematics_updates += reads_points
             # the force too: the plant, a logger or the hold reads it at
             # most stages, and a call of its own would cost a second crossing
             # and a second kinematics update
@@ -1002,10 +1003,10 @@ def PathTrackingController_(T):
             )
             if code != stage_kernel.OK:
                 return None
-            if self._params.law != "quadratic":
+            if reads_points:
                 # robot_points at this q (the free-space monitor's witness at
                 # the end of a step, where the integrator's last stage is)
-                self._chain_points, self._chain_positions = points, q.tolist()
+                self._chain_points, self._chain_positions = points, positions
                 self._chain_jacobians = jacobians
             W, rdot, gdot, rddot, path_v, path_dv = out[: stage_kernel.SCALARS].tolist()
             blocks = out[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, -1)
