@@ -1,4 +1,4 @@
-"""The controller's float arithmetic in one compiled kernel (numba, optional).
+"""The controller's float arithmetic in one compiled kernel (numba).
 
 At every integrator stage the controller evaluates the navigation function
 (26), the path-parameter law (33), the g-dynamics (28) and the time
@@ -9,13 +9,13 @@ those of systems/navigation_function.py and
 systems/path_tracking_controller.py, where they are derived; here they are
 written out on float arrays, and the tests check both against each other.
 
-numba is an optional dependency (``pip install navtrack[fast]``). Without
-it, or with the environment variable NAVTRACK_KERNEL=numpy, ENABLED is
-False and the controller uses its numpy code, which gives the same numbers
-(tests/test_float_kernel.py). The functions below are then plain Python,
-still callable (the tests call them both ways). numba's on-disk cache
-(``cache=True``) compiles them once per installation: about 2 s the first
-time, about 0.2 s to load in every later process.
+numba is a dependency. With the environment variable NAVTRACK_KERNEL=numpy
+(or without numba), ENABLED is False and the controller uses its numpy
+code, which gives the same numbers (tests/test_float_kernel.py). The
+functions below are then plain Python, still callable (the tests call them
+both ways). numba's on-disk cache (``cache=True``) compiles them once per
+installation: about 2 s the first time, about 0.2 s to load in every later
+process.
 """
 
 import math

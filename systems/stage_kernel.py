@@ -1,9 +1,10 @@
 """A controller stage in one compiled call: path, kinematics, law and force.
 
-With the compiled chain model (``implementation.chain_model: true``) every
-quantity of a stage is compiled: the two-link circle's closed form
-(systems/reference_path.py), the points' positions and Jacobians and M, the
-bias term and gravity (systems/chain_model.py), the potential and the law
+With the compiled chain model (the default, ``implementation.chain_model:
+auto``, wherever it covers the model) every quantity of a stage is
+compiled: the two-link circle's closed form (systems/reference_path.py),
+the points' positions and Jacobians and M, the bias term and gravity
+(systems/chain_model.py), the potential and the law
 (systems/float_kernel.py). Called one by one from Python they cost a
 dispatch each (about 0.1 us per argument), a boxed array per result (about
 0.5 us) and the Python that joins them; joined here they cost one dispatch

@@ -29,7 +29,8 @@ from tests.test_float_paths import LAM, WORLD, K
 from tests.test_path_tracking_controller import STATES, evaluate, make_dut
 
 pytestmark = pytest.mark.skipif(
-    not float_kernel.ENABLED, reason="numba is not installed (navtrack[fast])"
+    not float_kernel.ENABLED,
+    reason="the compiled kernel is off (NAVTRACK_KERNEL=numpy)",
 )
 
 ROOT = Path(__file__).resolve().parent.parent
