@@ -1184,11 +1184,13 @@ def PathTrackingController_(T):
                     terms.qbar_dot,
                     chain.topology,
                     chain.geometry,
-                    chain.reflected_inertia,
-                    chain.gravity,
-                    self._D,
-                    self._D1,
-                    self._has_gravity,
+                    (
+                        chain.reflected_inertia,
+                        chain.gravity,
+                        self._D,
+                        self._D1,
+                        self._has_gravity,
+                    ),
                     u,
                 )
                 terms.u = self._compensated(u, v)

@@ -213,7 +213,19 @@ def sphere_rate_stage(
         return KERNEL_DECLINED
     _write(out, results, phi, dphi, ddphi, path_v, path_dv)
     if with_force:
-        _force_from_rates(q, v, results, topology, geometry, force_arguments, u)
+        # phi_dot, phi_ddot, dW/dqbar, qbar_dot of the kernel's tuple
+        force_stage(
+            q,
+            v,
+            results[9],
+            results[10],
+            results[6],
+            results[8],
+            topology,
+            geometry,
+            force_arguments,
+            u,
+        )
     return OK
 
 
@@ -322,37 +334,20 @@ def pairs_rate_stage(
         return KERNEL_DECLINED
     _write(out, results, phi, dphi, ddphi, path_v, path_dv)
     if with_force:
-        _force_from_rates(q, v, results, topology, geometry, force_arguments, u)
+        # phi_dot, phi_ddot, dW/dqbar, qbar_dot of the kernel's tuple
+        force_stage(
+            q,
+            v,
+            results[9],
+            results[10],
+            results[6],
+            results[8],
+            topology,
+            geometry,
+            force_arguments,
+            u,
+        )
     return OK
-
-
-@compiled
-def _force_from_rates(q, v, results, topology, geometry, force_arguments, u):
-    """force_stage on the rate terms just computed (the kernel's tuple);
-    force_arguments: (reflected inertia, gravity, D, D1, with_gravity)."""
-    reflected, gravity, D, D1, with_gravity = force_arguments
-    dW_dqbar, qbar_dot, phi_dot, phi_ddot = (
-        results[6],
-        results[8],
-        results[9],
-        results[10],
-    )
-    force_stage(
-        q,
-        v,
-        phi_dot,
-        phi_ddot,
-        dW_dqbar,
-        qbar_dot,
-        topology,
-        geometry,
-        reflected,
-        gravity,
-        D,
-        D1,
-        with_gravity,
-        u,
-    )
 
 
 @compiled
@@ -365,16 +360,13 @@ def force_stage(
     qbar_dot,
     topology,
     geometry,
-    reflected,
-    gravity,
-    D,
-    D1,
-    with_gravity,
+    force_arguments,
     u,
 ):
     """The input (19) with gravity compensation, into u: M(q), C(q, v)
     phi_dot and tau_g(q) from the chain, then float_kernel.force (the
     controller's generalized_force without friction compensation)."""
+    reflected, gravity, D, D1, with_gravity = force_arguments
     nv = v.size
     M, Cw, tau_g = np.empty((nv, nv)), np.empty(nv), np.empty(nv)
     dynamics_into(q, v, phi_dot, topology, geometry, reflected, gravity, M, Cw, tau_g)
