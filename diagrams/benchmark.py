@@ -438,13 +438,11 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
     navigation_interior); each count is the pair kernel (float_kernel.
     pairs_interior) of an end effector and count - 1 collision spheres
     against one superellipsoid (exponent 4, rotated) inside a spherical wall
-    (count 1: the wall alone). numba is required (empty without it).
+    (count 1: the wall alone).
     """
     from systems.navigation_function import CollisionSphere, ShapeWorld
     from systems.shapes import Sphere, Superellipsoid
 
-    if not float_kernel.ENABLED:
-        return {}
     rng = np.random.default_rng(1)
     result = {}
     wall = SphereWorld.make([0.5, 0.0], 0.5, [[0.5, 0.0], [0.9, -0.08]], [0.09, 0.025])
@@ -783,7 +781,8 @@ def run(
             "duration_s": duration,
             "controller_derivatives_eval_us": derivatives_us,
             "kinematics_floor_derivatives_us": floor_us,
-            "float_kernel": float_kernel.ENABLED,
+            # always true: numba is a dependency (the key kept for readers)
+            "float_kernel": True,
             "experiment": experiment,
             "continuous": continuous,
             "spatial_arm": spatial,
@@ -931,8 +930,7 @@ def format_table(results: dict) -> str:
     lines.append("")
     lines.append(
         f"Machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, "
-        f"drake {m['drake']}; median of {d['repeats']} runs; compiled float "
-        f"kernel {'on' if d['float_kernel'] else 'off (numba not installed)'}."
+        f"drake {m['drake']}; median of {d['repeats']} runs."
     )
     return "\n".join(lines)
 

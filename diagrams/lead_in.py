@@ -229,9 +229,7 @@ class FreeSpaceCheck:
         except UnsupportedModel:
             pass  # the plant's kinematics serve
         self._pair_arrays = (
-            float_kernel.pair_arrays(world)[:-1]
-            if self._shapes and float_kernel.ENABLED
-            else None
+            float_kernel.pair_arrays(world)[:-1] if self._shapes else None
         )
         limits = getattr(world, "joint_limits", ()) or ()
         self._limit_index = np.array([j.index for j in limits], dtype=np.int64)

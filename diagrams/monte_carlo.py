@@ -86,7 +86,6 @@ from systems.kinematics import IKError, RobotPoints
 from systems.navigation_function import (
     ShapeWorld,
     clearances,
-    factor_levels,
     shape_clearances,
 )
 
@@ -258,13 +257,6 @@ def _least_levels(world: ShapeWorld):
     inf without spheres) [m], navigation_function.factor_levels."""
     point = np.array([pair.point for pair in world.pairs])
     groups = [np.nonzero(point == 0)[0], np.nonzero(point > 0)[0]]
-    if not float_kernel.ENABLED:
-
-        def least(points):
-            levels = factor_levels(points, world)
-            return tuple(float(levels[g].min()) if g.size else np.inf for g in groups)
-
-        return least
     arrays = float_kernel.pair_arrays(world)[:-1]
     subsets = [tuple(np.ascontiguousarray(a[g]) for a in arrays) for g in groups]
 

@@ -836,8 +836,6 @@ def _first_line(error: Exception) -> str:
 
 def chain_model_refusal(plant) -> str | None:
     """Why the compiled chain model cannot serve `plant`, or None."""
-    if not float_kernel.ENABLED:
-        return "the compiled kernel is off (NAVTRACK_KERNEL=numpy)"
     reason = unsupported_reason(plant)
     if reason is not None:
         return f"the compiled chain model does not cover this model: {reason}"
@@ -1099,7 +1097,7 @@ def _check_factors_positive(scenario, plant, path, q0) -> None:
     shape grown by the sphere's radius, so a sphere clear of a shape in
     Euclidean distance can still be inside its factor's zero set."""
     from systems.kinematics import RobotPoints
-    from systems.navigation_function import ShapeWorld, factor_values
+    from systems.navigation_function import ShapeWorld
 
     world = scenario.world()
     if not isinstance(world, ShapeWorld) or not world.spheres:
@@ -1108,17 +1106,14 @@ def _check_factors_positive(scenario, plant, path, q0) -> None:
         plant, scenario.arm.end_effector_frame, world.spheres, world.dimension
     )
     context = plant.CreateDefaultContext()
-    arrays = float_kernel.pair_arrays(world)[:-1] if float_kernel.ENABLED else None
+    arrays = float_kernel.pair_arrays(world)[:-1]
 
     def least(q):
         plant.SetPositions(context, q)
         points = robot_points.positions(context)
-        if arrays is not None:  # the factor's level has the factor's sign
-            level, m = float_kernel.least_pair_level(points, *arrays)
-            return level, world.pairs[m]
-        values = factor_values(points, world)[0]
-        m = int(np.argmin(values))
-        return values[m], world.pairs[m]
+        # the factor's level has the factor's sign
+        level, m = float_kernel.least_pair_level(points, *arrays)
+        return level, world.pairs[m]
 
     def describe(pair):
         point = (

@@ -7,8 +7,7 @@ gravity forces tau_g(q). Through the plant each is a Python call into
 Drake, about 11.7 us per stage before any arithmetic. This module reads the
 model's parameters from the finalized plant once and evaluates the same
 quantities on plain float arrays in numba-compiled functions
-(systems.float_kernel.compiled: without numba they are plain Python, slow
-but the same numbers).
+(systems.float_kernel.compiled).
 
 Which models (:func:`unsupported_reason`): every body hangs from the world
 through a tree of revolute, prismatic and weld (URDF "fixed") joints: every
@@ -68,9 +67,7 @@ tenths); the methods allocate them, or reuse an earlier result (`out`).
 Measured (2 shared cores): the paper arm's points and Jacobians 2.6 us
 against 5.9 us through the plant, a whole controller stage (+ M, the bias
 term's polarization, tau_g) 5.5-7 us against 19.6 us; the Panda with its 44
-collision spheres 4.3 us against 62 us, and 8-10 us against 93 us. Without
-numba (:data:`ENABLED` False) a call takes milliseconds: callers keep
-their plant calls then.
+collision spheres 4.3 us against 62 us, and 8-10 us against 93 us.
 """
 
 import math
@@ -79,7 +76,6 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from systems import float_kernel
 from systems.float_kernel import compiled
 
 WELD, REVOLUTE, PRISMATIC = 0, 1, 2
@@ -1041,9 +1037,3 @@ def _floats(x) -> np.ndarray:
     if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
         return x
     return np.ascontiguousarray(x, dtype=np.float64)
-
-
-ENABLED = float_kernel.ENABLED
-"""Whether the functions are compiled (numba present and not disabled):
-without, they give the same numbers about a thousand times slower, and the
-controller should keep its plant calls."""

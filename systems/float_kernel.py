@@ -9,36 +9,25 @@ those of systems/navigation_function.py and
 systems/path_tracking_controller.py, where they are derived; here they are
 written out on float arrays, and the tests check both against each other.
 
-numba is a dependency. With the environment variable NAVTRACK_KERNEL=numpy
-(or without numba), ENABLED is False and the controller uses its numpy
-code, which gives the same numbers (tests/test_float_kernel.py). The
-functions below are then plain Python, still callable (the tests call them
-both ways). numba's on-disk cache (``cache=True``) compiles them once per
-installation: about 2 s the first time, about 0.2 s to load in every later
-process.
+numba is a dependency: every float evaluation takes these functions, and
+the generic code of those modules (which serves AutoDiffXd, and where a
+function here declines) is the reference the tests hold them against. A
+function's plain Python stays reachable as ``function.py_func``. numba's
+on-disk cache (``cache=True``) compiles them once per installation: about
+2 s the first time, about 0.2 s to load in every later process.
 """
 
 import math
-import os
 
+import numba
 import numpy as np
-
-try:
-    import numba
-except ImportError:  # the numpy code path serves
-    numba = None
-
-ENABLED = numba is not None and os.environ.get("NAVTRACK_KERNEL", "") != "numpy"
-"""Whether the controller uses the compiled kernel for T = float."""
 
 LAW_CODES = {"proposed": 0, "naive": 1, "quadratic": 2}
 """The controller's law names as the integers the kernel takes."""
 
 
 def compiled(function):
-    """numba.njit(cache=True) when the kernel is enabled, else the function."""
-    if not ENABLED:
-        return function
+    """numba.njit(cache=True): compiled at its first call, cached on disk."""
     return numba.njit(cache=True)(function)
 
 

@@ -33,7 +33,7 @@ from pydrake.systems.framework import (
 
 from systems import float_kernel
 from systems.kinematics import PlantKinematics, RobotPoints
-from systems.navigation_function import ShapeWorld, SphereWorld, factor_levels
+from systems.navigation_function import ShapeWorld, SphereWorld
 
 
 class FreeSpaceMonitor(LeafSystem):
@@ -94,9 +94,7 @@ class FreeSpaceMonitor(LeafSystem):
             )
             self._plant = plant
             self._plant_context = plant.CreateDefaultContext()
-            self._pair_arrays = (
-                float_kernel.pair_arrays(world) if float_kernel.ENABLED else None
-            )
+            self._pair_arrays = float_kernel.pair_arrays(world)
         self._world = world
         # joint limits (ShapeWorld.joint_limits) as arrays: q_i - lower and
         # upper - q_i are the witness's joint-space levels [rad or m]
@@ -150,14 +148,8 @@ class FreeSpaceMonitor(LeafSystem):
     def least_level(self, points) -> tuple[float, int]:
         """(the least factor level, its pair's index in world.pairs) at the
         robot's points (ShapeWorld)."""
-        if self._pair_arrays is not None:
-            least, index = float_kernel.least_pair_level(
-                points, *self._pair_arrays[:-1]
-            )
-            return float(least), int(index)
-        levels = factor_levels(points, self._world)
-        index = int(np.argmin(levels))
-        return float(levels[index]), index
+        least, index = float_kernel.least_pair_level(points, *self._pair_arrays[:-1])
+        return float(least), int(index)
 
     def least_limit_margin(self, q) -> tuple[float, int, str]:
         """(min over the limits of min(q_i - lower, upper - q_i), the limit's

@@ -23,9 +23,8 @@ Everything is evaluated in the log domain (log A = logaddexp(kappa log s,
 log Psi)): s^kappa overflows and Psi underflows long before U itself leaves
 [0, 1] when kappa is large. The functions take numpy arrays of float or of
 AutoDiffXd, so one code path serves the controller and its scalar conversions.
-For float arrays in the interior of F, navigation_value_and_gradients takes a
-shorter path with the same formulas (the tests check that both agree to
-1e-12): the controller evaluates it at every integrator stage.
+The controller's float evaluations in the interior of F take the same formulas
+compiled (systems/float_kernel.py, held to these to 1e-12 by the tests).
 """
 
 import math
@@ -212,44 +211,7 @@ def navigation_value_and_gradients(
         continued while s^kappa + Psi > 0 (an integrator stage that has
         just crossed the boundary); beyond that it raises ValueError.
     """
-    if qbar.dtype == p_WE.dtype == J_WE.dtype == np.float64:
-        result = _interior_value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k)
-        if result is not None:
-            return result
     return _value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k)
-
-
-def _interior_value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):
-    """The float path of navigation_value_and_gradients, or None.
-
-    It applies where every O_i > 0 (the interior of F) and qbar != 0, which
-    is where the controller spends its time. There log |Psi_{-i}| = log Psi -
-    log O_i needs no prefix and suffix sums, no sign bookkeeping, and the
-    scalars are Python floats; the formulas are those of the general path.
-    """
-    offsets = p_WE - world.centers
-    values = world.signs * ((offsets * offsets).sum(axis=1) - world._squared_radii)
-    s = float(qbar.dot(qbar))
-    # min() and sum() of a short list cost less than numpy's reductions.
-    lowest = min(values.tolist())
-    if not (lowest > 0.0 and s > 0.0):
-        return None
-    # Inside F every ||p - p_i|| < 3 rho_1, so rho_i^2 + ||p - p_i||^2 <
-    # 10 rho_1^2: far from every circle the exact test can be skipped.
-    if lowest < 10.0 * _NEAR_BOUNDARY * world.boundary_radius**2:
-        values = _refine_near_boundary(values, p_WE, offsets, world)
-        if not min(values.tolist()) > 0.0:
-            return None
-    log_values = np.log(values)
-    log_psi = math.log(lam) + sum(log_values.tolist())
-    log_a = _log_sum_exp2(kappa * math.log(s), log_psi)
-    inv_root = math.exp(-log_a / kappa)  # A^(-1/kappa)
-    u = s * inv_root
-    weights = np.exp((log_psi - log_a) - log_values)  # Psi_{-i} / A
-    grad_psi_over_a = (weights * world._twice_signs).dot(offsets)  # grad_x Psi / A
-    dW_dphi = (-k * u / kappa) * grad_psi_over_a.dot(J_WE)
-    psi_over_a = math.exp(log_psi - log_a)
-    return k * u, (2.0 * k * inv_root * psi_over_a) * qbar + dW_dphi, dW_dphi
 
 
 def _value_and_gradients(qbar, p_WE, J_WE, world, kappa, lam, k):

@@ -375,7 +375,7 @@ def generalized_force(*, M, C_phi_dot, D, v, terms: ControlTerms, params, tau_g=
     horizontal arm). The last term compensates Coulomb friction (Section 5)
     and is zero unless coefficients are given.
     """
-    if float_kernel.ENABLED and M.dtype == np.float64:
+    if M.dtype == np.float64:
         u = float_kernel.force(
             M,
             C_phi_dot,
@@ -483,8 +483,8 @@ def _kernel_arguments(world: SphereWorld, params: ControllerParameters) -> tuple
         np.ascontiguousarray(world.centers),
         np.ascontiguousarray(world.signs),
         np.ascontiguousarray(world.radii**2),
-        # as in _interior_value_and_gradients: below this the O_i are
-        # evaluated exactly, by the general code
+        # below this the O_i are evaluated exactly, by the general code
+        # (navigation_function._refine_near_boundary)
         10.0 * _NEAR_BOUNDARY * world.boundary_radius**2,
         float_kernel.LAW_CODES[p.law],
         float(p.kappa),
@@ -677,16 +677,11 @@ def PathTrackingController_(T):
             self._D = joint_damping(plant)
             self._D1 = _floats(params.D1)
             self._has_gravity = has_gravity_forces(plant)
-            kernel = T is float and float_kernel.ENABLED
+            kernel = T is float
             self._chain = None
             self._chain_positions = None  # q of _chain_points, see robot_points
             self._chain_points = None
             self._chain_jacobians = None  # with _chain_points
-            if T is float and params.chain_model is True and not kernel:
-                raise ValueError(
-                    "chain_model is True, but the compiled kernel is off "
-                    "(NAVTRACK_KERNEL=numpy)"
-                )
             if kernel and params.chain_model in (True, "auto"):
                 from systems.chain_model import ChainModel, UnsupportedModel
 
@@ -878,17 +873,14 @@ def PathTrackingController_(T):
                 return p.k, zero, zero.copy()
 
         def _points_and_jacobians(self, q):
-            """The guarded points at q and their Jacobians (ShapeWorld)."""
-            if self._chain is not None:
-                return self._chain.positions_and_jacobians(q)
+            """The guarded points at q and their Jacobians (ShapeWorld), from
+            the plant."""
             self._set_positions(q)
             return self._points.positions_and_jacobians(self._plant_context)
 
         def _task_kinematics(self, q):
-            """(p_WE, J_WE): the task point f(q), shape (d,), and df/dq, (d, n)."""
-            if self._chain is not None:
-                points, jacobians = self._chain.positions_and_jacobians(q)
-                return points[0], jacobians[0]
+            """(p_WE, J_WE): the task point f(q), shape (d,), and df/dq, (d, n),
+            from the plant."""
             plant, context = self._plant, self._plant_context
             self._set_positions(q)
             world_frame, origin, d = self._world_frame, self._origin, self._dimension
@@ -1113,22 +1105,22 @@ def PathTrackingController_(T):
                 )
             q, v = x[: self._nq], x[self._nq :]
             self.rate_term_computations += 1
+            # float: one compiled call (the chain's stage, or the kernel on
+            # the plant's kinematics); the generic code on the plant serves
+            # where it declines (outside the interior of F, at qbar = 0, near
+            # a circle) and for AutoDiffXd
+            terms = point = None
             if self._stage is not None:
                 terms = self._stage_rate_terms(t, q, v, g, r)
-                if terms is not None:
-                    terms.inputs = ControllerInputs(t, q, v, g, r, values)
-                    abstract_value.set_value(terms)
-                    return
-            point = self._path.evaluate(r)
-            if (
-                self._kernel_arguments is not None
-                or self._pair_kernel_arguments is not None
-            ):
+            elif T is float:
+                point = self._path.evaluate(r)
                 terms = self._kernel_rate_terms(t, q, v, g, point)
-                if terms is not None:
-                    terms.inputs = ControllerInputs(t, q, v, g, r, values)
-                    abstract_value.set_value(terms)
-                    return
+            if terms is not None:
+                terms.inputs = ControllerInputs(t, q, v, g, r, values)
+                abstract_value.set_value(terms)
+                return
+            if point is None:
+                point = self._path.evaluate(r)
             qbar = q - point.phi
             W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
             terms = path_rate(
@@ -1163,37 +1155,8 @@ def PathTrackingController_(T):
                 # The kernel computed rddot and phi_ddot with the rate terms;
                 # u depends on the same inputs, so it joins the same object.
                 terms = rate_terms
-            if self._chain is not None and terms.u is not None:
+            if terms.u is not None:
                 # the stage computed u with the rate terms
-                abstract_value.set_value(terms)
-                return
-            if self._chain is not None:
-                # generalized_force's arithmetic, compiled with the chain's
-                # M, C phi_dot and tau_g in one call
-                chain = self._chain
-                self.kinematics_updates += 1
-                u = np.empty(self._nq)
-                # (every argument is a float64 array already: numba takes
-                # any layout, and _floats would cost 0.6 us each)
-                stage_kernel.force_stage(
-                    q,
-                    v,
-                    terms.phi_dot,
-                    terms.phi_ddot,
-                    terms.dW_dqbar,
-                    terms.qbar_dot,
-                    chain.topology,
-                    chain.geometry,
-                    (
-                        chain.reflected_inertia,
-                        chain.gravity,
-                        self._D,
-                        self._D1,
-                        self._has_gravity,
-                    ),
-                    u,
-                )
-                terms.u = self._compensated(u, v)
                 abstract_value.set_value(terms)
                 return
             plant, plant_context = self._plant, self._plant_context

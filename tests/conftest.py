@@ -3,13 +3,10 @@
 import os
 
 # The suite sets what it depends on rather than inheriting it: a headless
-# matplotlib whatever backend the caller's environment names, and neither of
-# the variables that change navtrack's code paths (NAVTRACK_KERNEL=numpy would
-# silently skip the compiled kernel's tests; NAVTRACK_STALL is the stall of
-# tests/stalled_*.py, set by the tests that want one). SIGINT is given to the
-# children that need it (default_sigint).
+# matplotlib whatever backend the caller's environment names, and no
+# NAVTRACK_STALL (the stall of tests/stalled_*.py, set by the tests that want
+# one). SIGINT is given to the children that need it (default_sigint).
 os.environ["MPLBACKEND"] = "Agg"
-os.environ.pop("NAVTRACK_KERNEL", None)
 os.environ.pop("NAVTRACK_STALL", None)
 
 from pathlib import Path  # noqa: E402

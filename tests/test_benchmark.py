@@ -99,9 +99,8 @@ def test_command_line_quick(tmp_path):
     assert "the README's Monte Carlo comparison, measured on 1 starts" in (
         completed.stdout
     )
-    from systems import float_kernel
 
-    assert results["details"]["float_kernel"] is float_kernel.ENABLED
+    assert results["details"]["float_kernel"] is True
 
 
 @pytest.mark.parametrize("name", ["paper_experiment.yaml", "spatial_arm.yaml"])

@@ -13,10 +13,6 @@ most ten bodies with lever arms of a few metres; the differences observed
 are below 1e-14 relative, so 1e-12 leaves two orders of magnitude.
 """
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -35,7 +31,6 @@ from pydrake.multibody.tree import (
 )
 
 from diagrams.robot import load_plant
-from systems import float_kernel
 from systems.chain_model import (
     PRISMATIC,
     REVOLUTE,
@@ -401,43 +396,6 @@ def test_a_missing_frame_is_named():
         ChainModel.from_plant(plant, "end_effector", [sphere])
 
 
-_WITHOUT_NUMBA = """
-import json, sys
-import numpy as np
-from systems import chain_model, float_kernel
-from tests.test_chain_model import differences, random_model, shipped_model
-assert not float_kernel.ENABLED and not chain_model.ENABLED
-assert not hasattr(chain_model.stage_into, "py_func")  # plain Python
-worst = {}
-for plant, frame, spheres in [shipped_model("spatial_arm"), random_model(1, True)]:
-    for key, value in differences(plant, frame, spheres, count=2).items():
-        worst[key] = max(worst.get(key, 0.0), value)
-json.dump(worst, sys.stdout)
-"""
-
-
-def _without_kernel(code: str, *arguments) -> str:
-    """The standard output of `code` run with NAVTRACK_KERNEL=numpy."""
-    environment = dict(os.environ, NAVTRACK_KERNEL="numpy")
-    return subprocess.run(
-        [sys.executable, "-c", code, *arguments],
-        cwd=ROOT,
-        env=environment,
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=True,
-    ).stdout
-
-
-def test_without_numba_the_same_numbers():
-    """NAVTRACK_KERNEL=numpy (as without numba): the functions are plain
-    Python and give the plant's numbers."""
-    worst = json.loads(_without_kernel(_WITHOUT_NUMBA))
-    assert max(worst.values()) <= TOLERANCE, worst
-
-
-@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
 def test_the_compiled_functions_are_numba_dispatchers():
     from systems import chain_model
 
@@ -520,40 +478,6 @@ def test_a_model_the_chain_does_not_cover_is_named_in_one_sentence():
     reason = chain_model_refusal(_one_body_plant(_planar))
     assert reason.startswith("the compiled chain model does not cover this model")
     assert "planar joint" in reason and "\n" not in reason
-
-
-_KERNEL_OFF = """
-import sys
-from diagrams.scenario import ScenarioError, load_scenario
-from diagrams.path_tracking import make_path_tracking_diagram
-from tests.conftest import REPO
-scenario = load_scenario(
-    REPO / "models" / "paper_experiment.yaml", check_navigation_function=False
-)
-assert scenario.implementation.chain_model == "auto"
-_, handles = make_path_tracking_diagram(scenario)
-assert not handles.controller.uses_chain_model  # auto: the plant serves
-text = (REPO / "models" / "paper_experiment.yaml").read_text()
-path = sys.argv[1]
-open(path, "w").write(text.replace(
-    "implementation: {", "implementation: {chain_model: true, "))
-try:
-    load_scenario(path, check_navigation_function=False)
-except ScenarioError as error:
-    print(error)
-"""
-
-
-def test_true_with_the_kernel_off_is_refused_naming_the_key(tmp_path):
-    """NAVTRACK_KERNEL=numpy: auto falls back to the plant, true is refused
-    in one sentence naming implementation.chain_model."""
-    text = (ROOT / "models" / "paper_experiment.yaml").read_text()
-    assert "implementation: {" in text
-    message = _without_kernel(_KERNEL_OFF, str(tmp_path / "on.yaml")).strip()
-    assert message.count("\n") == 0
-    assert "implementation.chain_model: true, but the compiled kernel is off" in (
-        message
-    )
 
 
 def test_chain_model_takes_true_false_or_auto(tmp_path):

@@ -7,10 +7,6 @@ the same formulas in a different order of floating-point operations, on
 values of order one.
 """
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,12 +22,6 @@ from systems.path_tracking_controller import (
 )
 from systems.reference_path import PathPoint
 from tests.test_float_paths import LAM, WORLD, K
-from tests.test_path_tracking_controller import STATES, evaluate, make_dut
-
-pytestmark = pytest.mark.skipif(
-    not float_kernel.ENABLED,
-    reason="the compiled kernel is off (NAVTRACK_KERNEL=numpy)",
-)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -137,44 +127,3 @@ def test_rate_kernel_matches_path_rate_and_acceleration(law):
         for a, b in pairs:
             scale = max(1.0, np.max(np.abs(b)))
             assert np.max(np.abs(np.asarray(a) - b)) <= 1e-12 * scale
-
-
-def controller_outputs() -> dict:
-    """Force, derivatives and rddot of the test controller at STATES."""
-    results = {}
-    for law in ("proposed", "naive", "quadratic"):
-        dut = make_dut(law=law, friction=(0.4, 0.1))
-        for i, state in enumerate(STATES):
-            context = evaluate(dut, *state)
-            terms = dut.EvalControlTerms(context)
-            results[f"{law}-{i}"] = [
-                *dut.GetOutputPort("generalized_force").Eval(context).tolist(),
-                *dut.EvalTimeDerivatives(context).CopyToVector().tolist(),
-                float(terms.rddot),
-            ]
-    return results
-
-
-def test_controller_without_the_kernel_gives_the_same_numbers():
-    # NAVTRACK_KERNEL=numpy is read at import: a fresh interpreter.
-    code = (
-        "import json; from tests.test_float_kernel import controller_outputs; "
-        "from systems import float_kernel; assert not float_kernel.ENABLED; "
-        "print(json.dumps(controller_outputs()))"
-    )
-    environment = dict(os.environ, NAVTRACK_KERNEL="numpy")
-    completed = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=ROOT,
-        env=environment,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    without = json.loads(completed.stdout)
-    with_kernel = controller_outputs()
-    assert without.keys() == with_kernel.keys()
-    for key, want in without.items():
-        got = np.array(with_kernel[key])
-        scale = np.maximum(1.0, np.abs(want))
-        assert np.all(np.abs(got - want) <= 1e-12 * scale), key

@@ -1,8 +1,9 @@
 """The float fast paths agree with the general (AutoDiffXd-capable) paths.
 
-navigation_value_and_gradients, CirclePath.evaluate and the controller take
-shorter routes for float inputs (diagrams/benchmark.py measures why). Each
-must agree with the general route to 1e-12, and the controller's caching of
+CirclePath.evaluate and the controller take shorter routes for float inputs
+(diagrams/benchmark.py measures why; the navigation function's compiled
+kernel is held to the general code in tests/test_float_kernel.py). Each must
+agree with the general route to 1e-12, and the controller's caching of
 unchanged inputs must never return stale values.
 """
 
@@ -12,10 +13,6 @@ from pydrake.autodiffutils import AutoDiffXd
 
 from systems.navigation_function import (
     SphereWorld,
-    _interior_value_and_gradients,
-    _value_and_gradients,
-    clearances,
-    navigation_value_and_gradients,
 )
 from systems.reference_path import CirclePath, TwoLinkKinematics
 from tests.test_path_tracking_controller import STATES, evaluate, make_dut
@@ -37,43 +34,6 @@ def assert_close(got, want, tolerance=1e-12):
     np.testing.assert_array_less(
         np.abs(got - want), tolerance * np.maximum(1.0, np.abs(want)) + 1e-300
     )
-
-
-@pytest.mark.parametrize("kappa", [1, 2, 8, 20])
-def test_navigation_function_float_path_matches_the_general_path(kappa):
-    rng = np.random.default_rng(kappa)
-    checked = 0
-    while checked < 300:
-        p = rng.uniform([0.0, -0.5], [1.0, 0.5])
-        if np.min(clearances(p, WORLD)) <= 0.0:
-            continue
-        # Errors from 1e-8 rad (W ~ 0) to several rad (W ~ k).
-        qbar = rng.normal(0.0, 10 ** rng.uniform(-8.0, 0.5), 2)
-        J = rng.normal(0.0, 0.5, (2, 2))
-        fast = _interior_value_and_gradients(qbar, p, J, WORLD, kappa, LAM, K)
-        general = _value_and_gradients(qbar, p, J, WORLD, kappa, LAM, K)
-        assert fast is not None
-        for got, want in zip(fast, general, strict=True):
-            # Relative to the largest entry: a gradient component can cancel.
-            scale = max(1.0, np.max(np.abs(want)))
-            assert np.max(np.abs(np.asarray(got) - want)) <= 1e-12 * scale
-        checked += 1
-
-
-def test_navigation_function_leaves_the_edge_cases_to_the_general_path():
-    p_inside, J = np.array([0.8, 0.1]), np.eye(2)
-    on_wall = np.array([1.0, 0.0])
-    outside = np.array([0.9, -0.08])  # the centre of O_3
-    for qbar, p in [
-        (np.zeros(2), p_inside),  # the target: s = 0
-        (np.array([0.3, 0.2]), on_wall),  # O_1 = 0
-        (np.array([3.0, 2.0]), outside),  # O_3 < 0, s^kappa + Psi > 0
-    ]:
-        assert _interior_value_and_gradients(qbar, p, J, WORLD, 8, LAM, K) is None
-        got = navigation_value_and_gradients(qbar, p, J, WORLD, kappa=8, lam=LAM, k=K)
-        want = _value_and_gradients(qbar, p, J, WORLD, 8, LAM, K)
-        for a, b in zip(got, want, strict=True):
-            np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("direction", ["counterclockwise", "clockwise"])

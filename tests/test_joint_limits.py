@@ -256,7 +256,6 @@ def test_the_gradients_with_limits_match_differences(panda, limits):
 # 3. The compiled kernel.
 
 
-@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
 def test_the_compiled_kernel_with_limits_matches_the_numpy_code(panda, limits):
     # Same formulas, another order of operations: 1e-12 relative, as in
     # tests/test_shape_world.py (measured 3e-16 on W, 2e-15 on the
@@ -280,7 +279,6 @@ def test_the_compiled_kernel_with_limits_matches_the_numpy_code(panda, limits):
         np.testing.assert_allclose(dW_dphi, want[2], rtol=1e-11, atol=1e-14)
 
 
-@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
 @pytest.mark.parametrize("value", [-0.0698, 0.0, -3.0718, -3.2])
 def test_the_compiled_kernel_declines_outside_a_joints_range(panda, limits, value):
     # Joint 4 at or beyond an end of its range [-3.0718, -0.0698]: its factor

@@ -237,7 +237,6 @@ def test_the_plateau_keeps_its_digits(arm):
     np.testing.assert_allclose(dW_dqbar / K, gradient, rtol=1e-10, atol=0)
 
 
-@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
 def test_the_compiled_pair_kernel_matches_the_numpy_code(arm):
     # Same formulas, other order of operations: 1e-12 relative.
     arrays = float_kernel.pair_arrays(WORLD)
@@ -279,7 +278,6 @@ def test_the_compiled_pair_kernel_matches_the_numpy_code(arm):
     assert checked >= 5, checked
 
 
-@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
 def test_the_compiled_witness_is_the_least_factor_level(arm):
     # The monitor's witness: the same level as factor_levels (1e-13
     # relative: the same formulas in another order), and the same pair.
@@ -351,7 +349,6 @@ def test_saturated_gradients_against_central_differences(arm):
     assert active > 0  # some factors were inside their influence distance
 
 
-@pytest.mark.skipif(not float_kernel.ENABLED, reason="numba is not installed")
 def test_the_compiled_kernel_saturates_as_the_numpy_code(arm):
     arrays = float_kernel.pair_arrays(INFLUENCE)
     rng = np.random.default_rng(6)

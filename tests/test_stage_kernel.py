@@ -1,16 +1,17 @@
-"""One compiled call per stage (systems/stage_kernel.py) is the step-by-step
-chain path, bit for bit.
+"""One compiled call per stage (systems/stage_kernel.py) agrees with the
+plant path.
 
-With implementation.chain_model the controller computes its rate terms and
-its force through systems/stage_kernel.py; with the stage switched off
-(controller._stage = None) it takes the step-by-step chain path: the path's
-evaluate, the chain's points and Jacobians, the float kernel, the chain's
-dynamics and generalized_force, one Python call each. Both run the same
-compiled functions on the same numbers in the same order, so they must agree
-exactly (assert_array_equal, no tolerance), at states logged along a run of
-each kind of world and path: the two-link circle's closed form (the paper),
-a tabulated path (the spatial arm), collision spheres among shapes (the
-spatial arm's links) and a redundant arm with joint limits (the Panda).
+With the chain model (the default) the controller computes its rate terms
+and its force through systems/stage_kernel.py; with the stage switched off
+(controller._stage = None) it takes the plant path: the path's evaluate, the
+plant's points and Jacobians, the float kernel, the plant's M and bias term
+and generalized_force, one Python call each. The chain's kinematics and
+dynamics agree with the plant's to about 1e-15 relative (tests/
+test_chain_model.py), so every term must agree to RELATIVE of its scale, at
+states logged along a run of each kind of world and path: the two-link
+circle's closed form (the paper), a tabulated path (the spatial arm),
+collision spheres among shapes (the spatial arm's links) and a redundant arm
+with joint limits (the Panda).
 """
 
 import warnings
@@ -19,13 +20,24 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 
-from systems import float_kernel, stage_kernel
+from systems import stage_kernel
 from systems.path_tracking_controller import ControlTerms
 from tests.conftest import REPO
 
-pytestmark = pytest.mark.skipif(
-    not float_kernel.ENABLED, reason="the chain model and the stage need numba"
-)
+RELATIVE = 1e-13
+"""The chain's 1e-15 times the law's amplification: W's gradients divide by
+A^(1/kappa) and the O_i, and (33)'s derivative by (k - g) + gamma2 W^gamma3,
+each a factor up to about 1e2 along these runs. The largest difference
+measured over the seven cases is 5.0e-15 (the naive law on the paper's arm),
+20 times below."""
+
+
+def assert_near(a, b, message):
+    """|a - b| <= RELATIVE * max(1, max |b|), entry by entry."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    scale = max(1.0, float(np.max(np.abs(b)))) if b.size else 1.0
+    assert np.all(np.abs(a - b) <= RELATIVE * scale), f"{message}: {a} against {b}"
+
 
 FIELDS = (
     "W",
@@ -45,7 +57,7 @@ FIELDS = (
 def _controllers(name, law):
     """Two controllers on the chain model for a scenario, and a short run's
     logged (t, x, (g, r)): the first computes through the stage kernel, the
-    second step by step."""
+    second through the plant."""
     from diagrams.path_tracking import make_path_tracking_diagram
     from diagrams.run_scenario import simulate
     from diagrams.scenario import load_scenario
@@ -87,7 +99,7 @@ def _terms(controller, t, x, g_r):
         ("panda.yaml", "proposed"),
     ],
 )
-def test_the_stage_is_the_step_by_step_chain_path(name, law):
+def test_the_stage_agrees_with_the_plant_path(name, law):
     staged, stepwise, run = _controllers(name, law)
     x = np.hstack([run.q, run.v])
     g_r = np.column_stack([run.g, run.r])
@@ -95,22 +107,19 @@ def test_the_stage_is_the_step_by_step_chain_path(name, law):
     for i in rows:
         a, force_a, xdot_a = _terms(staged, run.t[i], x[i], g_r[i])
         b, force_b, xdot_b = _terms(stepwise, run.t[i], x[i], g_r[i])
+        at = f"at t = {run.t[i]}"
         for field in FIELDS:
-            np.testing.assert_array_equal(
-                getattr(a, field),
-                getattr(b, field),
-                err_msg=f"{field} at t = {run.t[i]}",
-            )
-        np.testing.assert_array_equal(a.point.v, b.point.v)
-        np.testing.assert_array_equal(a.point.dv, b.point.dv)
-        np.testing.assert_array_equal(force_a, force_b)
-        np.testing.assert_array_equal(xdot_a, xdot_b)
+            assert_near(getattr(a, field), getattr(b, field), f"{field} {at}")
+        assert_near(a.point.v, b.point.v, f"v {at}")
+        assert_near(a.point.dv, b.point.dv, f"dv {at}")
+        assert_near(force_a, force_b, f"force {at}")
+        assert_near(xdot_a, xdot_b, f"derivatives {at}")
 
 
 def test_where_the_stage_declines_the_general_code_serves():
     # At phi(r) itself (qbar = 0) the float kernel declines, so the stage
     # returns KERNEL_DECLINED and the controller takes the general code: the
-    # rate terms are then those of the step-by-step path (W = 0 exactly).
+    # rate terms are then those of the plant path (W = 0 exactly).
     staged, stepwise, run = _controllers("paper_experiment.yaml", "proposed")
     r = float(run.r[-1])
     phi = staged.path.evaluate(r).phi
@@ -139,7 +148,7 @@ def test_where_the_stage_declines_the_general_code_serves():
     a = _terms(staged, 1.0, x, [0.5, r])[0]
     b = _terms(stepwise, 1.0, x, [0.5, r])[0]
     assert a.W == b.W == 0.0
-    np.testing.assert_array_equal(a.dW_dqbar, b.dW_dqbar)
+    assert_near(a.dW_dqbar, b.dW_dqbar, "dW/dqbar at qbar = 0")
 
 
 def test_a_circle_point_out_of_reach_is_declined_and_named():
