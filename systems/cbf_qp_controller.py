@@ -621,8 +621,9 @@ class CbfQpController(PathTrackingController_[float]):
 
     (the module docstring derives the rows; for a ShapeWorld there is one
     row per (point, shape) pair, h_m = O_m(p_j(q))). The subclass overrides only
-    _calc_terms, the calculation of the control-terms cache entry: it lets
-    the base compute the nominal terms, then adds the filter. The barrier
+    the force output's value (_force_of) and EvalControlTerms: the base
+    computes the nominal terms, and the filter runs once per inputs, when
+    the force is read (behind a zero-order hold, once per sample period). The barrier
     terms (M, C(q, qdot) qdot, tau_g, f(q), J, Jdot qdot; for a ShapeWorld,
     p_j, J_j and Jdot_j qdot of every point) come from the controller's own
     float copy of the plant.
@@ -857,23 +858,33 @@ class CbfQpController(PathTrackingController_[float]):
             )
         return drift
 
-    def _calc_terms(self, context, abstract_value):
-        super()._calc_terms(context, abstract_value)
-        nominal = abstract_value.get_value()
-        if isinstance(nominal, CbfControlTerms) and nominal.filtered is nominal.inputs:
-            return  # the base kept terms this filter has already filtered
-        inputs = nominal.inputs
-        rows = self.barrier_terms(inputs.q, inputs.v)
-        solution = self._filter.solve(nominal.u, rows.A, rows.b)
-        self._statistics.record(inputs.t, solution)
-        fields = {name: getattr(nominal, name) for name in _CONTROL_TERMS_FIELDS}
-        fields["u"] = solution.u
-        abstract_value.set_value(
-            CbfControlTerms(
+    def _force_of(self, values) -> np.ndarray:
+        """The filtered force: the QP on the nominal u, once per inputs."""
+        if values.filtered is None:
+            nominal = super()._force_of(values).copy()
+            n = values.n
+            t, x = float(values.memory[1]), values.memory[4:]
+            rows = self.barrier_terms(x[:n].copy(), x[n:].copy())
+            solution = self._filter.solve(nominal, rows.A, rows.b)
+            self._statistics.record(t, solution)
+            values.filtered = (nominal, rows, solution)
+        return values.filtered[2].u
+
+    def EvalControlTerms(self, context) -> CbfControlTerms:
+        """CbfControlTerms: the base's terms with u filtered, the nominal u,
+        the rows and the QP's solution."""
+        values = self._values.Eval(context)
+        if not isinstance(values.terms, CbfControlTerms):
+            self._force_of(values)
+            nominal, rows, solution = values.filtered
+            terms = values.control_terms()
+            fields = {name: getattr(terms, name) for name in _CONTROL_TERMS_FIELDS}
+            fields["u"] = solution.u
+            values.terms = CbfControlTerms(
                 **fields,
-                u_nominal=nominal.u,
+                u_nominal=nominal.copy(),
                 rows=rows,
                 solution=solution,
-                filtered=inputs,
+                filtered=terms.inputs,
             )
-        )
+        return values.terms

@@ -501,7 +501,7 @@ def _kernel_arguments(world: SphereWorld, params: ControllerParameters) -> tuple
 class _StageArguments(NamedTuple):
     """What the controller passes to a systems/stage_kernel.py function."""
 
-    function: object  # sphere_rate_stage or pairs_rate_stage
+    function: object  # sphere_stage or pairs_stage
     path_kind: int
     path_constants: np.ndarray
     no_point: tuple  # the given point's arguments when the kernel computes it
@@ -510,10 +510,11 @@ class _StageArguments(NamedTuple):
     points_shape: tuple  # (the chain's points, d)
     jacobians_shape: tuple  # (the chain's points, d, n)
     force_arguments: tuple  # reflected inertia, gravity, D, D1, with_gravity
+    friction: tuple  # coefficients, smoothing velocity, whether compensated
 
 
 def _stage_arguments(
-    path, chain, kernel_arguments, pair_arguments, D, D1, with_gravity
+    path, chain, kernel_arguments, pair_arguments, D, D1, with_gravity, params
 ) -> _StageArguments:
     """The stage kernel's arguments for this path, chain and world."""
     n = chain.nv
@@ -530,9 +531,9 @@ def _stage_arguments(
         chain.dimension,
     )
     if pair_arguments is not None:
-        function, world_arguments = stage_kernel.pairs_rate_stage, pair_arguments
+        function, world_arguments = stage_kernel.pairs_stage, pair_arguments
     else:
-        function, world_arguments = stage_kernel.sphere_rate_stage, kernel_arguments
+        function, world_arguments = stage_kernel.sphere_stage, kernel_arguments
     return _StageArguments(
         function=function,
         path_kind=kind,
@@ -543,7 +544,111 @@ def _stage_arguments(
         points_shape=(chain.count, chain.dimension),
         jacobians_shape=(chain.count, chain.dimension, n),
         force_arguments=(chain.reflected_inertia, chain.gravity, D, D1, with_gravity),
+        friction=(
+            _floats(params.friction_coefficients),
+            float(params.friction_smoothing_velocity),
+            bool(params.compensates_friction),
+        ),
     )
+
+
+class _StageValues:
+    """A context's terms for T = float, in arrays the compiled stage writes.
+
+    One array holds, in order, the rate terms (stage_kernel.rate_layout), u,
+    the time derivatives (gdot, rdot), the output path_parameter (r, rdot)
+    and the output reference_state (phi, phi_dot); the attributes are views
+    of it, made once, so that an evaluation slices nothing. `memory` holds
+    the inputs they were computed from (stage_kernel.remember_inputs).
+    Where the plant path computed the rate terms, u waits for the first
+    reader (`pending`): behind a zero-order hold the force is read once per
+    sample period, the derivatives at every stage.
+    """
+
+    def __init__(self, n: int):
+        self.n = n
+        size = stage_kernel.rate_layout(n)
+        self.array = np.zeros(size + 3 * n + 4)
+        self.memory = np.zeros(stage_kernel.memory_layout(n))
+        a, ends = self.array, np.cumsum([size, n, 2, 2, 2 * n])
+        self.rate, self.u = a[: ends[0]], a[ends[0] : ends[1]]
+        self.derivatives = a[ends[1] : ends[2]]
+        self.path_parameter = a[ends[2] : ends[3]]
+        self.reference_state = a[ends[3] : ends[4]]
+        self.navigation_value = a[0:1]
+        self.path_speed = a[4:5]
+        self.pending = None  # (ControlTerms, q, v) whose u is not computed
+        self.terms = None  # EvalControlTerms' result, until the next inputs
+        self.filtered = None  # a subclass's filtered force, likewise
+
+    def __deepcopy__(self, memo):
+        # a context's clone: new views of a copied array
+        other = _StageValues(self.n)
+        other.array[:] = self.array
+        other.memory[:] = self.memory
+        other.pending, other.terms = self.pending, self.terms
+        other.filtered = self.filtered
+        return other
+
+    def write(self, terms: "ControlTerms", r) -> None:
+        """terms (the plant path's: every field but u) into the arrays."""
+        a, n = self.rate, self.n
+        point = terms.point
+        a[: stage_kernel.SCALARS] = (
+            terms.W,
+            terms.rdot,
+            terms.gdot,
+            terms.rddot,
+            point.v,
+            point.dv,
+        )
+        blocks = a[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, n)
+        for i, block in enumerate(
+            (
+                point.phi,
+                point.dphi,
+                point.ddphi,
+                terms.qbar,
+                terms.dW_dqbar,
+                terms.dW_dphi,
+                terms.qbar_dot,
+                terms.phi_dot,
+                terms.phi_ddot,
+            )
+        ):
+            blocks[i] = block
+        self.derivatives[:] = (terms.gdot, terms.rdot)
+        self.path_parameter[:] = (r, terms.rdot)
+        self.reference_state[:n] = point.phi
+        self.reference_state[n:] = terms.phi_dot
+
+    def control_terms(self) -> "ControlTerms":
+        """The terms as a ControlTerms of copies (u computed)."""
+        n, memory = self.n, self.memory
+        a = self.rate
+        W, rdot, gdot, rddot, path_v, path_dv = a[: stage_kernel.SCALARS].tolist()
+        blocks = a[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, n).copy()
+        point = PathPoint(
+            phi=blocks[0], dphi=blocks[1], ddphi=blocks[2], v=path_v, dv=path_dv
+        )
+        t, g, r = memory[1:4].tolist()
+        x = memory[4:].copy()
+        return ControlTerms(
+            W=W,
+            dW_dqbar=blocks[4],
+            dW_dphi=blocks[5],
+            qbar=blocks[3],
+            qbar_dot=blocks[6],
+            rdot=rdot,
+            rddot=rddot,
+            gdot=gdot,
+            phi=point.phi,
+            phi_dot=blocks[7],
+            phi_ddot=blocks[8],
+            u=self.u.copy(),
+            point=point,
+            inputs=ControllerInputs(t, x[:n], x[n:], g, r, (t, g, r, *x.tolist())),
+        )
 
 
 @TemplateSystem.define("PathTrackingController_", T_list=[float, AutoDiffXd])
@@ -679,9 +784,6 @@ def PathTrackingController_(T):
             self._has_gravity = has_gravity_forces(plant)
             kernel = T is float
             self._chain = None
-            self._chain_positions = None  # q of _chain_points, see robot_points
-            self._chain_points = None
-            self._chain_jacobians = None  # with _chain_points
             if kernel and params.chain_model in (True, "auto"):
                 from systems.chain_model import ChainModel, UnsupportedModel
 
@@ -725,6 +827,9 @@ def PathTrackingController_(T):
             # (systems/stage_kernel.py), bit for bit the step-by-step chain
             # path below, which serves where it declines.
             self._stage = None
+            # the chain's points and Jacobians at q = _kept_q[1:] (when
+            # _kept_q[0] = 1), shared by the stages and robot_points
+            self._kept_q = np.zeros(1 + nq)
             if self._chain is not None:
                 self._stage = _stage_arguments(
                     path,
@@ -734,7 +839,10 @@ def PathTrackingController_(T):
                     self._D,
                     self._D1,
                     self._has_gravity,
+                    params,
                 )
+                self._P = np.empty(self._stage.points_shape)
+                self._Jp = np.empty(self._stage.jacobians_shape)
             # the quadratic law has no use for f(q) and df/dq
             self._no_kinematics = (
                 np.zeros(self._dimension),
@@ -748,6 +856,31 @@ def PathTrackingController_(T):
                 values = [T(float(x)) for x in default_state]
                 self.DeclareContinuousState(BasicVector_[T](values), 0, 0, 2)
             inputs = {self.time_ticket(), self._state_port.ticket(), self.xc_ticket()}
+            if T is float:
+                # one cache entry: every term, in arrays (see _StageValues)
+                self._values = self.DeclareCacheEntry(
+                    description="controller terms",
+                    value_producer=ValueProducer(
+                        allocate=lambda: AbstractValue.Make(_StageValues(nq)),
+                        calc=self._calc_values,
+                    ),
+                    prerequisites_of_calc=inputs,
+                )
+                tickets = {self._values.ticket()}
+                self.DeclareVectorOutputPort(
+                    "generalized_force", nv, self._float_force, tickets
+                )
+                for name, size in (
+                    ("navigation_value", 1),
+                    ("path_parameter", 2),
+                    ("path_speed", 1),
+                    ("reference_state", nq + nv),
+                ):
+                    self.DeclareVectorOutputPort(
+                        name, size, self._float_output(name), tickets
+                    )
+                self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
+                return
             self._rate_terms = self.DeclareCacheEntry(
                 description="path rate terms",
                 value_producer=ValueProducer(
@@ -804,8 +937,15 @@ def PathTrackingController_(T):
             return self._chain is not None
 
         def EvalControlTerms(self, context) -> ControlTerms:
-            """The cached ControlTerms (rddot, gdot, qbar, ...) at `context`."""
-            return self._terms.Eval(context)
+            """The ControlTerms (rddot, gdot, qbar, ..., u) at `context`: the
+            same object while the inputs keep their values."""
+            if T is not float:
+                return self._terms.Eval(context)
+            values = self._values.Eval(context)
+            if values.terms is None:
+                self._complete_force(values)
+                values.terms = values.control_terms()
+            return values.terms
 
         def potential(self, q, r):
             """(W, dW/dqbar, dW/dphi, point) at joint position q and path r."""
@@ -940,96 +1080,132 @@ def PathTrackingController_(T):
             )
             return _terms_from_kernel(results, point)
 
-        def _stage_rate_terms(self, t, q, v, g, r) -> ControlTerms | None:
-            """The rate terms from one compiled call (systems/stage_kernel.py),
-            or None where it declines."""
+        def _calc_values(self, context, abstract_value):
+            """T = float: the stage's one compiled call (the chain), or the
+            plant path where it declines or the chain does not serve."""
+            values = abstract_value.get_value()
+            t = context.get_time()
+            x = self._state_port.Eval(context)
+            state = context.get_continuous_state_vector().CopyToVector()
             stage = self._stage
-            if stage.path_kind == stage_kernel.GIVEN_POINT:
-                point = self._path.evaluate(r)
-                given = (
-                    _floats(point.phi),
-                    _floats(point.dphi),
-                    _floats(point.ddphi),
-                    float(point.v),
-                    float(point.dv),
+            if stage is None or stage.path_kind == stage_kernel.GIVEN_POINT:
+                # the path is evaluated in Python: first whether it must be
+                code = stage_kernel.remember_inputs(t, x, state, values.memory)
+                if code == stage_kernel.UNCHANGED:
+                    return
+                if code == stage_kernel.NOT_FINITE:
+                    self._refuse_inputs(t, x, state)
+            if stage is not None:
+                if stage.path_kind == stage_kernel.GIVEN_POINT:
+                    point = self._path.evaluate(float(state[1]))
+                    given = (
+                        _floats(point.phi),
+                        _floats(point.dphi),
+                        _floats(point.ddphi),
+                        float(point.v),
+                        float(point.dv),
+                    )
+                    check = False
+                else:
+                    given, check = stage.no_point, True
+                code, computed = stage.function(
+                    t,
+                    x,
+                    state,
+                    values.memory,
+                    check,
+                    self._kept_q,
+                    stage.path_kind,
+                    stage.path_constants,
+                    *given,
+                    *stage.arguments,
+                    self._P,
+                    self._Jp,
+                    values.rate,
+                    stage.force_arguments,
+                    values.u,
+                    values.derivatives,
+                    values.path_parameter,
+                    values.reference_state,
+                    stage.friction,
                 )
-            else:
-                point, given = None, stage.no_point
-            out = np.empty(stage.size)
-            # the points' kinematics at q, kept when the witness asked for q
-            # last (robot_points); else computed in the call
-            reads_points = self._params.law != "quadratic"
-            positions = q.tolist()
-            kept = (
-                reads_points
-                and self._chain_jacobians is not None
-                and positions == self._chain_positions
-            )
-            if kept:
-                points, jacobians = self._chain_points, self._chain_jacobians
-            else:
-                points = np.empty(stage.points_shape)
-                jacobians = np.empty(stage.jacobians_shape)
-                self.kinematics_updates += reads_points
-            # the force too: the plant, a logger or the hold reads it at
-            # most stages, and a call of its own would cost a second crossing
-            # and a second kinematics update
-            u = np.empty(self._nq)
-            code = stage.function(
-                t,
-                q,
-                v,
-                g,
-                r,
-                stage.path_kind,
-                stage.path_constants,
-                *given,
-                *stage.arguments,
-                points,
-                jacobians,
-                kept,
-                out,
-                stage.force_arguments,
-                True,
-                u,
-            )
-            if code != stage_kernel.OK:
-                return None
-            if reads_points:
-                # robot_points at this q (the free-space monitor's witness at
-                # the end of a step, where the integrator's last stage is)
-                self._chain_points, self._chain_positions = points, positions
-                self._chain_jacobians = jacobians
-            W, rdot, gdot, rddot, path_v, path_dv = out[: stage_kernel.SCALARS].tolist()
-            blocks = out[stage_kernel.SCALARS :].reshape(stage_kernel.BLOCKS, -1)
-            if point is None:
-                point = PathPoint(
-                    phi=blocks[0], dphi=blocks[1], ddphi=blocks[2], v=path_v, dv=path_dv
-                )
-            return ControlTerms(
-                W=W,
-                dW_dqbar=blocks[4],
-                dW_dphi=blocks[5],
-                qbar=blocks[3],
-                qbar_dot=blocks[6],
-                rdot=rdot,
-                rddot=rddot,
-                gdot=gdot,
-                phi=point.phi,
-                phi_dot=blocks[7],
-                phi_ddot=blocks[8],
-                point=point,
-                u=self._compensated(u, v),
+                if code == stage_kernel.UNCHANGED:
+                    return
+                if code == stage_kernel.NOT_FINITE:
+                    self._refuse_inputs(t, x, state)
+                self.kinematics_updates += computed
+            self.rate_term_computations += 1
+            values.terms = values.filtered = None
+            if stage is not None and code == stage_kernel.OK:
+                values.pending = None
+                return
+            try:
+                self._plant_values(values, t, x, state)
+            except BaseException:
+                values.memory[0] = 0.0  # nothing valid for these inputs
+                raise
+
+        def _refuse_inputs(self, t, x, state):
+            # The plant model asserts (and aborts the process) on non-finite
+            # positions or velocities: fail here, in Python.
+            raise ValueError(
+                f"non-finite controller input at t = {t:.6g} s: "
+                f"estimated_state = {x.tolist()}, (g, r) = "
+                f"({state[0]}, {state[1]})"
             )
 
-        def _compensated(self, u, v) -> np.ndarray:
-            """u less the Coulomb friction the law compensates (if any)."""
-            p = self._params
-            if p.compensates_friction:
-                return u - coulomb_friction_force(
-                    v, p.friction_coefficients, p.friction_smoothing_velocity
+        def _plant_values(self, values, t, x, state) -> None:
+            """The terms on the plant path (float): the kernel on the plant's
+            kinematics, or the generic code where it declines; u waits."""
+            q, v = x[: self._nq], x[self._nq :]
+            g, r = state.tolist()
+            point = self._path.evaluate(r)
+            terms = self._kernel_rate_terms(t, q, v, g, point)
+            if terms is None:
+                qbar = q - point.phi
+                W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
+                terms = path_rate(
+                    t=t,
+                    v=v,
+                    g=g,
+                    point=point,
+                    W=W,
+                    dW_dqbar=dW_dqbar,
+                    dW_dphi=dW_dphi,
+                    qbar=qbar,
+                    params=self._params,
                 )
-            return u
+                terms = _with_acceleration(
+                    t=t, g=g, point=point, terms=terms, params=self._params
+                )
+            values.write(terms, r)
+            values.pending = (terms, q, v)
+
+        def _complete_force(self, values) -> None:
+            """u of the plant path's pending terms, from the plant."""
+            if values.pending is None:
+                return
+            terms, q, v = values.pending
+            values.u[:] = self._plant_force(terms, q, v)
+            values.pending = None
+
+        def _float_force(self, context, output):
+            output.SetFromVector(self._force_of(self._values.Eval(context)))
+
+        def _force_of(self, values) -> np.ndarray:
+            """The force output's value of a context's _StageValues: u."""
+            if values.pending is not None:
+                self._complete_force(values)
+            return values.u
+
+        def _float_output(self, name):
+            """The output `name`'s calc: a copy of its view (_StageValues)."""
+            values = self._values
+
+            def calc(context, output):
+                output.SetFromVector(getattr(values.Eval(context), name))
+
+            return calc
 
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.
@@ -1054,16 +1230,19 @@ def PathTrackingController_(T):
             stage (the free-space monitor's witness) costs no kinematics
             update, and the next stage at that q none either."""
             if self._chain is not None:
-                # as the plant context keeps q: the latest q's points are kept
-                positions = q.tolist()
-                if positions != self._chain_positions:
-                    self.kinematics_updates += 1
-                    # with the Jacobians, for the next stage at this q
-                    self._chain_points, self._chain_jacobians = (
-                        self._chain.positions_and_jacobians(q)
-                    )
-                    self._chain_positions = positions
-                points = self._chain_points
+                # the latest stage's points when it was at q (kept by _kept_q)
+                chain = self._chain
+                self.kinematics_updates += stage_kernel.points_at(
+                    _floats(q),
+                    self._kept_q,
+                    self._P,
+                    self._Jp,
+                    chain.topology,
+                    chain.geometry,
+                    chain.point_bodies,
+                    chain.point_offsets,
+                )
+                points = self._P.copy()
                 return points if self._points is not None else points[0]
             self._set_positions(q)
             if self._points is not None:
@@ -1083,44 +1262,13 @@ def PathTrackingController_(T):
             context.SetContinuousState(self.initial_state(q, r))
 
         def _calc_rate_terms(self, context, abstract_value):
+            # AutoDiffXd: the generic code on the plant
             x = self._state_port.Eval(context)
             t = context.get_time()
-            g, r = context.get_continuous_state_vector().CopyToVector().tolist()
-            values = (t, g, r, *x.tolist()) if T is float else None
-            # Drake's IntegratorBase::StepOnceErrorControlledAtMost takes
-            # mutable access to the continuous state to save it, which marks
-            # this entry out of date at the start of every step, although the
-            # inputs still equal those at which the loggers evaluated it at
-            # the end of the previous step. Comparing values is cheaper than
-            # evaluating again.
-            previous = abstract_value.get_value().inputs.values
-            if values is not None and values == previous:
-                return
-            if values is not None and not all(map(math.isfinite, values)):
-                # The plant model asserts (and aborts the process) on
-                # non-finite positions or velocities: fail here, in Python.
-                raise ValueError(
-                    f"non-finite controller input at t = {t:.6g} s: "
-                    f"estimated_state = {x.tolist()}, (g, r) = ({g}, {r})"
-                )
+            g, r = context.get_continuous_state_vector().CopyToVector()
             q, v = x[: self._nq], x[self._nq :]
             self.rate_term_computations += 1
-            # float: one compiled call (the chain's stage, or the kernel on
-            # the plant's kinematics); the generic code on the plant serves
-            # where it declines (outside the interior of F, at qbar = 0, near
-            # a circle) and for AutoDiffXd
-            terms = point = None
-            if self._stage is not None:
-                terms = self._stage_rate_terms(t, q, v, g, r)
-            elif T is float:
-                point = self._path.evaluate(r)
-                terms = self._kernel_rate_terms(t, q, v, g, point)
-            if terms is not None:
-                terms.inputs = ControllerInputs(t, q, v, g, r, values)
-                abstract_value.set_value(terms)
-                return
-            if point is None:
-                point = self._path.evaluate(r)
+            point = self._path.evaluate(r)
             qbar = q - point.phi
             W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
             terms = path_rate(
@@ -1134,31 +1282,24 @@ def PathTrackingController_(T):
                 qbar=qbar,
                 params=self._params,
             )
-            terms.inputs = ControllerInputs(t, q, v, g, r, values)
+            terms.inputs = ControllerInputs(t, q, v, g, r, None)
             abstract_value.set_value(terms)
 
         def _calc_terms(self, context, abstract_value):
             rate_terms = self._rate_terms.Eval(context)
-            # The rate terms are a new object whenever their inputs changed.
-            if abstract_value.get_value().inputs is rate_terms.inputs:
-                return
             t, q, v, g, _, _ = rate_terms.inputs
-            if rate_terms.phi_ddot is None:
-                terms = _with_acceleration(
-                    t=t,
-                    g=g,
-                    point=rate_terms.point,
-                    terms=rate_terms,
-                    params=self._params,
-                )
-            else:
-                # The kernel computed rddot and phi_ddot with the rate terms;
-                # u depends on the same inputs, so it joins the same object.
-                terms = rate_terms
-            if terms.u is not None:
-                # the stage computed u with the rate terms
-                abstract_value.set_value(terms)
-                return
+            terms = _with_acceleration(
+                t=t,
+                g=g,
+                point=rate_terms.point,
+                terms=rate_terms,
+                params=self._params,
+            )
+            terms.u = self._plant_force(terms, q, v)
+            abstract_value.set_value(terms)
+
+        def _plant_force(self, terms, q, v) -> np.ndarray:
+            """u of (19) for `terms`, with the plant's M, C phi_dot, tau_g."""
             plant, plant_context = self._plant, self._plant_context
             self._set_positions(q)
             M = plant.CalcMassMatrix(plant_context)
@@ -1172,7 +1313,7 @@ def PathTrackingController_(T):
                 if self._has_gravity
                 else None
             )
-            terms.u = generalized_force(
+            return generalized_force(
                 M=M,
                 C_phi_dot=(bias_plus - bias_minus) / 4.0,
                 D=self._D,
@@ -1181,7 +1322,6 @@ def PathTrackingController_(T):
                 params=self._params,
                 tau_g=tau_g,
             )
-            abstract_value.set_value(terms)
 
         def _calc_force(self, context, output):
             output.SetFromVector(self._terms.Eval(context).u)
@@ -1204,6 +1344,9 @@ def PathTrackingController_(T):
             output.SetAtIndex(0, context.get_continuous_state_vector().GetAtIndex(0))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if T is float:
+                derivatives.SetFromVector(self._values.Eval(context).derivatives)
+                return
             terms = self._rate_terms.Eval(context)
             derivatives.SetFromVector([terms.gdot, terms.rdot])
 

@@ -39,8 +39,11 @@ SCALARS = 6
 BLOCKS = 9
 """phi, phi', phi'', qbar, dW/dqbar, dW/dphi, qbar_dot, phi_dot, phi_ddot."""
 
-OK, PATH_DECLINED, KERNEL_DECLINED = 0, 1, 2
-"""The stage functions' return codes."""
+OK, PATH_DECLINED, KERNEL_DECLINED, UNCHANGED, NOT_FINITE = 0, 1, 2, 3, 4
+"""The stage functions' return codes: computed; declined (the path point out
+of reach; the kernel outside the interior of F, at qbar = 0 or near a
+circle); the inputs equal those of the last call (nothing written); an input
+not finite (nothing written)."""
 
 GIVEN_POINT, TWO_LINK_CIRCLE = 0, 1
 """path_kind: the caller evaluated the path (phi, dphi, ddphi, v, dv are
@@ -50,6 +53,97 @@ given), or the two-link circle's closed form at r from path_constants."""
 def rate_layout(n: int) -> int:
     """The length of the rate terms' array for n joints."""
     return SCALARS + BLOCKS * n
+
+
+def memory_layout(n: int) -> int:
+    """The length of a context's input memory for n joints: valid, t, g, r
+    and the estimated state (q, v)."""
+    return 4 + 2 * n
+
+
+@compiled
+def remember_inputs(t, x, state, memory):
+    """UNCHANGED if (t, (g, r), x) equal the memory's (memory[0] = 1 when it
+    holds any); NOT_FINITE, forgetting, if any is not finite; else OK, with
+    the memory holding them. Equality as Python's floats' (-0 = 0, NaN never
+    equal)."""
+    m = x.size
+    if (
+        memory[0] == 1.0
+        and memory[1] == t
+        and memory[2] == state[0]
+        and memory[3] == state[1]
+    ):
+        same = True
+        for i in range(m):
+            if memory[4 + i] != x[i]:
+                same = False
+                break
+        if same:
+            return UNCHANGED
+    finite = np.isfinite(t) and np.isfinite(state[0]) and np.isfinite(state[1])
+    for i in range(m):
+        finite = finite and np.isfinite(x[i])
+    if not finite:
+        memory[0] = 0.0
+        return NOT_FINITE
+    memory[0], memory[1], memory[2], memory[3] = 1.0, t, state[0], state[1]
+    for i in range(m):
+        memory[4 + i] = x[i]
+    return OK
+
+
+@compiled
+def points_at(q, kept_q, P, Jp, topology, geometry, point_bodies, point_offsets):
+    """The chain's points and Jacobians at q into P and Jp, unless kept_q
+    (valid flag, then q) says they hold them already. Returns whether it
+    computed them (a kinematics update)."""
+    n = q.size
+    if kept_q[0] == 1.0:
+        same = True
+        for i in range(n):
+            if kept_q[1 + i] != q[i]:
+                same = False
+                break
+        if same:
+            return False
+    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    kept_q[0] = 1.0
+    for i in range(n):
+        kept_q[1 + i] = q[i]
+    return True
+
+
+@compiled
+def _kept(q, kept_q, reads_points):
+    """Whether P and Jp hold the points at q already (see points_at)."""
+    if not reads_points or kept_q[0] != 1.0:
+        return False
+    for i in range(q.size):
+        if kept_q[1 + i] != q[i]:
+            return False
+    return True
+
+
+@compiled
+def _finish(code, q, v, state, out, u, xdot, path_parameter, reference, friction):
+    """After a rate stage: the time derivatives (gdot, rdot), the outputs
+    (r, rdot) and (phi, phi_dot), and the friction the law compensates
+    (friction = (c, v_s, compensates): u += c tanh(v / v_s), as
+    coulomb_friction.coulomb_friction_force with the opposite sign)."""
+    if code != OK:
+        return
+    n = q.size
+    xdot[0], xdot[1] = out[2], out[1]
+    path_parameter[0], path_parameter[1] = state[1], out[1]
+    phi, phi_dot = SCALARS, SCALARS + 7 * n
+    for i in range(n):
+        reference[i] = out[phi + i]
+        reference[n + i] = out[phi_dot + i]
+    coefficients, smoothing, compensates = friction
+    if compensates:
+        for i in range(n):
+            u[i] += coefficients[i] * np.tanh(v[i] / smoothing)
 
 
 @compiled
@@ -348,6 +442,228 @@ def pairs_rate_stage(
             u,
         )
     return OK
+
+
+@compiled
+def sphere_stage(
+    t,
+    x,
+    state,
+    memory,
+    check_inputs,
+    kept_q,
+    path_kind,
+    path_constants,
+    given_phi,
+    given_dphi,
+    given_ddphi,
+    given_v,
+    given_dv,
+    topology,
+    geometry,
+    point_bodies,
+    point_offsets,
+    dimension,
+    centers,
+    signs,
+    squared_radii,
+    near,
+    law,
+    kappa,
+    lam,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+    P,
+    Jp,
+    out,
+    force_arguments,
+    u,
+    xdot,
+    path_parameter,
+    reference,
+    friction,
+):
+    """A controller evaluation of a SphereWorld in one call: the inputs
+    compared with the context's memory (with `check_inputs`; UNCHANGED then
+    writes nothing), sphere_rate_stage with the force, and _finish's
+    outputs. P and Jp are the controller's points at kept_q (shared with
+    robot_points): kept when q equals it, else computed and kept_q set.
+    Returns (code, whether the points were computed)."""
+    if check_inputs:
+        code = remember_inputs(t, x, state, memory)
+        if code != OK:
+            return code, False
+    n = x.size // 2
+    q, v = x[:n], x[n:]
+    reads_points = law != 2
+    kept = _kept(q, kept_q, reads_points)
+    kept_q[0] = 0.0  # P and Jp are about to change
+    code = sphere_rate_stage(
+        t,
+        q,
+        v,
+        state[0],
+        state[1],
+        path_kind,
+        path_constants,
+        given_phi,
+        given_dphi,
+        given_ddphi,
+        given_v,
+        given_dv,
+        topology,
+        geometry,
+        point_bodies,
+        point_offsets,
+        dimension,
+        centers,
+        signs,
+        squared_radii,
+        near,
+        law,
+        kappa,
+        lam,
+        k,
+        gamma1,
+        gamma2,
+        gamma3,
+        gamma4,
+        D2,
+        P,
+        Jp,
+        kept,
+        out,
+        force_arguments,
+        True,
+        u,
+    )
+    computed = reads_points and not kept and code != PATH_DECLINED
+    if computed or kept:
+        kept_q[0] = 1.0
+        for i in range(n):
+            kept_q[1 + i] = q[i]
+    _finish(code, q, v, state, out, u, xdot, path_parameter, reference, friction)
+    return code, computed
+
+
+@compiled
+def pairs_stage(
+    t,
+    x,
+    state,
+    memory,
+    check_inputs,
+    kept_q,
+    path_kind,
+    path_constants,
+    given_phi,
+    given_dphi,
+    given_ddphi,
+    given_v,
+    given_dv,
+    topology,
+    geometry,
+    point_bodies,
+    point_offsets,
+    dimension,
+    pair_point,
+    kinds,
+    centers,
+    rotations,
+    inverse_axes,
+    exponents,
+    sizes2,
+    signs,
+    saturations,
+    limit_index,
+    limit_lower,
+    limit_upper,
+    law,
+    kappa,
+    lam,
+    k,
+    gamma1,
+    gamma2,
+    gamma3,
+    gamma4,
+    D2,
+    P,
+    Jp,
+    out,
+    force_arguments,
+    u,
+    xdot,
+    path_parameter,
+    reference,
+    friction,
+):
+    """sphere_stage for a ShapeWorld: pairs_rate_stage in its place."""
+    if check_inputs:
+        code = remember_inputs(t, x, state, memory)
+        if code != OK:
+            return code, False
+    n = x.size // 2
+    q, v = x[:n], x[n:]
+    kept = _kept(q, kept_q, True)
+    kept_q[0] = 0.0  # P and Jp are about to change
+    code = pairs_rate_stage(
+        t,
+        q,
+        v,
+        state[0],
+        state[1],
+        path_kind,
+        path_constants,
+        given_phi,
+        given_dphi,
+        given_ddphi,
+        given_v,
+        given_dv,
+        topology,
+        geometry,
+        point_bodies,
+        point_offsets,
+        dimension,
+        pair_point,
+        kinds,
+        centers,
+        rotations,
+        inverse_axes,
+        exponents,
+        sizes2,
+        signs,
+        saturations,
+        limit_index,
+        limit_lower,
+        limit_upper,
+        law,
+        kappa,
+        lam,
+        k,
+        gamma1,
+        gamma2,
+        gamma3,
+        gamma4,
+        D2,
+        P,
+        Jp,
+        kept,
+        out,
+        force_arguments,
+        True,
+        u,
+    )
+    computed = not kept and code != PATH_DECLINED
+    if computed or kept:
+        kept_q[0] = 1.0
+        for i in range(n):
+            kept_q[1 + i] = q[i]
+    _finish(code, q, v, state, out, u, xdot, path_parameter, reference, friction)
+    return code, computed
 
 
 @compiled

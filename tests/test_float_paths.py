@@ -7,6 +7,8 @@ agree with the general route to 1e-12, and the controller's caching of
 unchanged inputs must never return stale values.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
@@ -143,11 +145,49 @@ def test_interleaved_contexts_do_not_share_stale_values():
     )
 
 
-def test_time_derivatives_do_not_compute_the_force_terms():
-    # Behind a zero-order hold the force is read once per sample period, the
-    # derivatives at every integrator stage: they must not need M or rddot.
+def _plant_path_dut():
+    """make_dut's controller on the plant path (the compiled chain off)."""
     dut = make_dut()
+    params = dataclasses.replace(dut.params, chain_model=False)
+    plant, frame, path, world = dut._init_args[:4]
+    return type(dut)(plant, frame, path, world, params)
+
+
+def test_on_the_plant_path_time_derivatives_do_not_compute_the_force():
+    # Behind a zero-order hold the force is read once per sample period, the
+    # derivatives at every integrator stage: on the plant path (where M and
+    # the bias terms are Python calls into the plant) they must not need M.
+    dut = _plant_path_dut()
+    assert not dut.uses_chain_model
+    calls = []
+    plant_force = dut._plant_force
+    dut._plant_force = lambda *a: calls.append(1) or plant_force(*a)
     context = evaluate(dut, *STATES[1])
+    dut.EvalTimeDerivatives(context)
+    dut.GetOutputPort("navigation_value").Eval(context)
+    assert calls == []
+    u = dut.GetOutputPort("generalized_force").Eval(context)
+    assert calls == [1]
+    dut.GetOutputPort("generalized_force").Eval(context)
+    assert calls == [1]
+    # the same force as the chain's stage computes with the derivatives
+    reference = make_dut()
+    want = reference.GetOutputPort("generalized_force").Eval(
+        evaluate(reference, *STATES[1])
+    )
+    assert_close(u, want)
+
+
+def test_autodiff_time_derivatives_do_not_compute_the_force_terms():
+    # AutoDiffXd keeps two cache entries: the rate terms, and the force's.
+    dut = make_dut().ToAutoDiffXd()
+    t, q, v, g, r = STATES[1]
+    context = dut.CreateDefaultContext()
+    context.SetTime(t)
+    context.SetContinuousState([AutoDiffXd(g), AutoDiffXd(r)])
+    dut.get_input_port().FixValue(
+        context, [AutoDiffXd(x) for x in np.concatenate([q, v])]
+    )
     dut.EvalTimeDerivatives(context)
     dut.GetOutputPort("navigation_value").Eval(context)
     assert not dut._rate_terms.is_out_of_date(context)

@@ -126,7 +126,7 @@ def test_where_the_stage_declines_the_general_code_serves():
     x = np.concatenate([phi, np.zeros(2)])
     stage = staged._stage
     out = np.empty(stage.size)
-    code = stage.function(
+    code = stage_kernel.sphere_rate_stage(
         1.0,
         phi.copy(),
         np.zeros(2),
@@ -161,7 +161,7 @@ def test_a_circle_point_out_of_reach_is_declined_and_named():
     constants = stage.path_constants.copy()
     constants[2] = 10.0  # a radius of 10 m: every point is out of reach
     q, v = run.q[5], run.v[5]
-    code = stage.function(
+    code = stage_kernel.sphere_rate_stage(
         1.0,
         q,
         v,
@@ -183,23 +183,21 @@ def test_a_circle_point_out_of_reach_is_declined_and_named():
 
 
 def test_kept_terms_are_never_overwritten():
-    # Each stage writes a new array: terms kept from an earlier context keep
-    # their values when the controller evaluates another one.
+    # Each context's terms live in arrays the next evaluation overwrites;
+    # EvalControlTerms hands out copies, which keep their values.
     staged, _, run = _controllers("paper_experiment.yaml", "proposed")
     x = np.hstack([run.q, run.v])
-    value = AbstractValue.Make(ControlTerms())
     context = staged.CreateDefaultContext()
     staged.get_input_port().FixValue(context, x[3])
     context.SetTime(run.t[3])
     context.SetContinuousState([run.g[3], run.r[3]])
-    staged._calc_rate_terms(context, value)
-    kept = value.get_value()
+    kept = staged.EvalControlTerms(context)
     copy = {field: np.copy(getattr(kept, field)) for field in FIELDS}
     staged.get_input_port().FixValue(context, x[9])
     context.SetTime(run.t[9])
     context.SetContinuousState([run.g[9], run.r[9]])
-    staged._calc_rate_terms(context, value)
-    assert value.get_value() is not kept
+    later = staged.EvalControlTerms(context)
+    assert later is not kept and later.W != kept.W
     for field in FIELDS:
         np.testing.assert_array_equal(getattr(kept, field), copy[field])
 
@@ -208,27 +206,37 @@ def test_kept_terms_are_never_overwritten():
 def test_robot_points_at_the_latest_stage_are_that_stage_s(name):
     # The free-space monitor's witness asks robot_points(q) at the end of a
     # step, where the integrator's last stage evaluated the controller: the
-    # stage's points serve it, and they are the chain's positions at q.
+    # stage's points serve it (no kinematics update), and they are the
+    # chain's positions at q.
     staged, _, run = _controllers(name, "proposed")
     x = np.hstack([run.q, run.v])
     i = run.t.size // 2
     _terms(staged, run.t[i], x[i], [run.g[i], run.r[i]])
     q = x[i, : run.q.shape[1]]
-    kept = staged._chain_points
+    updates = staged.kinematics_updates
     got = staged.robot_points(q.copy())
+    assert staged.kinematics_updates == updates
     expected = staged._chain.positions(q)
     if got.ndim == 1:  # a SphereWorld: the end effector alone
         expected = expected[0]
-        assert np.shares_memory(got, kept)
-    else:
-        assert got is kept
     np.testing.assert_array_equal(got, expected)
-    # at another q the points are computed afresh
+    # at another q the points are computed afresh (one update)
     other = q + 0.01
     np.testing.assert_array_equal(
         np.atleast_2d(staged.robot_points(other)),
         staged._chain.positions(other)[: np.atleast_2d(got).shape[0]],
     )
+    assert staged.kinematics_updates == updates + 1
+    # and the next stage at that q reuses them, with the same terms as a
+    # controller that computes them itself
+    y = x[i].copy()
+    y[: q.size] = other
+    a = _terms(staged, run.t[i], y, [run.g[i], run.r[i]])
+    assert staged.kinematics_updates == updates + 1
+    fresh, _, _ = _controllers(name, "proposed")
+    b = _terms(fresh, run.t[i], y, [run.g[i], run.r[i]])
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_array_equal(a[2], b[2])
 
 
 def _cbf_controllers(friction=False):
