@@ -18,10 +18,8 @@ import warnings
 
 import numpy as np
 import pytest
-from pydrake.common.value import AbstractValue
 
 from systems import stage_kernel
-from systems.path_tracking_controller import ControlTerms
 from tests.conftest import REPO
 
 RELATIVE = 1e-13
