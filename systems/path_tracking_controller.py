@@ -41,7 +41,7 @@ from systems.navigation_function import (
     quadratic_value_and_gradients,
     shape_navigation_value_and_gradients,
 )
-from systems.reference_path import CirclePath, PathPoint, ReferencePath
+from systems.reference_path import CirclePath, PathPoint, ReferencePath, TaskSpacePath
 
 LAWS = ("proposed", "naive", "quadratic")
 """proposed: (33); naive: rdot = v(r) with the navigation function (Section
@@ -518,9 +518,12 @@ def _stage_arguments(
 ) -> _StageArguments:
     """The stage kernel's arguments for this path, chain and world."""
     n = chain.nv
+    table = path.table_constants() if isinstance(path, TaskSpacePath) else None
     if type(path) is CirclePath:
         kind = stage_kernel.TWO_LINK_CIRCLE
         constants = np.array([float(c) for c in path._point_constants])
+    elif table is not None:
+        kind, constants = stage_kernel.TABLE, table
     else:
         kind, constants = stage_kernel.GIVEN_POINT, np.zeros(0)
     chain_arguments = (

@@ -338,6 +338,55 @@ class CirclePath(ReferencePath):
 
 
 @float_kernel.compiled
+def table_point(r, c):
+    """TaskSpacePath.evaluate for a float r from table_constants' array c:
+    (ok, phi, phi', phi'', v, v'), ok False outside an open path's domain.
+    The same operations in the same order as evaluate (the quintic Hermite
+    is the same compiled function), the speed terms' sums as loops."""
+    start, step, period, speed, task_law = c[0], c[1], c[2], c[3], c[4] != 0.0
+    rows, n, d = int(c[5]), int(c[6]), int(c[7])
+    o = 8
+    winding = c[o : o + n]
+    o += n
+    a, b = c[o : o + d], c[o + d : o + 2 * d]
+    o += 2 * d
+    table_r = c[o : o + rows]
+    o += rows
+    size = rows * n
+    phi_table = c[o : o + size].reshape(rows, n)
+    dphi_table = c[o + size : o + 2 * size].reshape(rows, n)
+    ddphi_table = c[o + 2 * size : o + 3 * size].reshape(rows, n)
+    nothing = np.zeros(n)
+    lap = 0.0
+    if not np.isnan(period):
+        lap = math.floor((r - start) / period)
+    elif not table_r[0] <= r <= table_r[rows - 1]:
+        return False, nothing, nothing, nothing, 0.0, 0.0
+    s = r - lap * period if lap != 0.0 else r
+    shift = lap * period if lap != 0.0 else 0.0
+    j = int(((r - shift) - start) // step)
+    j = min(max(j, 0), rows - 2)
+    u = (s - table_r[j]) / step
+    phi, dphi, ddphi = _quintic_hermite(u, step, phi_table, dphi_table, ddphi_table, j)
+    if lap != 0.0:
+        phi = phi + lap * winding
+    if task_law:
+        cos_r, sin_r = math.cos(r), math.sin(r)
+        tangent, curvature = np.empty(d), np.empty(d)
+        for i in range(d):
+            tangent[i] = b[i] * cos_r - a[i] * sin_r
+            curvature[i] = -a[i] * cos_r - b[i] * sin_r
+    else:
+        tangent, curvature = dphi, ddphi
+    norm2, along = 0.0, 0.0
+    for i in range(tangent.size):
+        norm2 += tangent[i] * tangent[i]
+        along += tangent[i] * curvature[i]
+    norm = math.sqrt(norm2)
+    return True, phi, dphi, ddphi, speed / norm, -speed * along / (norm2 * norm)
+
+
+@float_kernel.compiled
 def _two_link_circle_point(
     r, center_x, center_y, radius, sense, l1, l2, elbow, a, ca, sa, task_law, speed
 ):
@@ -594,6 +643,38 @@ class TaskSpacePath(_CurvePath):
     def table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(r_j, phi(r_j), phi'(r_j), phi''(r_j)) of the tabulated branch."""
         return self._r.copy(), self._phi.copy(), self._dphi.copy(), self._ddphi.copy()
+
+    def table_constants(self) -> np.ndarray | None:
+        """evaluate()'s data as one array for :func:`table_point` (the
+        controller's compiled stage), or None where evaluate needs Python
+        (a subclass's own evaluate, or the task speed law on a curve other
+        than a circle)."""
+        from systems.task_curves import CircleCurve
+
+        if type(self).evaluate is not TaskSpacePath.evaluate:
+            return None
+        task_law = self.speed_law == "task"
+        if task_law and type(self.curve) is not CircleCurve:
+            return None
+        rows, n = self._phi.shape
+        d = self.curve.dimension
+        a = self.curve._a if task_law else np.zeros(d)
+        b = self.curve._b if task_law else np.zeros(d)
+        period = math.nan if self.period is None else float(self.period)
+        header = [self._start, self._step, period, self.speed, float(task_law)]
+        return np.concatenate(
+            [
+                header,
+                [rows, n, d],
+                self._winding,
+                a,
+                b,
+                self._r,
+                self._phi.ravel(),
+                self._dphi.ravel(),
+                self._ddphi.ravel(),
+            ]
+        ).astype(float)
 
     def _solve_at(self, r: float, guess: np.ndarray) -> np.ndarray:
         from systems.kinematics import IKError

@@ -31,7 +31,7 @@ from systems.float_kernel import (
     pairs_rate_and_acceleration,
     rate_and_acceleration,
 )
-from systems.reference_path import _two_link_circle_point
+from systems.reference_path import _two_link_circle_point, table_point
 
 SCALARS = 6
 """W, rdot, gdot, rddot, v(r), v'(r): the rate terms' array's first entries."""
@@ -45,9 +45,10 @@ of reach; the kernel outside the interior of F, at qbar = 0 or near a
 circle); the inputs equal those of the last call (nothing written); an input
 not finite (nothing written)."""
 
-GIVEN_POINT, TWO_LINK_CIRCLE = 0, 1
+GIVEN_POINT, TWO_LINK_CIRCLE, TABLE = 0, 1, 2
 """path_kind: the caller evaluated the path (phi, dphi, ddphi, v, dv are
-given), or the two-link circle's closed form at r from path_constants."""
+given), the two-link circle's closed form at r from path_constants, or a
+tabulated path (reference_path.table_point) from path_constants."""
 
 
 def rate_layout(n: int) -> int:
@@ -166,6 +167,8 @@ def _path_point(r, path_kind, path_constants, phi, dphi, ddphi, path_v, path_dv)
             c[10] != 0.0,
             c[11],
         )
+    if path_kind == TABLE:
+        return table_point(r, path_constants)
     return True, phi, dphi, ddphi, path_v, path_dv
 
 

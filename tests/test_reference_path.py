@@ -441,3 +441,81 @@ def test_an_open_task_path_refuses_r_outside_its_domain(arm_kinematics, speed_la
         np.testing.assert_allclose(
             arm_kinematics.forward(dut.evaluate(r).phi), point, atol=1e-6
         )
+
+
+def _assert_table_point_is_evaluate(dut, rs):
+    """table_point (the stage's compiled evaluation) against evaluate: phi,
+    phi' and phi'' take the same operations (the same compiled quintic), so
+    they are equal; v and v' sum the speed terms' dot products in a loop
+    where evaluate calls numpy's dot, so they may differ in the last bits
+    (4 ulp of their size)."""
+    from systems.reference_path import table_point
+
+    constants = dut.table_constants()
+    assert constants is not None
+    for r in rs:
+        ok, phi, dphi, ddphi, v, dv = table_point(float(r), constants)
+        want = dut.evaluate(float(r))
+        assert ok
+        np.testing.assert_array_equal(phi, want.phi)
+        np.testing.assert_array_equal(dphi, want.dphi)
+        np.testing.assert_array_equal(ddphi, want.ddphi)
+        assert abs(v - want.v) <= 4 * np.spacing(abs(want.v))
+        assert abs(dv - want.dv) <= 4 * np.spacing(max(abs(want.dv), abs(v)))
+
+
+@pytest.mark.parametrize("name", ["spatial_arm.yaml", "panda.yaml"])
+def test_the_compiled_table_point_is_evaluate(name):
+    # Three laps either side, and the table's own points (the interval
+    # boundaries, where j rounds).
+    from diagrams import robot
+    from diagrams.scenario import load_scenario
+    from tests.conftest import REPO
+
+    scenario = load_scenario(REPO / "models" / name, check_navigation_function=False)
+    plant = robot.load_plant(scenario.arm.urdf)
+    kinematics = robot.plant_kinematics(scenario, plant)
+    dut = robot.reference_path(scenario, kinematics, None)
+    nodes = dut.table[0]
+    rs = np.concatenate(
+        [
+            np.random.default_rng(1).uniform(-6 * np.pi, 6 * np.pi, 300),
+            nodes[::37],
+            nodes[::53] + 2 * np.pi,
+        ]
+    )
+    _assert_table_point_is_evaluate(dut, rs)
+
+
+@pytest.mark.parametrize("speed_law", ["task", "joint"])
+def test_the_compiled_table_point_of_a_circle_path(arm_kinematics, speed_law):
+    dut = generic_circle_path(arm_kinematics, "clockwise", speed_law)
+    rs = np.random.default_rng(2).uniform(-4 * np.pi, 4 * np.pi, 200)
+    _assert_table_point_is_evaluate(dut, rs)
+
+
+def test_the_compiled_table_point_declines_outside_an_open_domain(arm_kinematics):
+    # The joint speed law on an open spline: compiled (the task law would need
+    # the spline's Drake trajectory, so evaluate serves it: no constants).
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from systems.reference_path import table_point
+    from systems.task_curves import TrajectoryCurve
+
+    points = np.array([[0.82, 0.05], [0.68, 0.27], [0.38, 0.3]]).T
+    curve = PiecewisePolynomial.CubicShapePreserving([0.0, 1.0, 2.0], points)
+    paths = {
+        law: TaskSpacePath(
+            curve=TrajectoryCurve(curve, periodic=False),
+            kinematics=arm_kinematics,
+            guess=ARM.inverse(points[:, 0]),
+            speed=0.3,
+            speed_law=law,
+        )
+        for law in ("task", "joint")
+    }
+    assert paths["task"].table_constants() is None
+    dut = paths["joint"]
+    _assert_table_point_is_evaluate(dut, np.linspace(0.0, 2.0, 41))
+    for r in (-0.01, 2.0 + 1e-6, 2.5):
+        assert not table_point(r, dut.table_constants())[0]
