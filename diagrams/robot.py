@@ -18,12 +18,14 @@ Which inverse kinematics:
 """
 
 import dataclasses
+import os
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from models import load_arm
+from models import ConfigureParser, load_arm
 from systems.cbf_qp_controller import CBF_QP, CbfQpController
 from systems.kinematics import PlantKinematics
 from systems.navigation_function import SphereWorld
@@ -145,6 +147,66 @@ def reference_path(
             speed=p.speed,
             speed_law=p.speed_law,
         )
+    # a tabulated branch (seconds for the Panda) is built once per process
+    # for the same model file and keys: validation and the diagram share it
+    key = _tabulated_path_key(scenario)
+    cached = _TABULATED_PATHS.get(key)
+    if cached is not None:
+        return cached
+    path = _tabulated_path(scenario, kinematics, two_link)
+    _TABULATED_PATHS[key] = path
+    while len(_TABULATED_PATHS) > _TABULATED_PATHS_KEPT:
+        _TABULATED_PATHS.pop(next(iter(_TABULATED_PATHS)))
+    return path
+
+
+_TABULATED_PATHS: dict = {}
+_TABULATED_PATHS_KEPT = 8
+"""The latest tabulated paths (TaskSpacePath, PostureTaskPath), by
+_tabulated_path_key. A path is immutable once tabulated."""
+
+
+def _tabulated_path_key(scenario) -> tuple:
+    """What a tabulated path depends on: the model file (by name and
+    modification time and size, so that an edited file is tabulated
+    afresh), the end-effector frame, the task dimension, and the path and
+    initial keys it reads (the guess, the elbow, the posture rule's seed and
+    rest posture)."""
+    p, init = scenario.path, scenario.initial
+    urdf = scenario.arm.urdf
+    filename = urdf
+    if "://" in urdf:
+        parser = Parser(MultibodyPlant(0.0))
+        ConfigureParser(parser)
+        filename = parser.package_map().ResolveUrl(urdf)
+    stat = os.stat(filename)
+    return (
+        urdf,
+        os.path.abspath(filename),
+        stat.st_mtime_ns,
+        stat.st_size,
+        scenario.arm.end_effector_frame,
+        task_dimension(scenario),
+        repr(scenario.path),
+        repr(scenario.initial.elbow),
+        repr(scenario.initial.joint_guess),
+        # the posture rule's seed and rest posture, which may fall back on
+        # initial.joints (and only then depend on the start)
+        repr(
+            next(
+                (
+                    v
+                    for v in (init.joint_guess, p.rest_posture, init.joints)
+                    if v is not None
+                ),
+                None,
+            )
+        ),
+    )
+
+
+def _tabulated_path(scenario, kinematics, two_link) -> ReferencePath:
+    p = scenario.path
     curve = task_curve(p)
     if is_redundant(scenario, kinematics):
         return PostureTaskPath(

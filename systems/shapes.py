@@ -39,6 +39,8 @@ from numbers import Integral, Real
 import numpy as np
 from pydrake.math import RollPitchYaw
 
+from systems.float_kernel import compiled
+
 
 @dataclass(frozen=True)
 class Sphere:
@@ -500,13 +502,84 @@ def _superellipsoid_signed_distance(shape: Superellipsoid, rows: np.ndarray):
     outside = norms > 1.0
     inside = norms < 1.0
     if np.any(outside):
-        distances[outside] = _outside_distance(y[outside], a, shape.exponent)
+        distances[outside] = _outside_distance(
+            np.ascontiguousarray(y[outside]), np.ascontiguousarray(a), shape.exponent
+        )
     if np.any(inside):
         distances[inside] = -_inside_distance(y[inside], a, shape.exponent)
     return distances
 
 
-def _outside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
+@compiled
+def _power_norm_row(v, exponent):
+    """_power_norm of one row, in a compiled loop."""
+    d = v.size
+    if exponent == 2.0:
+        total = 0.0
+        for j in range(d):
+            total += v[j] * v[j]
+        return math.sqrt(total)
+    largest = 0.0
+    for j in range(d):
+        largest = max(largest, abs(v[j]))
+    safe = largest if largest > 0.0 else 1.0
+    total = 0.0
+    for j in range(d):
+        total += (abs(v[j]) / safe) ** exponent
+    return largest * total ** (1.0 / exponent)
+
+
+@compiled
+def _outside_ratios(tau, eta, a, offsets, p, r, w):
+    """r_j, the root in (0, 1] of r + kappa_j r^(p-1) = 1 with log kappa_j =
+    tau + offsets_j, and w_j = kappa_j r_j^(p-1) (= 1 - r_j without the
+    cancellation), into r and w."""
+    d = eta.size
+    mu_scale = math.exp(tau)
+    for j in range(d):
+        log_kappa = tau + offsets[j]
+        mu = mu_scale / (a[j] * a[j])
+        # Both 1 and kappa^(-1/(p-1)) bound the root from above, and Newton's
+        # method on the convex increasing r + kappa r^(p-1) - 1 started above
+        # the root descends to it monotonically.
+        root = min(1.0, math.exp(-log_kappa / (p - 1)))
+        for _ in range(60):
+            value = _kappa_r_pm1(mu, eta[j], root, log_kappa, p)
+            step = (root + value - 1.0) / (1.0 + (p - 1) * value / root)
+            root = root - step
+            if abs(step) <= 1e-16 * root:
+                break
+        r[j] = root
+        w[j] = _kappa_r_pm1(mu, eta[j], root, log_kappa, p)
+
+
+@compiled
+def _kappa_r_pm1(mu, eta, r, log_kappa, p):
+    """kappa r^(p-1): mu zeta^(p-2) r has the rounding of a few products;
+    exp of the logarithms loses |log kappa| eps, but cannot overflow."""
+    direct = mu * (eta * r) ** (p - 2) * r
+    if math.isfinite(direct):
+        return direct
+    return math.exp(log_kappa + (p - 1) * math.log(r))
+
+
+@compiled
+def _outside_residual(tau, eta, a, offsets, p, r, w, zeta):
+    """(n(zeta(tau)) - 1, its derivative in tau), with r and w written."""
+    _outside_ratios(tau, eta, a, offsets, p, r, w)
+    d = eta.size
+    for j in range(d):
+        zeta[j] = eta[j] * r[j]
+    n = _power_norm_row(zeta, float(p))
+    slope = 0.0
+    for j in range(d):
+        dr_dtau = -w[j] * r[j] / (r[j] + (p - 1) * w[j])
+        slope += (zeta[j] / n) ** (p - 1) * eta[j] * dr_dtau
+    return n - 1.0, slope
+
+
+@compiled
+def _outside_distance(y, a, p):
     """Distance from points y >= 0 (rows, outside) to the surface.
 
     The closest point z satisfies y - z = lambda grad S(z). With eta = y / a,
@@ -515,83 +588,58 @@ def _outside_distance(y: np.ndarray, a: np.ndarray, p: int) -> np.ndarray:
     r_j + kappa_j r_j^(p-1) = 1 with kappa_j = t eta_j^(p-2) / a_j^2, one root
     in (0, 1] that decreases with t. n(zeta(t)) - 1 then decreases from
     n(eta) - 1 > 0 to -1, and its root gives the closest point. The unknown is
-    tau = log t, as t spans many decades between points near and far.
+    tau = log t, as t spans many decades between points near and far. One
+    point at a time, compiled: safeguarded Newton in tau (bisection where a
+    step leaves the bracket), Newton in each r_j.
     """
     m, d = y.shape
-    eta = y / a
-    with np.errstate(divide="ignore"):
-        log_eta = np.log(eta)
-    # log kappa_j = tau + offsets_j; eta_j = 0 leaves r_j = 1 (zeta_j = 0).
-    if p > 2:
-        offsets = (p - 2) * log_eta - 2.0 * np.log(a)
-    else:
-        offsets = np.broadcast_to(-2.0 * np.log(a), (m, d))
-
-    def ratios(tau, rows):
-        log_kappa = tau[:, np.newaxis] + offsets[rows]
-        mu = np.exp(tau)[:, np.newaxis] / (a * a)
-        eta_rows = eta[rows]
-
-        def kappa_r_pm1(r):
-            # mu zeta^(p-2) r has the rounding of a few products; exp of the
-            # logarithms loses |log kappa| eps, but cannot overflow.
-            with np.errstate(over="ignore", invalid="ignore"):
-                direct = mu * (eta_rows * r) ** (p - 2) * r
-            finite = np.isfinite(direct)
-            if finite.all():  # the logarithms' form is needed only on overflow
-                return direct
-            return np.where(finite, direct, np.exp(log_kappa + (p - 1) * np.log(r)))
-
-        # Both 1 and kappa^(-1/(p-1)) bound the root from above, and Newton's
-        # method on the convex increasing r + kappa r^(p-1) - 1 started above
-        # the root descends to it monotonically.
-        with np.errstate(over="ignore"):
-            r = np.minimum(1.0, np.exp(-log_kappa / (p - 1)))
-        for _ in range(60):
-            w = kappa_r_pm1(r)
-            step = (r + w - 1.0) / (1.0 + (p - 1) * w / r)
-            r = r - step
-            if np.all(np.abs(step) <= 1e-16 * r):
+    result = np.empty(m)
+    eta, offsets = np.empty(d), np.empty(d)
+    r, w, zeta = np.empty(d), np.empty(d), np.empty(d)
+    smallest_a = a.min()
+    for i in range(m):
+        widest, norm2 = -np.inf, 0.0
+        for j in range(d):
+            eta[j] = y[i, j] / a[j]
+            # log kappa_j = tau + offsets_j; eta_j = 0 leaves r_j = 1
+            # (zeta_j = 0)
+            if p > 2:
+                log_eta = math.log(eta[j]) if eta[j] > 0.0 else -np.inf
+                offsets[j] = (p - 2) * log_eta - 2.0 * math.log(a[j])
+            else:
+                offsets[j] = -2.0 * math.log(a[j])
+            widest = max(widest, eta[j] * a[j] * a[j])
+            norm2 += y[i, j] * y[i, j]
+        # At t_hi = d^((p-1)/p) max_j(eta_j a_j^2), zeta_j^p <= 1/d for every
+        # j, so the residual is <= 0; at e^-200 t_hi it is positive for every
+        # point not within rounding of the surface.
+        hi = ((p - 1.0) / p) * math.log(d) + math.log(widest)
+        lo = hi - 200.0
+        # t ~ distance * a: a first guess from the radial gap.
+        gap = math.sqrt(norm2) * (1.0 - 1.0 / _power_norm_row(eta, float(p)))
+        guess = gap * smallest_a
+        tau = math.log(guess) if guess > 0.0 else lo
+        tau = min(max(tau, lo), hi)
+        for _ in range(200):
+            f, df = _outside_residual(tau, eta, a, offsets, p, r, w, zeta)
+            if f > 0.0:
+                lo = tau
+            else:
+                hi = tau
+            newton = tau - f / df if df != 0.0 else np.nan
+            new = newton if lo <= newton <= hi else 0.5 * (lo + hi)
+            if f == 0.0:
+                new = tau
+            done = abs(new - tau) <= 1e-13 or hi - lo <= 1e-13
+            tau = new
+            if done:
                 break
-        # At the root 1 - r = kappa r^(p-1): w carries 1 - r without the
-        # cancellation, which keeps near-surface distances relatively exact.
-        return r, kappa_r_pm1(r)
-
-    def residual(tau, rows):
-        r, w = ratios(tau, rows)
-        zeta = eta[rows] * r
-        n = _power_norm(zeta, p)
-        dr_dtau = -w * r / (r + (p - 1) * w)
-        dn_dzeta = (zeta / n[:, np.newaxis]) ** (p - 1)
-        return n - 1.0, np.sum(dn_dzeta * eta[rows] * dr_dtau, axis=1), w
-
-    # At t_hi = d^((p-1)/p) max_j(eta_j a_j^2), zeta_j^p <= 1/d for every j, so
-    # the residual is <= 0; at e^-200 t_hi it is positive for every point not
-    # within rounding of the surface.
-    hi = ((p - 1.0) / p) * math.log(d) + np.log(np.max(eta * a * a, axis=1))
-    lo = hi - 200.0
-    # t ~ distance * a: a first guess from the radial gap.
-    radial_gap = np.linalg.norm(y, axis=1) * (1.0 - 1.0 / _power_norm(eta, p))
-    with np.errstate(divide="ignore"):
-        tau = np.clip(np.log(radial_gap * np.min(a)), lo, hi)
-    active = np.arange(m)
-    for _ in range(200):
-        f, df, _ = residual(tau[active], active)
-        t_act, lo_act, hi_act = tau[active], lo[active], hi[active]
-        lo_act = np.where(f > 0.0, t_act, lo_act)
-        hi_act = np.where(f > 0.0, hi_act, t_act)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            newton = t_act - f / df
-        bracketed = (newton >= lo_act) & (newton <= hi_act)
-        new = np.where(bracketed, newton, 0.5 * (lo_act + hi_act))
-        new = np.where(f == 0.0, t_act, new)
-        done = (np.abs(new - t_act) <= 1e-13) | (hi_act - lo_act <= 1e-13)
-        tau[active], lo[active], hi[active] = new, lo_act, hi_act
-        active = active[~done]
-        if not active.size:
-            break
-    _, _, w = residual(tau, np.arange(m))
-    return np.sqrt(np.sum((y * w) ** 2, axis=1))
+        _outside_residual(tau, eta, a, offsets, p, r, w, zeta)
+        total = 0.0
+        for j in range(d):
+            total += (y[i, j] * w[j]) ** 2
+        result[i] = math.sqrt(total)
+    return result
 
 
 # The bracketed refinements. Golden-section search evaluates one point per
