@@ -67,7 +67,8 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import SystemScalarConverter
 
-from systems import stage_kernel
+from systems import float_kernel, stage_kernel
+from systems.chain_model import _floats
 from systems.coulomb_friction import coulomb_friction_force
 from systems.kinematics import RobotPoints
 from systems.navigation_function import (
@@ -712,6 +713,14 @@ class CbfQpController(PathTrackingController_[float]):
             slack_penalty=cbf.slack_penalty,
         )
         self._statistics = QpStatistics()
+        if isinstance(world, ShapeWorld):
+            # pairs_barrier_stage's arrays (with the chain model): the pairs'
+            # (without the saturations: a row's h is O_m itself) and the
+            # joint limits'
+            self._barrier_pairs = (
+                *float_kernel.pair_arrays(world)[:-1],
+                *float_kernel.limit_arrays(world),
+            )
         if isinstance(world, SphereWorld):
             # sphere_barrier_stage's arrays (with the chain model)
             self._barrier_centers = np.ascontiguousarray(world.centers, dtype=float)
@@ -765,7 +774,7 @@ class CbfQpController(PathTrackingController_[float]):
 
     def barrier_terms(self, q: np.ndarray, v: np.ndarray) -> BarrierRows:
         """The CBF rows at joint position q and velocity v."""
-        if self._chain is not None and self._model_points is None:
+        if self._chain is not None:
             rows = self._chain_barrier_terms(q, v)
             if rows is not None:
                 return rows
@@ -806,10 +815,15 @@ class CbfQpController(PathTrackingController_[float]):
         )
 
     def _chain_barrier_terms(self, q, v) -> BarrierRows | None:
-        """barrier_rows from the chain model in one compiled call
-        (stage_kernel.sphere_barrier_stage), or None near a circle."""
+        """barrier_rows (pair_barrier_rows for a ShapeWorld) from the chain
+        model in one compiled call (stage_kernel.sphere_barrier_stage,
+        pairs_barrier_stage), or None near a circle of a SphereWorld."""
         chain, world, p = self._chain, self.world, self.params
-        n, rows = q.size, world.centers.shape[0]
+        n = q.size
+        if self._model_points is not None:
+            rows = len(world.pairs) + len(world.joint_limits)
+        else:
+            rows = world.centers.shape[0]
         extra = np.zeros(n)
         if p.compensates_friction:
             extra = coulomb_friction_force(
@@ -817,6 +831,29 @@ class CbfQpController(PathTrackingController_[float]):
             )
         A, b = np.empty((rows, n)), np.empty(rows)
         h, h_dot, h_ddot_free = np.empty(rows), np.empty(rows), np.empty(rows)
+        if self._model_points is not None:
+            stage_kernel.pairs_barrier_stage(
+                _floats(q),
+                _floats(v),
+                chain.topology,
+                chain.geometry,
+                chain.reflected_inertia,
+                chain.gravity,
+                chain.point_bodies,
+                chain.point_offsets,
+                chain.dimension,
+                *self._barrier_pairs,
+                self._model_damping,
+                self._model_gravity,
+                extra,
+                float(self._cbf.alpha),
+                A,
+                b,
+                h,
+                h_dot,
+                h_ddot_free,
+            )
+            return BarrierRows(A=A, b=b, h=h, h_dot=h_dot, h_ddot_free=h_ddot_free)
         ok = stage_kernel.sphere_barrier_stage(
             q,
             v,

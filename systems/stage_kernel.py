@@ -26,6 +26,8 @@ import numpy as np
 
 from systems.chain_model import bias_into, dynamics_into, points_into
 from systems.float_kernel import (
+    _factor_into,
+    _shape_coordinate,
     compiled,
     force,
     pairs_rate_and_acceleration,
@@ -771,14 +773,7 @@ def sphere_barrier_stage(
         q, v, topology, geometry, point_bodies, point_offsets, bias, accelerations
     )
     p, J, Jdot_v = P[0], Jp[0], accelerations[0]
-    drift = np.empty(n)
-    for j in range(n):
-        drift[j] = -bias[j] - D[j, j] * v[j] + extra_drift[j]
-        for k in range(n):
-            if k != j:
-                drift[j] -= D[j, k] * v[k]
-        if with_gravity:
-            drift[j] += tau_g[j]
+    drift = _drift(v, bias, D, extra_drift, with_gravity, tau_g)
     xdot = np.zeros(dimension)
     for r in range(dimension):
         for j in range(n):
@@ -807,6 +802,31 @@ def sphere_barrier_stage(
                 s += 2.0 * signs[i] * (p[r] - centers[i, r]) * J[r, j]
             G[j, i] = s
         h[i], h_dot[i], h_ddot_free[i] = value, hd, hdd
+    _finish_rows(M, G, drift, alpha, A, b, h, h_dot, h_ddot_free)
+    return True
+
+
+@compiled
+def _drift(v, bias, D, extra_drift, with_gravity, tau_g):
+    """tau_g - C(q, v) v - D v + extra_drift: qdd = M^-1 (u + drift)."""
+    n = v.size
+    drift = np.empty(n)
+    for j in range(n):
+        drift[j] = -bias[j] - D[j, j] * v[j] + extra_drift[j]
+        for k in range(n):
+            if k != j:
+                drift[j] -= D[j, k] * v[k]
+        if with_gravity:
+            drift[j] += tau_g[j]
+    return drift
+
+
+@compiled
+def _finish_rows(M, G, drift, alpha, A, b, h, h_dot, h_ddot_free):
+    """A = (M^-1 G)^T, h_ddot_free += A drift and b, from G's columns
+    (grad_q h_i = J^T grad_x O_i) and the rows' h, h_dot and motion terms
+    (in h_ddot_free)."""
+    n, rows = G.shape
     X = _cholesky_solve(M, G)  # M^-1 J^T grad_x O_i, column i
     for i in range(rows):
         along = 0.0
@@ -815,4 +835,163 @@ def sphere_barrier_stage(
             along += X[j, i] * drift[j]
         h_ddot_free[i] += along
         b[i] = -(h_ddot_free[i] + 2.0 * alpha * h_dot[i] + alpha * alpha * h[i])
-    return True
+
+
+@compiled
+def _hessian_quadratic(
+    kind, x, xdot, center, rotation, inverse_axes, exponent, size2, sign
+):
+    """xdot^T Hess_x O xdot for a pair's function O (pair_factor's): 2 sign
+    |xdot|^2 for a sphere; for a superellipsoid, with y = R^T (x - c),
+    w = y / a, t = max |w_j|, v = w / t and T = sum v_j^p,
+
+        Hess_w n^2 = 2 T^(2/p - 2) [(2 - p) v^(p-1) (v^(p-1))^T
+                                    + (p - 1) T diag(v^(p-2))]
+
+    (cbf_qp_controller.shape_hessian, which derives it; 2 I for p = 2, 0 at
+    the centre), and xdot^T Hess_x O xdot = sign a_min^2 zd^T Hess_w n^2 zd
+    with zd = (R^T xdot) / a."""
+    d = x.size
+    if kind == 0:
+        total = 0.0
+        for j in range(d):
+            total += xdot[j] * xdot[j]
+        return 2.0 * sign * total
+    zd = np.empty(d)
+    for j in range(d):
+        rate = 0.0
+        for i in range(d):
+            rate += rotation[i, j] * xdot[i]
+        zd[j] = rate * inverse_axes[j]
+    if exponent == 2:
+        total = 0.0
+        for j in range(d):
+            total += zd[j] * zd[j]
+        return sign * size2 * 2.0 * total
+    w = np.empty(d)
+    t = 0.0
+    for j in range(d):
+        w[j] = _shape_coordinate(x, center, rotation, j) * inverse_axes[j]
+        t = max(t, abs(w[j]))
+    if t == 0.0:
+        return 0.0
+    T, along, diagonal = 0.0, 0.0, 0.0
+    for j in range(d):
+        v = w[j] / t
+        v_pm2 = v ** (exponent - 2)
+        T += v_pm2 * v * v
+        along += v_pm2 * v * zd[j]
+        diagonal += v_pm2 * zd[j] * zd[j]
+    quadratic = (2.0 * T ** (2.0 / exponent - 2.0)) * (
+        (2.0 - exponent) * along * along + ((exponent - 1.0) * T) * diagonal
+    )
+    return sign * size2 * quadratic
+
+
+@compiled
+def pairs_barrier_stage(
+    q,
+    v,
+    topology,
+    geometry,
+    reflected,
+    gravity,
+    point_bodies,
+    point_offsets,
+    dimension,
+    pair_point,
+    kinds,
+    centers,
+    rotations,
+    inverse_axes,
+    exponents,
+    sizes2,
+    signs,
+    limit_index,
+    limit_lower,
+    limit_upper,
+    D,
+    with_gravity,
+    extra_drift,
+    alpha,
+    A,
+    b,
+    h,
+    h_dot,
+    h_ddot_free,
+):
+    """The cbf_qp law's rows of a ShapeWorld at (q, v), into A, b, h, h_dot,
+    h_ddot_free: cbf_qp_controller.pair_barrier_rows (one row per (point,
+    shape) pair, O_m = pair_factor's, then one per joint limit) with every
+    point's p_j, J_j, Jdot_j v and M, the bias term and tau_g from the chain.
+    drift as for sphere_barrier_stage."""
+    n = q.size
+    count = point_bodies.size
+    P = np.empty((count, dimension))
+    Jp = np.empty((count, dimension, n))
+    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
+    M, Cv, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
+    dynamics_into(q, v, v, topology, geometry, reflected, gravity, M, Cv, tau_g)
+    bias = np.empty(n)
+    accelerations = np.empty((count, dimension))
+    bias_into(
+        q, v, topology, geometry, point_bodies, point_offsets, bias, accelerations
+    )
+    drift = _drift(v, bias, D, extra_drift, with_gravity, tau_g)
+    xdot = np.zeros((count, dimension))
+    for c in range(count):
+        for r in range(dimension):
+            for j in range(n):
+                xdot[c, r] += Jp[c, r, j] * v[j]
+    pairs = pair_point.size
+    rows = pairs + limit_index.size
+    G = np.zeros((n, rows))  # (grad_x O_m^T J_j)^T
+    gradient = np.empty(dimension)
+    for m in range(pairs):
+        c = pair_point[m]
+        x = P[c]
+        value = _factor_into(
+            x,
+            kinds[m],
+            centers[m],
+            rotations[m],
+            inverse_axes[m],
+            exponents[m],
+            sizes2[m],
+            signs[m],
+            gradient,
+        )
+        hd, motion = 0.0, 0.0
+        for r in range(dimension):
+            hd += gradient[r] * xdot[c, r]
+            motion += gradient[r] * accelerations[c, r]
+        motion += _hessian_quadratic(
+            kinds[m],
+            x,
+            xdot[c],
+            centers[m],
+            rotations[m],
+            inverse_axes[m],
+            exponents[m],
+            sizes2[m],
+            signs[m],
+        )
+        for j in range(n):
+            s = 0.0
+            for r in range(dimension):
+                s += gradient[r] * Jp[c, r, j]
+            G[j, m] = s
+        h[m], h_dot[m], h_ddot_free[m] = value, hd, motion
+    # a joint limit's factor L(q) = (q_i - lower)(upper - q_i) / h^2:
+    # grad L = e_i (upper + lower - 2 q_i) / h^2, Hess L = -2 e_i e_i^T / h^2
+    for e in range(limit_index.size):
+        m, i = pairs + e, limit_index[e]
+        lower, upper = limit_lower[e], limit_upper[e]
+        half = 0.5 * (upper - lower)
+        h2 = half * half
+        slope = (upper + lower - 2.0 * q[i]) / h2
+        G[i, m] = slope
+        h[m] = (q[i] - lower) * (upper - q[i]) / h2
+        h_dot[m] = slope * v[i]
+        h_ddot_free[m] = -2.0 * v[i] * v[i] / h2
+    _finish_rows(M, G, drift, alpha, A, b, h, h_dot, h_ddot_free)

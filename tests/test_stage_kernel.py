@@ -311,3 +311,49 @@ def factor_values_at(world, p):
     to the scale of its rounding, p is from each circle (negative outside)."""
     squared = np.sum((p - world.centers) ** 2, axis=1)
     return world.signs * (squared - world.radii**2) / (world.radii**2 + squared)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "paper_arm_shapes.yaml",
+        "spatial_arm_links.yaml",
+        "panda.yaml",
+        "mobile_base_room.yaml",
+    ],
+)
+def test_compiled_pair_barrier_rows_are_the_plants(name):
+    # pairs_barrier_stage computes cbf_qp_controller.pair_barrier_rows (every
+    # (point, shape) pair, superellipsoids among them, and the Panda's joint
+    # limits) from the chain's points, Jacobians, Jdot v, M, bias term and
+    # tau_g, with pair_factor's scaling (t = max |w_j| for shape_function's
+    # power of two) and the Hessian's quadratic form summed directly. Both
+    # round at about 1e-15 relative, and M^-1 may amplify that by its
+    # condition number: 1e-12 of each row's scale, where the largest
+    # difference measured at these states is 2.4e-15 (the spatial arm).
+    from diagrams.path_tracking import make_path_tracking_diagram
+    from diagrams.run_scenario import simulate
+    from diagrams.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario(REPO / "models" / name, check_navigation_function=False)
+    run = simulate(scenario=scenario, duration=0.3).trajectory
+    scenario.controller.law = "cbf_qp"
+    scenario.implementation.chain_model = False
+    plant_path = make_path_tracking_diagram(scenario)[1].controller
+    scenario.implementation.chain_model = True
+    chained = make_path_tracking_diagram(scenario)[1].controller
+    assert chained._chain is not None and chained._model_points is not None
+    rng = np.random.default_rng(3)
+    for i in np.linspace(0, run.t.size - 1, 8).astype(int):
+        q = run.q[i]
+        v = run.v[i] + rng.normal(scale=0.5, size=q.size)
+        a = chained._chain_barrier_terms(q, v)
+        b = plant_path.barrier_terms(q, v)
+        for field in ("A", "b", "h", "h_dot", "h_ddot_free"):
+            got, expected = getattr(a, field), getattr(b, field)
+            scale = max(1.0, float(np.abs(expected).max()))
+            np.testing.assert_allclose(
+                got, expected, rtol=0, atol=1e-12 * scale, err_msg=field
+            )
