@@ -718,8 +718,8 @@ class CbfQpController(PathTrackingController_[float]):
             # (without the saturations: a row's h is O_m itself) and the
             # joint limits'
             self._barrier_pairs = (
-                *float_kernel.pair_arrays(world)[:-1],
-                *float_kernel.limit_arrays(world),
+                float_kernel.pair_arrays(world)[:-1],
+                float_kernel.limit_arrays(world),
             )
         if isinstance(world, SphereWorld):
             # sphere_barrier_stage's arrays (with the chain model)
@@ -831,17 +831,20 @@ class CbfQpController(PathTrackingController_[float]):
             )
         A, b = np.empty((rows, n)), np.empty(rows)
         h, h_dot, h_ddot_free = np.empty(rows), np.empty(rows), np.empty(rows)
+        chain_arguments = (
+            chain.topology,
+            chain.geometry,
+            chain.reflected_inertia,
+            chain.gravity,
+            chain.point_bodies,
+            chain.point_offsets,
+            chain.dimension,
+        )
         if self._model_points is not None:
             stage_kernel.pairs_barrier_stage(
                 _floats(q),
                 _floats(v),
-                chain.topology,
-                chain.geometry,
-                chain.reflected_inertia,
-                chain.gravity,
-                chain.point_bodies,
-                chain.point_offsets,
-                chain.dimension,
+                *chain_arguments,
                 *self._barrier_pairs,
                 self._model_damping,
                 self._model_gravity,
@@ -857,13 +860,7 @@ class CbfQpController(PathTrackingController_[float]):
         ok = stage_kernel.sphere_barrier_stage(
             q,
             v,
-            chain.topology,
-            chain.geometry,
-            chain.reflected_inertia,
-            chain.gravity,
-            chain.point_bodies,
-            chain.point_offsets,
-            chain.dimension,
+            *chain_arguments,
             self._barrier_centers,
             self._barrier_signs,
             self._barrier_squared_radii,

@@ -899,17 +899,8 @@ def pairs_barrier_stage(
     point_bodies,
     point_offsets,
     dimension,
-    pair_point,
-    kinds,
-    centers,
-    rotations,
-    inverse_axes,
-    exponents,
-    sizes2,
-    signs,
-    limit_index,
-    limit_lower,
-    limit_upper,
+    pairs,
+    limits,
     D,
     with_gravity,
     extra_drift,
@@ -924,7 +915,12 @@ def pairs_barrier_stage(
     h_ddot_free: cbf_qp_controller.pair_barrier_rows (one row per (point,
     shape) pair, O_m = pair_factor's, then one per joint limit) with every
     point's p_j, J_j, Jdot_j v and M, the bias term and tau_g from the chain.
-    drift as for sphere_barrier_stage."""
+    pairs: float_kernel.pair_arrays without the saturations (a row's h is
+    O_m itself); limits: float_kernel.limit_arrays. drift as for
+    sphere_barrier_stage."""
+    pair_point, kinds, centers, rotations, inverse_axes, exponents = pairs[:6]
+    sizes2, signs = pairs[6], pairs[7]
+    limit_index, limit_lower, limit_upper = limits
     n = q.size
     count = point_bodies.size
     P = np.empty((count, dimension))
@@ -943,11 +939,11 @@ def pairs_barrier_stage(
         for r in range(dimension):
             for j in range(n):
                 xdot[c, r] += Jp[c, r, j] * v[j]
-    pairs = pair_point.size
-    rows = pairs + limit_index.size
+    count_pairs = pair_point.size
+    rows = count_pairs + limit_index.size
     G = np.zeros((n, rows))  # (grad_x O_m^T J_j)^T
     gradient = np.empty(dimension)
-    for m in range(pairs):
+    for m in range(count_pairs):
         c = pair_point[m]
         x = P[c]
         value = _factor_into(
@@ -985,7 +981,7 @@ def pairs_barrier_stage(
     # a joint limit's factor L(q) = (q_i - lower)(upper - q_i) / h^2:
     # grad L = e_i (upper + lower - 2 q_i) / h^2, Hess L = -2 e_i e_i^T / h^2
     for e in range(limit_index.size):
-        m, i = pairs + e, limit_index[e]
+        m, i = count_pairs + e, limit_index[e]
         lower, upper = limit_lower[e], limit_upper[e]
         half = 0.5 * (upper - lower)
         h2 = half * half

@@ -337,7 +337,9 @@ def test_compiled_pair_barrier_rows_are_the_plants(name):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        scenario = load_scenario(REPO / "models" / name, check_navigation_function=False)
+        scenario = load_scenario(
+            REPO / "models" / name, check_navigation_function=False
+        )
     run = simulate(scenario=scenario, duration=0.3).trajectory
     scenario.controller.law = "cbf_qp"
     scenario.implementation.chain_model = False
