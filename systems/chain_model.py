@@ -657,6 +657,43 @@ def bias_into(q, v, topology, geometry, bodies, offsets, tau, accelerations):
 
 
 @compiled
+def barrier_dynamics_into(
+    q,
+    v,
+    topology,
+    geometry,
+    reflected,
+    gravity,
+    bodies,
+    offsets,
+    P,
+    Jp,
+    M,
+    bias,
+    tau_g,
+    accelerations,
+):
+    """What the cbf_qp law's rows need, from one kinematics pass: the points'
+    positions and Jacobians, M(q), C(q, v) v, tau_g(q) and the points'
+    Jdot v (points_into's, dynamics_into's and bias_into's numbers)."""
+    nb = topology.shape[0]
+    R_WB, p_WB = np.empty((nb, 3, 3)), np.empty((nb, 3))
+    axis_W, origin_W, S = np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 6))
+    _kinematics(q, topology, geometry, R_WB, p_WB, axis_W, origin_W, S)
+    _points_into(topology, p_WB, R_WB, axis_W, origin_W, bodies, offsets, P, Jp)
+    _gravity_into(topology, geometry, axis_W, origin_W, R_WB, p_WB, gravity, tau_g)
+    mass, h, J = np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3))
+    _inertias(geometry, R_WB, p_WB, mass, h, J)
+    Vv, IVv = np.empty((nb, 6)), np.empty((nb, 6))
+    _twists(topology, S, v, Vv, IVv, mass, h, J)
+    A, F = np.empty((nb, 6)), np.empty((nb, 6))
+    _bias_into(topology, S, mass, h, J, v, Vv, IVv, A, F, bias)
+    _point_accelerations_into(p_WB, R_WB, Vv, A, bodies, offsets, accelerations)
+    # the composite inertias overwrite the bodies': last
+    _mass_matrix_into(topology, S, mass, h, J, reflected, M)
+
+
+@compiled
 def stage_into(
     q, v, topology, geometry, reflected, gravity, bodies, offsets, P, Jp, M, C, tau_g
 ):

@@ -24,7 +24,7 @@ dW/dqbar, dW/dphi, qbar_dot, phi_dot, phi_ddot of n = nq values each.
 
 import numpy as np
 
-from systems.chain_model import bias_into, dynamics_into, points_into
+from systems.chain_model import barrier_dynamics_into, dynamics_into, points_into
 from systems.float_kernel import (
     _factor_into,
     _shape_coordinate,
@@ -762,15 +762,24 @@ def sphere_barrier_stage(
     """
     n = q.size
     count = point_bodies.size
-    P = np.empty((count, dimension))
-    Jp = np.empty((count, dimension, n))
-    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
-    M, Cv, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
-    dynamics_into(q, v, v, topology, geometry, reflected, gravity, M, Cv, tau_g)
-    bias = np.empty(n)
+    P, Jp = np.empty((count, dimension)), np.empty((count, dimension, n))
+    M, bias, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
     accelerations = np.empty((count, dimension))
-    bias_into(
-        q, v, topology, geometry, point_bodies, point_offsets, bias, accelerations
+    barrier_dynamics_into(
+        q,
+        v,
+        topology,
+        geometry,
+        reflected,
+        gravity,
+        point_bodies,
+        point_offsets,
+        P,
+        Jp,
+        M,
+        bias,
+        tau_g,
+        accelerations,
     )
     p, J, Jdot_v = P[0], Jp[0], accelerations[0]
     drift = _drift(v, bias, D, extra_drift, with_gravity, tau_g)
@@ -923,15 +932,24 @@ def pairs_barrier_stage(
     limit_index, limit_lower, limit_upper = limits
     n = q.size
     count = point_bodies.size
-    P = np.empty((count, dimension))
-    Jp = np.empty((count, dimension, n))
-    points_into(q, topology, geometry, point_bodies, point_offsets, P, Jp)
-    M, Cv, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
-    dynamics_into(q, v, v, topology, geometry, reflected, gravity, M, Cv, tau_g)
-    bias = np.empty(n)
+    P, Jp = np.empty((count, dimension)), np.empty((count, dimension, n))
+    M, bias, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
     accelerations = np.empty((count, dimension))
-    bias_into(
-        q, v, topology, geometry, point_bodies, point_offsets, bias, accelerations
+    barrier_dynamics_into(
+        q,
+        v,
+        topology,
+        geometry,
+        reflected,
+        gravity,
+        point_bodies,
+        point_offsets,
+        P,
+        Jp,
+        M,
+        bias,
+        tau_g,
+        accelerations,
     )
     drift = _drift(v, bias, D, extra_drift, with_gravity, tau_g)
     xdot = np.zeros((count, dimension))
