@@ -761,11 +761,7 @@ def sphere_barrier_stage(
     with error-free arithmetic, and the caller's plant path serves.
     """
     n = q.size
-    count = point_bodies.size
-    P, Jp = np.empty((count, dimension)), np.empty((count, dimension, n))
-    M, bias, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
-    accelerations = np.empty((count, dimension))
-    barrier_dynamics_into(
+    P, Jp, M, bias, tau_g, accelerations = _barrier_dynamics(
         q,
         v,
         topology,
@@ -774,12 +770,7 @@ def sphere_barrier_stage(
         gravity,
         point_bodies,
         point_offsets,
-        P,
-        Jp,
-        M,
-        bias,
-        tau_g,
-        accelerations,
+        dimension,
     )
     p, J, Jdot_v = P[0], Jp[0], accelerations[0]
     drift = _drift(v, bias, D, extra_drift, with_gravity, tau_g)
@@ -813,6 +804,35 @@ def sphere_barrier_stage(
         h[i], h_dot[i], h_ddot_free[i] = value, hd, hdd
     _finish_rows(M, G, drift, alpha, A, b, h, h_dot, h_ddot_free)
     return True
+
+
+@compiled
+def _barrier_dynamics(
+    q, v, topology, geometry, reflected, gravity, point_bodies, point_offsets, dimension
+):
+    """(P, Jp, M, C v, tau_g, Jdot v of every point): barrier_dynamics_into's,
+    into new arrays."""
+    n, count = q.size, point_bodies.size
+    P, Jp = np.empty((count, dimension)), np.empty((count, dimension, n))
+    M, bias, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
+    accelerations = np.empty((count, dimension))
+    barrier_dynamics_into(
+        q,
+        v,
+        topology,
+        geometry,
+        reflected,
+        gravity,
+        point_bodies,
+        point_offsets,
+        P,
+        Jp,
+        M,
+        bias,
+        tau_g,
+        accelerations,
+    )
+    return P, Jp, M, bias, tau_g, accelerations
 
 
 @compiled
@@ -932,10 +952,7 @@ def pairs_barrier_stage(
     limit_index, limit_lower, limit_upper = limits
     n = q.size
     count = point_bodies.size
-    P, Jp = np.empty((count, dimension)), np.empty((count, dimension, n))
-    M, bias, tau_g = np.empty((n, n)), np.empty(n), np.empty(n)
-    accelerations = np.empty((count, dimension))
-    barrier_dynamics_into(
+    P, Jp, M, bias, tau_g, accelerations = _barrier_dynamics(
         q,
         v,
         topology,
@@ -944,12 +961,7 @@ def pairs_barrier_stage(
         gravity,
         point_bodies,
         point_offsets,
-        P,
-        Jp,
-        M,
-        bias,
-        tau_g,
-        accelerations,
+        dimension,
     )
     drift = _drift(v, bias, D, extra_drift, with_gravity, tau_g)
     xdot = np.zeros((count, dimension))
