@@ -53,6 +53,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
+    ConstantVectorSource,
     FirstOrderLowPassFilter,
     LogVectorOutput,
     TrajectorySource,
@@ -60,6 +61,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from diagrams import robot
 from diagrams.atomic_files import write_json_atomically
 from diagrams.path_tracking import (
     PathTrackingHandles,
@@ -296,6 +298,79 @@ def time_inverse_dynamics(
         t=log.sample_times().copy(),
         x=log.data().T.copy(),
     )
+
+
+def make_plain_plant_loop(scenario: Scenario, *, reading_floor: bool) -> Diagram:
+    """The least closed loop of Drake's C++ InverseDynamicsController: the
+    scenario's plant alone (no SceneGraph), its velocity filter and hold, a
+    constant set point and no loggers; with `reading_floor`, a ReadingFloor
+    beside the controller. Against the twin's loop, it shows what the twin's
+    other parts (SceneGraph, the loggers, the trajectory source) add to the
+    floor a Python controller pays."""
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", robot.load_plant(scenario.arm.urdf))
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    impl = scenario.implementation
+    estimated_state, _ = add_velocity_filter(
+        builder, plant.get_state_output_port(), impl.filter_time_constant, nq, nv
+    )
+    controller = builder.AddNamedSystem(
+        "controller",
+        InverseDynamicsController(
+            robot.load_plant(scenario.arm.urdf),
+            kp=np.full(nq, TWIN_KP),
+            ki=np.zeros(nq),
+            kd=np.full(nv, TWIN_KD),
+            has_reference_acceleration=False,
+        ),
+    )
+    set_point = builder.AddNamedSystem(
+        "set_point",
+        ConstantVectorSource(np.concatenate([PLAIN_SET_POINT[:nq], np.zeros(nv)])),
+    )
+    builder.Connect(
+        set_point.get_output_port(), controller.get_input_port_desired_state()
+    )
+    builder.Connect(estimated_state, controller.get_input_port_estimated_state())
+    if reading_floor:
+        floor = builder.AddNamedSystem("reading_floor", ReadingFloor(nq + nv))
+        builder.Connect(estimated_state, floor.get_input_port())
+    torque, _ = add_torque_hold(
+        builder, controller.get_output_port_generalized_force(), impl.sample_period, nv
+    )
+    builder.Connect(torque, plant.get_actuation_input_port())
+    diagram = builder.Build()
+    diagram.set_name("plain_plant_loop")
+    return diagram
+
+
+PLAIN_SET_POINT = np.array([0.3, 0.3, 0.3])
+"""The plain-plant loop's set point [rad] (its first nq entries)."""
+
+
+def plain_plant_floor(scenario: Scenario, duration: float, repeats: int) -> dict:
+    """The reading floor in the plain-plant loop: the wall time of the loop
+    with a ReadingFloor against the loop alone (the same steps), median of
+    `repeats` runs of `duration` seconds each."""
+
+    def wall(reading_floor):
+        diagram = make_plain_plant_loop(scenario, reading_floor=reading_floor)
+        simulator, seconds = _advance(diagram, scenario, duration, lambda c: None)
+        return seconds, simulator.get_integrator().get_num_steps_taken()
+
+    runs = {False: [], True: []}
+    for _ in range(repeats):
+        for reading_floor in runs:
+            runs[reading_floor].append(wall(reading_floor))
+    cpp = statistics.median(seconds for seconds, _ in runs[False])
+    floor = statistics.median(seconds for seconds, _ in runs[True])
+    return {
+        "cpp_s": cpp,
+        "floor_s": floor,
+        "steps": runs[False][0][1],
+        "floor_steps": runs[True][0][1],
+        "reading_floor_ratio": floor / cpp,
+    }
 
 
 def compare_with_inverse_dynamics(
@@ -681,6 +756,13 @@ def run(
     continuous, _ = compare_with_inverse_dynamics(
         continuous_configuration(scenario), duration, repeats
     )
+    say("the reading floor in the plain-plant loop, experiment and continuous")
+    plain_floor = {
+        "experiment": plain_plant_floor(scenario, duration, repeats),
+        "continuous": plain_plant_floor(
+            continuous_configuration(scenario), duration, repeats
+        ),
+    }
     say("one controller evaluation")
     _, handles = make_path_tracking_diagram(scenario)
     controller = handles.controller
@@ -785,6 +867,7 @@ def run(
             "float_kernel": True,
             "experiment": experiment,
             "continuous": continuous,
+            "plain_plant_floor": plain_floor,
             "spatial_arm": spatial,
             "panda": panda,
             "chain_experiment": chain_experiment,
@@ -871,7 +954,7 @@ def format_table(results: dict) -> str:
             f"{results['ratio_continuous']:.2f}",
             "<= 1.5",
         ),
-        *_reading_floor_rows(e, c),
+        *_reading_floor_rows(e, c, d.get("plain_plant_floor")),
         (
             "one controller evaluation (output + derivatives)",
             f"{results['controller_eval_us']:.1f} us "
@@ -935,12 +1018,14 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def _reading_floor_rows(experiment: dict, continuous: dict) -> list:
+def _reading_floor_rows(experiment: dict, continuous: dict, plain=None) -> list:
     """The framework's floor (absent from a benchmark.json of an older
-    version): the twin with a ReadingFloor beside it, against the twin."""
+    version): the twin with a ReadingFloor beside it, against the twin; and
+    the same in the plain-plant loop (no SceneGraph, loggers or trajectory
+    source), where the benchmark.json has it."""
     if "reading_floor_ratio" not in experiment:
         return []
-    return [
+    rows = [
         (
             "floor: the C++ twin plus a Python LeafSystem that only reads its "
             "input and state, against the twin: experiment / continuous",
@@ -949,6 +1034,17 @@ def _reading_floor_rows(experiment: dict, continuous: dict) -> list:
             "",
         )
     ]
+    if plain:
+        rows.append(
+            (
+                "floor in the plain-plant loop (the plant alone, the C++ "
+                "controller at a set point, no loggers): experiment / continuous",
+                f"{plain['experiment']['reading_floor_ratio']:.2f} / "
+                f"{plain['continuous']['reading_floor_ratio']:.2f}",
+                "",
+            )
+        )
+    return rows
 
 
 def _later_rows(details: dict) -> list:

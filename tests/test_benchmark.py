@@ -85,6 +85,12 @@ def test_command_line_quick(tmp_path):
     )
     assert details["experiment"]["reading_floor_ratio"] > 0.0
     assert "| floor: the C++ twin plus a Python LeafSystem" in completed.stdout
+    # the plain-plant loop's floor: the same steps with and without the
+    # ReadingFloor (it has no dynamics of its own to change them)
+    for plain in details["plain_plant_floor"].values():
+        assert plain["steps"] == plain["floor_steps"] > 0
+        assert plain["reading_floor_ratio"] > 0.0
+    assert "| floor in the plain-plant loop" in completed.stdout
     assert set(details["cbf_qp"]) == {"plant_us", "chain_us", "chain_quadratic_us"}
     # --studies 1: one Monte Carlo sample of each kind and one compared start
     # besides the scenario's own: every law twice
