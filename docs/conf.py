@@ -1,0 +1,40 @@
+"""Sphinx configuration of navtrack's documentation site.
+
+Build: ``python -m sphinx -W -b html docs docs/_build/html`` from the
+repository's root, with the ``docs`` extra installed. The build needs no
+network: Drake's documentation is linked by plain URLs, not intersphinx.
+"""
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "_ext"))
+
+project = "navtrack"
+author = "navtrack"
+copyright = "navtrack authors, BSD-3-Clause"
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "navtrack_reference",
+    "pydrake_system",
+]
+
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+root_doc = "index"
+exclude_patterns = ["_build", "tutorial/out"]
+myst_heading_anchors = 3
+suppress_warnings = []
+
+html_theme = "alabaster"
+html_static_path = []
+
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+autodoc_default_options = {"members": True, "undoc-members": False}
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
