@@ -444,7 +444,8 @@ class PathConfig:
         metadata=key(
             "q_rest of the posture rule that picks the joint-space path of a "
             "task-space path when nq > d (systems/posture.py). Null: "
-            "`initial.joint_guess`, else `initial.joints`.",
+            "`initial.joint_guess`, else `initial.joints`; the branch starts from "
+            "`initial.joint_guess`, else `path.rest_posture`, else `initial.joints`.",
             units="rad or m",
             check="`_check_posture_keys`: nq entries; refused for nq = d (the "
             "path fixes q) and with `joint_waypoints` (which give q itself)",
