@@ -197,13 +197,15 @@ def proof_checks(trajectory: Trajectory, *, k: float, gamma4: float) -> dict:
     so the path waits while the arm is far from it).
 
     Returns:
-        max_g_minus_k: max over the run of g - k (negative when g < k);
-        max_W_minus_g: max of kU - g (<= 0 along solutions of (28));
-        max_abs_rdot_while_frozen: max |rdot| over the samples with
-            kU >= gamma_4 (0 when there are none);
-        frozen_time_s: the time with kU >= gamma_4, by the trapezoidal rule
-            on the sample intervals whose both ends have kU >= gamma_4;
-        first_unfrozen_time_s: the first time kU < gamma_4, or None.
+        A dict of:
+
+        - max_g_minus_k: max over the run of g - k (negative when g < k);
+        - max_W_minus_g: max of kU - g (<= 0 along solutions of (28));
+        - max_abs_rdot_while_frozen: max |rdot| over the samples with
+          kU >= gamma_4 (0 when there are none);
+        - frozen_time_s: the time with kU >= gamma_4, by the trapezoidal rule
+          on the sample intervals whose both ends have kU >= gamma_4;
+        - first_unfrozen_time_s: the first time kU < gamma_4, or None.
     """
     tr = trajectory
     frozen = tr.W >= gamma4

@@ -19,6 +19,7 @@ import json
 import re
 import subprocess
 import sys
+import textwrap
 import types
 import typing
 import warnings
@@ -355,3 +356,57 @@ def test_every_figure_exists_and_its_section_names_its_command():
                     f"{page.name}: the section showing {figure} names no command"
                 )
     assert shown >= 20
+
+
+# --------------------------------------------------------------------------
+# The API reference.
+
+SYSTEM_BLOCK = re.compile(
+    r"\.\. pydrake_system::\n\n((?:[ ]+.*\n|\n)+?)\n*[ ]*(?:\S|\"\"\")"
+)
+
+
+def system_blocks() -> list[dict]:
+    """The ``.. pydrake_system::`` blocks of the systems' docstrings, read
+    with Drake's YAML loader."""
+    from pydrake.common.yaml import yaml_load
+
+    found = []
+    for path in sorted((REPO / "systems").glob("*.py")):
+        for body in SYSTEM_BLOCK.findall(path.read_text()):
+            found.append(yaml_load(data=textwrap.dedent(body)))
+    return found
+
+
+def test_every_system_block_is_rendered_with_its_ports(site):
+    blocks_found = system_blocks()
+    assert len(blocks_found) >= 3
+    text = _text_of(site / "reference" / "api_systems.html")
+    assert "pydrake_system" not in text  # rendered, not shown as source
+    for block in blocks_found:
+        diagram = [line for line in text.splitlines() if block["name"] in line]
+        assert diagram, f"{block['name']} has no block diagram"
+        for port in [*block.get("input_ports", []), *block.get("output_ports", [])]:
+            assert f"--> {port}" in text or f"{port} -->" in text
+
+
+def test_every_public_class_and_function_is_in_the_api_reference(site):
+    import importlib
+    import inspect
+
+    pages = _text_of(site / "reference" / "api_systems.html") + _text_of(
+        site / "reference" / "api_diagrams.html"
+    )
+    missing = []
+    for package in ("systems", "diagrams"):
+        for path in sorted((REPO / package).glob("*.py")):
+            if path.stem == "__init__":
+                continue
+            module = importlib.import_module(f"{package}.{path.stem}")
+            for name, value in vars(module).items():
+                public = not name.startswith("_") and getattr(value, "__doc__", None)
+                mine = getattr(value, "__module__", None) == module.__name__
+                if public and mine and inspect.isfunction(value):
+                    if f"{name}(" not in pages:
+                        missing.append(f"{module.__name__}.{name}")
+    assert missing == []
