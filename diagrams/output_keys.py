@@ -149,6 +149,7 @@ MONTE_CARLO_KEYS = {
     "samples[].*.failed": "A start whose simulation failed: the message.",
     "samples[].*.no_lead_in": "A start with no lead-in: the message.",
     "totals": "Per law, counts over the samples.",
+    "totals.*": "One law's counts.",
     "totals.*.samples": "The samples.",
     "totals.*.collisions": "Runs that left F (every exit).",
     "totals.*.end_effector_exits": "Exits of the end effector through the wall "
@@ -164,8 +165,12 @@ MONTE_CARLO_KEYS = {
     "totals.*.link_collisions_scene": "Runs in which SceneGraph's signed "
     "distance between the model's collision geometry and the obstacles went "
     "below 0; null without such geometry.",
-    "rejected_draws": "The draws rejected, by reason (outside F, singular, "
-    "inverse kinematics failed, or outside the joint limits).",
+    "rejected_draws": "The draws rejected, by reason.",
+    "rejected_draws.*": "How many draws were rejected for each reason: "
+    "`outside_F`, `singular`, `ik_failed` (inverse kinematics failed), "
+    "`joint_limits` (a model drawn in joint space), `spheres_not_clear` (a "
+    "collision sphere not clear of the obstacles), `self_collision` (with a "
+    "lead-in, two links closer than 1 mm).",
 }
 """monte_carlo.json, written by ``python -m diagrams.monte_carlo``; the
 finished runs go to ``monte_carlo.partial.jsonl`` until it is written."""

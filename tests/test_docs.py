@@ -410,3 +410,37 @@ def test_every_public_class_and_function_is_in_the_api_reference(site):
                     if f"{name}(" not in pages:
                         missing.append(f"{module.__name__}.{name}")
     assert missing == []
+
+
+def documented(key: str, table: dict) -> bool:
+    """Whether a walked key matches a documented one, ``*`` standing for a
+    name (a law, a scenario)."""
+    for pattern in table:
+        regex = re.escape(pattern).replace(r"\*", r"[^.\[\]]+")
+        if re.fullmatch(regex, key):
+            return True
+    return False
+
+
+def test_every_key_of_a_monte_carlo_run_is_in_the_reference(tmp_path, site):
+    from diagrams import monte_carlo
+    from diagrams.output_keys import MONTE_CARLO_KEYS, SUMMARY_KEYS
+
+    arguments = ["--scenario", str(REPO / "models" / "paper_experiment.yaml")]
+    arguments += ["--samples", "2", "--workers", "1", "--duration", "0.3"]
+    assert monte_carlo.main([*arguments, "--output", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "monte_carlo.json").read_text())
+    walked = {key for key in json_keys(result) if not key.endswith("[]")}
+    # the scenario is the scenario file's keys (their own reference)
+    walked = {key for key in walked if not key.startswith("scenario.")}
+    assert "samples[].proposed.time_to_converge" in walked
+    missing = []
+    for key in sorted(walked):
+        law_entry = re.fullmatch(r"samples\[\]\.[^.]+\.(.+)", key)
+        if law_entry and law_entry.group(1) in SUMMARY_KEYS:
+            continue  # the run's summary.json
+        if not documented(key, MONTE_CARLO_KEYS):
+            missing.append(key)
+    assert missing == []
+    text = _text_of(site / "reference" / "outputs.html")
+    assert all(key in text for key in MONTE_CARLO_KEYS)

@@ -4,11 +4,9 @@ A LeafSystem's docstring lists its ports in a YAML block::
 
     .. pydrake_system::
 
-        name: PathTrackingController
-        input_ports:
-        - estimated_state
-        output_ports:
-        - generalized_force
+        name: Adder
+        input_ports: [u0, u1]
+        output_ports: [sum]
 
 Drake's own documentation renders it as a block diagram; stock Sphinx does
 not know the directive. This one renders the same block diagram as text:
