@@ -29,6 +29,9 @@ source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
 exclude_patterns = ["_build", "tutorial/out"]
 myst_heading_anchors = 3
+# "--flag" stays two hyphens (the pages quote command lines), and quotes
+# stay straight
+smartquotes = False
 # napoleon reads the first line "W, rdot, ...: the rate terms" of a constant's
 # or a property's docstring as "type: text", and the python domain then finds
 # several attributes named W or r; the text is rendered, only the link is

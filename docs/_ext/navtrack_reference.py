@@ -18,9 +18,13 @@ import dataclasses
 import importlib
 import types
 import typing
+from pathlib import Path
 
 from docutils.parsers.rst import Directive
 from sphinx.errors import ExtensionError
+
+ROOT = Path(__file__).resolve().parents[2]
+"""The repository's root."""
 
 SIMULATOR_CONFIG_URL = (
     "https://drake.mit.edu/pydrake/pydrake.systems.analysis.html"
@@ -227,6 +231,9 @@ def command_flags(module: str) -> list[dict]:
         default = action.default
         if default in (None, False) or default == argparse.SUPPRESS:
             default = ""
+        if isinstance(default, (str, Path)) and str(default).startswith(str(ROOT)):
+            # a file of the repository, as the reader's checkout has it
+            default = Path(default).relative_to(ROOT).as_posix()
         rows.append(
             {
                 "flags": names,
