@@ -190,6 +190,8 @@ COMPARISON_KEYS = {
     "settings.note": "Present when the `cbf_qp` law is not available.",
     "definitions": "How each metric is computed, as text (the metrics below).",
     "scenarios": "Per scenario name, the results.",
+    "scenarios.*": "One scenario's results, by its name (the file's stem).",
+    "scenarios.*.figures.*": "One figure's file, in the output folder.",
     "scenarios.*.scenario": "The scenario, as plain data with its YAML keys.",
     "scenarios.*.runs": "Per law, the metrics of the run as given.",
     "scenarios.*.best_alpha": "Per metric, which alphas are best "
@@ -198,16 +200,66 @@ COMPARISON_KEYS = {
     "scenarios.*.r0_study": "With `--r0-study`: `starts`, `totals`, `best_alpha`.",
     "scenarios.*.monte_carlo": "With `--samples`: `starts`, `totals`, "
     "`best_alpha`, `rejected_draws`.",
-    "scenarios.*.runs.*.*": "The metrics of `definitions` (collided, "
-    "min_clearance, min_sphere_clearance, min_link_distance, time_to_converge, "
-    "mean_speed_error, max_abs_torque, max_torque_rate, torque_energy, "
-    "us_per_evaluation, steps, qp, exceeds_torque_limit), and `collision`, "
-    "`duration`, `final_tracking_error`, `actuator_saturated`, `wall_time_s` "
-    "from the run's summary.json, `min_clearance_by_circle` (its "
-    "`min_clearance`), `max_abs_torque_by_joint` and `max_torque_rate_by_joint` "
-    "(per joint); `failed` with the message for a run that failed.",
+    "scenarios.*.runs.*": "One law's run as given: the metrics of "
+    "`definitions` and those of the run metrics table below.",
+    "scenarios.*.best_alpha.*": "Per metric of the runs as given, which alphas "
+    "of the `cbf_qp` law are best.",
+    "scenarios.*.best_alpha.*.alphas": "The best alphas, ties all listed.",
+    "scenarios.*.best_alpha.*.value": "Their value (null when not finite).",
+    "scenarios.*.*.starts": "A study's starts (`r0_study` or `monte_carlo`), in order.",
+    "scenarios.*.*.starts[].index": "The start's index in its study.",
+    "scenarios.*.*.starts[].initial_end_effector": "A Monte Carlo start's x(0) [m].",
+    "scenarios.*.*.starts[].elbow": "A Monte Carlo start's elbow branch.",
+    "scenarios.*.*.starts[].r0": "r(0) of the start.",
+    "scenarios.*.*.starts[].*": "One law's run from the start: the metrics of "
+    "`definitions` and those of the run metrics table below.",
+    "scenarios.*.*.totals": "Per law, the study's counts and distributions.",
+    "scenarios.*.*.totals.*": "One law's.",
+    "scenarios.*.*.totals.*.runs": "The runs.",
+    "scenarios.*.*.totals.*.failed": "Runs that failed.",
+    "scenarios.*.*.totals.*.no_lead_in": "Starts with no lead-in.",
+    "scenarios.*.*.totals.*.collisions": "Runs that left F.",
+    "scenarios.*.*.totals.*.converged": "Runs that converged.",
+    "scenarios.*.*.totals.*.actuator_saturated": "Runs whose torque exceeded "
+    "the model's effort limits.",
+    "scenarios.*.*.totals.*.qp_infeasible_runs": "`cbf_qp` runs with an "
+    "infeasible QP (null for the other laws).",
+    "scenarios.*.*.totals.*.exceeds_torque_limit": "Runs above the torque "
+    "limit (null without one).",
+    "scenarios.*.*.totals.*.*": "A metric's distribution over the runs "
+    "(`distributions` of `definitions`).",
+    "scenarios.*.*.totals.*.*.count": "The runs it is over.",
+    "scenarios.*.*.totals.*.*.median": "The median.",
+    "scenarios.*.*.totals.*.*.q1": "The first quartile.",
+    "scenarios.*.*.totals.*.*.q3": "The third quartile.",
+    "scenarios.*.*.totals.*.*.worst": "The worst value.",
+    "scenarios.*.*.best_alpha": "Per count or statistic of the totals "
+    "(`collisions`, `min_clearance median`, ...), which alphas are best.",
+    "scenarios.*.*.best_alpha.*": "One count's or statistic's.",
+    "scenarios.*.*.best_alpha.*.alphas": "The best alphas, ties all listed.",
+    "scenarios.*.*.best_alpha.*.value": "Their value (null when not finite).",
+    "scenarios.*.*.rejected_draws": "The Monte Carlo draws rejected, by reason "
+    "(as `rejected_draws` of monte_carlo.json).",
+    "scenarios.*.*.rejected_draws.*": "How many for one reason.",
     "wall_time_s": "The comparison's wall time [s].",
 }
 """comparison.json, written by ``python -m diagrams.compare``, with
 ``comparison.md`` (its tables); the metrics of each run are defined in
 ``diagrams.compare.DEFINITIONS``, which the file also holds."""
+
+COMPARISON_RUN_KEYS = {
+    "collision": "The run's `collision` (summary.json).",
+    "duration": "The simulated time reached [s].",
+    "final_tracking_error": "summary.json's `final_tracking_error`.",
+    "actuator_saturated": "summary.json's `actuator_saturated`.",
+    "wall_time_s": "The run's wall time [s].",
+    "min_clearance_by_circle": "summary.json's `min_clearance`: "
+    "`{boundary, obstacles}` [m].",
+    "max_abs_torque_by_joint": "Per joint, the largest |u_j| [N m, or N].",
+    "max_torque_rate_by_joint": "Per joint, `max_torque_rate`'s value [N m/s].",
+    "r0": "r(0) of the run.",
+    "failed": "A run that failed: the message.",
+    "no_lead_in": "A start with no lead-in: the message.",
+}
+"""The metrics of one run in comparison.json besides those of
+``diagrams.compare.DEFINITIONS``."""

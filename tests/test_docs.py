@@ -444,3 +444,31 @@ def test_every_key_of_a_monte_carlo_run_is_in_the_reference(tmp_path, site):
     assert missing == []
     text = _text_of(site / "reference" / "outputs.html")
     assert all(key in text for key in MONTE_CARLO_KEYS)
+
+
+def test_every_key_of_a_comparison_is_in_the_reference(tmp_path, site):
+    from diagrams import compare
+    from diagrams.output_keys import COMPARISON_KEYS, COMPARISON_RUN_KEYS
+
+    arguments = ["--scenario", str(REPO / "models" / "paper_experiment.yaml")]
+    arguments += ["--duration", "0.05", "--samples", "1", "--alphas", "10"]
+    assert compare.main([*arguments, "--workers", "1", "--output", str(tmp_path)]) == 0
+    result = json.loads((tmp_path / "comparison.json").read_text())
+    walked = {key for key in json_keys(result) if not key.endswith("[]")}
+    assert "scenarios.paper_experiment.monte_carlo.totals.naive.runs" in walked
+    run_metrics = set(compare.DEFINITIONS) | set(COMPARISON_RUN_KEYS)
+    missing = []
+    for key in sorted(walked):
+        if ".scenario." in key or key.startswith("definitions."):
+            continue  # the scenario file's keys; the metrics' own names
+        run = re.fullmatch(
+            r"scenarios\.[^.]+\.(runs\.[^.]+|[^.]+\.starts\[\]\.[^.]+)\.(.+)", key
+        )
+        if run:
+            if run.group(2).split(".")[0] not in run_metrics:
+                missing.append(key)
+        elif not documented(key, COMPARISON_KEYS):
+            missing.append(key)
+    assert missing == []
+    text = _text_of(site / "reference" / "outputs.html")
+    assert all(key in text for key in [*COMPARISON_KEYS, *COMPARISON_RUN_KEYS])

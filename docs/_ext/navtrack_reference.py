@@ -208,6 +208,11 @@ def output_table(kind: str) -> str:
         lines += ["", "The metrics (`definitions`):", ""]
         lines += ["| metric | definition |", "|---|---|"]
         lines += [f"| `{k}` | {_cell(v)} |" for k, v in DEFINITIONS.items()]
+        from diagrams.output_keys import COMPARISON_RUN_KEYS
+
+        lines += ["", "The run metrics besides those:", ""]
+        lines += ["| key | what it holds |", "|---|---|"]
+        lines += [f"| `{k}` | {_cell(v)} |" for k, v in COMPARISON_RUN_KEYS.items()]
     return "\n".join(lines)
 
 
