@@ -25,7 +25,7 @@ run, so that the ratios compare runs made under the same machine load:
 7. the QP solvers side by side on the paper scenario's recorded QPs, and
    one cbf_qp evaluation with each (diagrams.qp_study.qp_solver_times),
    and with the plant's kinematics against the chain model;
-8. with --studies N, the README's Monte Carlo study and diagrams.compare's
+8. with --studies N, the documented Monte Carlo study and diagrams.compare's
    Monte Carlo comparison on N starts, and the time of their 200 starts.
 
 Items 4 and 5 time batches of calls; a run is the best batch (timeit's
@@ -88,7 +88,7 @@ PAPER_SCENARIO = (
 SPATIAL_SCENARIO = PAPER_SCENARIO.parent / "spatial_arm.yaml"
 PANDA_SCENARIO = PAPER_SCENARIO.parent / "panda.yaml"
 SAMPLE_PERIOD_US = 1000.0  # the paper's 1 ms sampling period
-# The README's Monte Carlo study: --continuous --accuracy 1e-5 --max-step 0.01.
+# The documented Monte Carlo study: --continuous --accuracy 1e-5 --max-step 0.01.
 MONTE_CARLO_ACCURACY, MONTE_CARLO_MAX_STEP = 1e-5, 0.01
 OBSTACLE_COUNTS = (1, 4, 16, 64)
 # Gains of the C++ twin: critically damped second-order error dynamics with a
@@ -580,7 +580,7 @@ def pair_kernel_us(counts, samples: int, batches: int) -> dict:
 def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
     """Samples per minute of the Monte Carlo tool itself on all local cores.
 
-    diagrams.monte_carlo.run as the README's study runs it: continuous
+    diagrams.monte_carlo.run as the documented study runs it: continuous
     configuration, error-controlled RK3 at accuracy MONTE_CARLO_ACCURACY with
     steps of at most MONTE_CARLO_MAX_STEP, both laws, `duration` seconds
     each, sampling, inverse kinematics and r0 = nearest included.
@@ -606,7 +606,7 @@ def monte_carlo(scenario: Scenario, *, samples: int, duration: float) -> dict:
 
 
 def study_configuration(scenario: Scenario, duration: float) -> Scenario:
-    """The README's Monte Carlo and comparison studies' settings: continuous,
+    """The documented Monte Carlo and comparison studies' settings: continuous,
     accuracy MONTE_CARLO_ACCURACY, steps of at most MONTE_CARLO_MAX_STEP,
     `duration` s."""
     study = continuous_configuration(scenario)
@@ -617,13 +617,13 @@ def study_configuration(scenario: Scenario, duration: float) -> Scenario:
 
 
 def studies(scenario: Scenario, *, samples: int, duration: float) -> dict:
-    """The README's two long studies on `samples` starts, on all local cores:
+    """The documented two long studies on `samples` starts, on all local cores:
     diagrams.monte_carlo (both laws; the default, auto, and the chain
     model asked for) and diagrams.compare's Monte Carlo comparison (every law, the
     cbf_qp law at alpha 1, 3, 10 and 30, on the scenario's own start and
     `samples` drawn starts). Both are linear in the starts (each start is
     the same runs, spread over the same workers), so the time of the
-    README's 200 starts is the measured time per start times 200 (201 runs
+    documented 200 starts is the measured time per start times 200 (201 runs
     of each law for compare, which adds the scenario's own start).
 
     Returns:
@@ -741,7 +741,7 @@ def run(
         scenario: the paper scenario (filter and hold on).
         repeats: runs per figure; each figure is their median.
         quick: one run of each on a short duration (a smoke test).
-        study_samples: also time the README's Monte Carlo study and
+        study_samples: also time the documented Monte Carlo study and
             comparison on this many starts (see studies); 0: not.
         progress: called with a short message before each part, or None.
     """
@@ -846,7 +846,7 @@ def run(
     )
     long_studies = None
     if study_samples:
-        say(f"the README's Monte Carlo study and comparison on {study_samples} starts")
+        say(f"the documented Monte Carlo study and comparison, {study_samples} starts")
         long_studies = studies(scenario, samples=study_samples, duration=duration)
     return {
         "realtime_factor_experiment": experiment["realtime_factor"],
@@ -1104,8 +1104,8 @@ def _later_rows(details: dict) -> list:
     if long_studies is None:
         measured = "not run (--studies N)"
         rows += [
-            ("Monte Carlo, the README's 200-sample study", measured, ">= 80"),
-            ("diagrams.compare, the README's 200 Monte Carlo starts", measured, ""),
+            ("Monte Carlo, the documented 200-sample study", measured, ">= 80"),
+            ("diagrams.compare, the documented 200 Monte Carlo starts", measured, ""),
         ]
         return rows
     n = long_studies["samples"]
@@ -1116,7 +1116,7 @@ def _later_rows(details: dict) -> list:
         entry = long_studies[key]
         rows.append(
             (
-                f"Monte Carlo, the README's study ({what}), measured on {n} samples",
+                f"Monte Carlo, the documented study ({what}), measured on {n} samples",
                 f"{entry['samples_per_minute']:.1f} samples/min (200 samples: "
                 f"{entry['minutes_for_200']:.1f} min)",
                 ">= 80",
@@ -1125,7 +1125,7 @@ def _later_rows(details: dict) -> list:
     entry = long_studies["compare"]
     rows.append(
         (
-            f"diagrams.compare, the README's Monte Carlo comparison, measured on "
+            f"diagrams.compare, the documented Monte Carlo comparison, measured on "
             f"{n} starts ({entry['runs']} runs)",
             f"{entry['wall_time_s'] / 60.0:.1f} min; 200 starts: "
             f"{entry['minutes_for_200']:.1f} min",
@@ -1216,7 +1216,7 @@ def main(argv=None) -> int:
         type=int,
         default=0,
         metavar="N",
-        help="also time the README's Monte Carlo study and diagrams.compare's "
+        help="also time the documented Monte Carlo study and diagrams.compare's "
         "Monte Carlo comparison on N starts each, and the 200 starts from "
         "them (default 0: not)",
     )

@@ -16,7 +16,8 @@ import pytest  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 PAPER_SCENARIO = REPO / "models" / "paper_experiment.yaml"
 
-# The summary.json contract of diagrams.run_scenario (README, "Scenario files").
+# The summary.json contract of diagrams.run_scenario (docs/reference/outputs.md,
+# generated from diagrams/output_keys.py).
 SUMMARY_KEYS = {
     "controller",
     "duration",

@@ -102,7 +102,7 @@ def test_command_line_quick(tmp_path):
         assert entry["minutes_for_200"] == pytest.approx(
             200.0 / entry["samples_per_minute"]
         )
-    assert "the README's Monte Carlo comparison, measured on 1 starts" in (
+    assert "the documented Monte Carlo comparison, measured on 1 starts" in (
         completed.stdout
     )
 

@@ -794,7 +794,7 @@ def test_an_exponent_a_double_cannot_evaluate_is_refused(tmp_path, exponent):
 def test_the_largest_exponent_is_accepted_and_evaluates(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
-        # paper_arm_shapes' spurious minima are known (its README section)
+        # paper_arm_shapes' spurious minima are known (its section of docs/shapes.md)
         warnings.simplefilter("ignore", NavigationFunctionWarning)
         scenario = load_from(SHAPES, tmp_path, box_exponent(MAX_EVALUATED_EXPONENT))
     dut = scenario.workspace.obstacles[1].shape()
