@@ -180,26 +180,16 @@ def make_path_tracking_diagram(
     plant.Finalize()
     exclude_contact(scene_graph)
 
-    two_link = robot.two_link_kinematics(scenario, plant)
-    kinematics = robot.plant_kinematics(scenario, plant)
-    path = robot.reference_path(scenario, kinematics, two_link)
-    # With a lead-in the controller tracks `path` after each start's lead-in.
-    lead_in_path = LeadInPath(path) if scenario.path.lead_in else None
+    parts = start_parts(scenario, plant, world)
+    two_link, kinematics, path = parts.two_link, parts.kinematics, parts.path
+    lead_in_path, lead_in_check = parts.lead_in_path, parts.lead_in_check
     controller_path = lead_in_path or path
-    lead_in_check = None
-    if lead_in_path is not None:
-        lead_in_check = lead_ins.FreeSpaceCheck(scenario, plant)
     # The default context is the scenario's start: q(0) as the plant's
     # default positions and (g(0), r(0)) as the controller's default state,
     # so that Simulator(diagram), MonteCarloSimulation or
-    # FirstOrderTaylorApproximation begin where simulate() does. r(0) and
-    # g(0) come from the controller's potential, so a first controller
-    # serves to compute them.
-    provisional = robot.make_controller(scenario, plant, controller_path, world)
-    parts = _StartParts(
-        kinematics, two_link, path, provisional, plant, lead_in_path, lead_in_check
-    )
+    # FirstOrderTaylorApproximation begin where simulate() does.
     q0, r0 = initial_configuration(scenario, parts)
+    provisional = parts.controller
     plant.SetDefaultPositions(q0)
     controller = builder.AddNamedSystem(
         "controller",
@@ -295,7 +285,8 @@ def make_path_tracking_diagram(
 
 @dataclass
 class _StartParts:
-    """What initial_configuration reads of the handles, before they exist."""
+    """What initial_configuration reads of the handles, before they exist
+    (start_parts)."""
 
     kinematics: object
     two_link: object
@@ -305,6 +296,25 @@ class _StartParts:
     lead_in_path: object
     lead_in_check: object
     lead_in: object = None
+
+
+def start_parts(scenario: Scenario, plant: MultibodyPlant, world) -> _StartParts:
+    """The scenario's kinematics, reference path and lead-in planner on the
+    finalized `plant`, with a provisional controller: r(0) and g(0) come
+    from the controller's potential, so a first controller serves to compute
+    them (initial_configuration)."""
+    two_link = robot.two_link_kinematics(scenario, plant)
+    kinematics = robot.plant_kinematics(scenario, plant)
+    path = robot.reference_path(scenario, kinematics, two_link)
+    # With a lead-in the controller tracks `path` after each start's lead-in.
+    lead_in_path = LeadInPath(path) if scenario.path.lead_in else None
+    lead_in_check = None
+    if lead_in_path is not None:
+        lead_in_check = lead_ins.FreeSpaceCheck(scenario, plant)
+    provisional = robot.make_controller(scenario, plant, lead_in_path or path, world)
+    return _StartParts(
+        kinematics, two_link, path, provisional, plant, lead_in_path, lead_in_check
+    )
 
 
 def initial_configuration(

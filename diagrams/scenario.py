@@ -321,6 +321,24 @@ class Simulation:
 
 
 @dataclass
+class Hardware:
+    """``hardware``: the controller as an LCM client of a robot's driver
+    (diagrams/lcm_controller.py); no other script reads it."""
+
+    driver: str = "panda"  # diagrams.robot_drivers.DRIVERS
+    # whether the torque command includes the gravity compensation -tau_g(q):
+    # false for a driver whose robot adds it (the Franka Control Interface),
+    # true with drake-franka-driver's --remove_gravity_compensation
+    command_includes_gravity: bool = False
+    # [s] the first commands scale the law's torque (without gravity) from 0
+    # to 1 over this time, so that the torque rate stays within the robot's
+    # limit; 0: the law's torque from the first command
+    ramp_in_time: float = 0.1
+    # [s] the watchdog: a status older than this (wall clock) stops the loop
+    status_timeout: float = 0.1
+
+
+@dataclass
 class Scenario:
     arm: Arm = field(default_factory=Arm)
     workspace: Workspace = field(default_factory=Workspace, metadata=REQUIRED)
@@ -329,6 +347,7 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     implementation: Implementation = field(default_factory=Implementation)
     simulation: Simulation = field(default_factory=Simulation)
+    hardware: Hardware = field(default_factory=Hardware)
 
     @property
     def uses_shapes(self) -> bool:

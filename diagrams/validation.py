@@ -189,6 +189,27 @@ def _check(condition, key: str, message: str) -> None:
         _fail(key, message)
 
 
+def _check_hardware(hardware) -> None:
+    """``hardware``: the LCM client's keys (diagrams/lcm_controller.py)."""
+    from diagrams.robot_drivers import DRIVERS
+
+    _check(
+        hardware.driver in DRIVERS,
+        "hardware.driver",
+        f"must be one of {', '.join(DRIVERS)}, got {hardware.driver!r}",
+    )
+    _check(
+        0 <= hardware.ramp_in_time < math.inf,
+        "hardware.ramp_in_time",
+        f"must be >= 0 and finite, got {hardware.ramp_in_time}",
+    )
+    _check(
+        0 < hardware.status_timeout < math.inf,
+        "hardware.status_timeout",
+        f"must be > 0 and finite, got {hardware.status_timeout}",
+    )
+
+
 def _check_point(value, key: str, size: int) -> None:
     _check(len(value) == size, key, f"must have {size} entries, got {len(value)}")
 
@@ -353,6 +374,7 @@ def check_values(scenario) -> None:
         "simulation.duration",
         f"must be > 0, got {scenario.simulation.duration}",
     )
+    _check_hardware(scenario.hardware)
     config = scenario.simulation.simulator_config
     schemes = GetIntegrationSchemes()
     _check(

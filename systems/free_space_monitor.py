@@ -127,6 +127,16 @@ class FreeSpaceMonitor(LeafSystem):
         """Forgets the previous run's exit."""
         self.exit = None
 
+    def check(self, context) -> dict | None:
+        """For a loop that samples the state rather than integrating it: the
+        exit entry (as `exit`, which it also sets) when the robot at
+        `context` is not strictly inside F (the witness's level <= 0), else
+        None."""
+        if self._least_clearance(context) > 0.0:
+            return None
+        self._on_exit(context, None)
+        return self.exit
+
     def end_effector(self, context) -> np.ndarray:
         """p_WE = f(q) at `context` (this system's context)."""
         q = self._state_port.Eval(context)[: self._nq]

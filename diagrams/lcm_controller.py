@@ -1,0 +1,658 @@
+"""The path-tracking controller as an LCM client of a robot's driver.
+
+It reads the driver's status messages, runs the controller that
+run_scenario simulates (the velocity filter and the controller with its
+state (g, r), stepped once per status by systems.sampled_controller), and
+answers every status with one torque command, stamped with the wall clock.
+The diagram is
+
+    LcmSubscriberSystem -> status receiver -> SampledController
+        -> command sender -> LcmPublisherSystem (the network, and the log)
+
+driven by the messages: the loop waits for a status, runs the diagram's
+forced events for it and publishes the command, the pattern of Drake's own
+hardware clients that wait on LCM (kuka_plan_runner), so that a command is
+computed once per status, whatever the timing.
+
+The start is wherever the robot stands: q(0) is the first status's q
+(``initial`` is not used), and r(0) and the lead-in follow the rules of
+``initial.r0`` and ``path.lead_in``. The loop stops, publishing nothing
+more (the driver's expiry then brakes the arm), on: the end of the duration
+(``duration``), a status older than ``hardware.status_timeout``
+(``stale_status``), the robot leaving F on the measured state
+(``left_free_space``), a joint torque beyond the model's effort limits
+(``effort_limit``), after the ramp-in a torque rate beyond the robot's limit
+(``torque_rate``), Ctrl-C (``interrupted``) and a status that is not the
+driver's (``bad_message``). It then writes summary.json and lcm.log.
+
+Example (both processes in one network namespace, see the README):
+    python -m diagrams.lcm_controller --scenario models/panda.yaml \
+        --lcm-url 'udpm://239.255.76.67:7667?ttl=0' --output out/lcm
+"""
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import Multiplexer, PassThrough
+
+from diagrams import robot
+from diagrams.atomic_files import (
+    OutputFolderError,
+    prepare_output_folder,
+    write_json_atomically,
+)
+from diagrams.lcm_log import (
+    CONTROLLER_CHANNEL,
+    controller_signal,
+    summarize_rows,
+    write_log_figures,
+)
+from diagrams.path_tracking import (
+    CONTROLLER_LOGS,
+    add_velocity_filter,
+    initial_configuration,
+    start_parts,
+)
+from diagrams.robot_drivers import DRIVERS, BadMessage, RobotDriver, stamp_time
+from diagrams.scenario import Scenario, ScenarioError, load_scenario
+from systems.free_space_monitor import FreeSpaceMonitor
+from systems.kinematics import model_joint_limits
+from systems.sampled_controller import SampledController, command_torque, ramp_scale
+
+STOP_REASONS = (
+    "duration",
+    "stale_status",
+    "left_free_space",
+    "effort_limit",
+    "torque_rate",
+    "interrupted",
+    "bad_message",
+)
+"""summary.json ``stopped.reason``: why the loop stopped publishing."""
+
+LATE_CYCLE = 1e-3
+"""[s] A cycle whose command is published more than this after its status
+arrived (or never) is late."""
+
+
+class StartRefused(ValueError):
+    """The first status is not a start the controller may take; one sentence."""
+
+
+@dataclass
+class LcmControllerHandles:
+    """The client's systems, and what it computes from the measured state."""
+
+    driver: RobotDriver
+    plant: object
+    world: object
+    parts: object
+    controller: object
+    controller_diagram: object
+    sampled: object
+    subscriber: object
+    sender: object
+    publisher: object
+    log_publisher: object
+    monitor: FreeSpaceMonitor
+    joint_limits: tuple = field(default_factory=tuple)
+
+
+def make_controller_diagram(scenario: Scenario, controller, nq: int, nv: int):
+    """The velocity filter and the controller, as run_scenario's diagram has
+    them, with the input ``estimated_state`` (q, qdot) and the controller's
+    outputs exported."""
+    builder = DiagramBuilder()
+    state = builder.AddNamedSystem("measured_state", PassThrough(nq + nv))
+    builder.ExportInput(state.get_input_port(), "estimated_state")
+    estimated, _ = add_velocity_filter(
+        builder,
+        state.get_output_port(),
+        scenario.implementation.filter_time_constant,
+        nq,
+        nv,
+    )
+    builder.AddNamedSystem("controller", controller)
+    builder.Connect(estimated, controller.get_input_port())
+    for name in ("generalized_force", *CONTROLLER_LOGS):
+        builder.ExportOutput(controller.GetOutputPort(name), name)
+    diagram = builder.Build()
+    diagram.set_name("sampled_controller_diagram")
+    return diagram
+
+
+def make_lcm_controller(
+    scenario: Scenario, lcm: DrakeLcm, log: DrakeLcm | None = None
+) -> tuple:
+    """The client's diagram, before its first status.
+
+    Args:
+        scenario: the scenario (``hardware`` names the driver).
+        lcm: the network's DrakeLcm (status in, commands out).
+        log: a DrakeLcm writing the log file, which gets every command too.
+
+    Returns:
+        (diagram, LcmControllerHandles).
+    """
+    driver = DRIVERS[scenario.hardware.driver]
+    plant = robot.load_plant(scenario.arm.urdf)
+    world = scenario.world()
+    parts = start_parts(scenario, plant, world)
+    controller = robot.make_controller(
+        scenario, plant, parts.lead_in_path or parts.path, world
+    )
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    if nq != driver.num_joints or nv != driver.num_joints:
+        raise ScenarioError(
+            f"arm.urdf: the {driver.name} driver has {driver.num_joints} joints, "
+            f"the model {nq}"
+        )
+    controller_diagram = make_controller_diagram(scenario, controller, nq, nv)
+    builder = DiagramBuilder()
+    subscriber = builder.AddNamedSystem(
+        "status_subscriber",
+        LcmSubscriberSystem.Make(
+            driver.status_channel, driver.status_type, lcm, use_cpp_serializer=True
+        ),
+    )
+    receiver = builder.AddNamedSystem("status_receiver", driver.make_status_receiver())
+    builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
+    state = builder.AddNamedSystem("measured_state", Multiplexer([nq, nv]))
+    builder.Connect(
+        receiver.GetOutputPort(driver.position_port), state.get_input_port(0)
+    )
+    builder.Connect(
+        receiver.GetOutputPort(driver.velocity_port), state.get_input_port(1)
+    )
+    sampled = builder.AddNamedSystem(
+        "sampled_controller",
+        SampledController(
+            controller_diagram, np.zeros(_num_states(controller_diagram))
+        ),
+    )
+    builder.Connect(state.get_output_port(), sampled.GetInputPort("estimated_state"))
+    builder.ExportInput(sampled.GetInputPort("sample_time"), "sample_time")
+    sender = builder.AddNamedSystem("command_sender", driver.make_command_sender())
+    builder.ExportInput(sender.GetInputPort(driver.torque_port), "torque_command")
+    builder.ExportOutput(
+        sampled.GetOutputPort("generalized_force"), "generalized_force"
+    )
+    builder.ExportOutput(state.get_output_port(), "measured_state")
+
+    def command_publisher(name, bus):
+        system = builder.AddNamedSystem(
+            name,
+            LcmPublisherSystem.Make(
+                driver.command_channel,
+                driver.command_type,
+                bus,
+                use_cpp_serializer=True,
+                publish_period=0.0,
+            ),
+        )
+        builder.Connect(sender.get_output_port(), system.get_input_port())
+        return system
+
+    publisher = command_publisher("command_publisher", lcm)
+    log_publisher = command_publisher("command_log", log) if log is not None else None
+    diagram = builder.Build()
+    diagram.set_name("lcm_controller")
+    monitor = FreeSpaceMonitor(
+        plant,
+        scenario.arm.end_effector_frame,
+        world,
+        robot_points=controller.robot_points,
+    )
+    handles = LcmControllerHandles(
+        driver=driver,
+        plant=plant,
+        world=world,
+        parts=parts,
+        controller=controller,
+        controller_diagram=controller_diagram,
+        sampled=sampled,
+        subscriber=subscriber,
+        sender=sender,
+        publisher=publisher,
+        log_publisher=log_publisher,
+        monitor=monitor,
+        joint_limits=model_joint_limits(plant),
+    )
+    return diagram, handles
+
+
+def _num_states(diagram) -> int:
+    return diagram.CreateDefaultContext().num_continuous_states()
+
+
+def start_from(scenario: Scenario, handles: LcmControllerHandles, q0) -> tuple:
+    """The start at the measured q(0): r(0) (and the lead-in) by the rules of
+    ``initial.r0`` and ``path.lead_in``, and z(0) of the controller diagram.
+
+    Raises:
+        StartRefused: q(0) is beyond a joint's limits or outside F (some
+            factor of Psi is not positive), or no lead-in is found.
+
+    Returns:
+        (r0, z0).
+    """
+    q0 = np.asarray(q0, dtype=float)
+    for limit in handles.joint_limits:
+        if not limit.lower < q0[limit.index] < limit.upper:
+            raise StartRefused(
+                f"the first status has joint {limit.name!r} at "
+                f"{q0[limit.index]:.6g}, outside its limits "
+                f"[{limit.lower:.6g}, {limit.upper:.6g}]; no command was published"
+            )
+    exit_ = _exit_at(handles, q0, np.zeros_like(q0))
+    if exit_ is not None:
+        raise StartRefused(
+            f"the first status puts {_where(exit_)} outside F (a factor of Psi is "
+            "not positive); no command was published"
+        )
+    start = scenario.copy()
+    start.initial.joints = [float(x) for x in q0]
+    start.initial.end_effector = None
+    start.initial.elbow = None
+    try:
+        _, r0 = initial_configuration(start, handles.parts)
+    except ValueError as error:
+        raise StartRefused(
+            f"no lead-in from the first status's q: {error}; no command was published"
+        ) from None
+    context = handles.controller_diagram.CreateDefaultContext()
+    handles.controller.SetInitialState(
+        handles.controller.GetMyMutableContextFromRoot(context), q0, r0
+    )
+    return float(r0), context.get_continuous_state_vector().CopyToVector()
+
+
+def _exit_at(handles, q, v) -> dict | None:
+    monitor = handles.monitor
+    context = monitor.CreateDefaultContext()
+    monitor.get_input_port().FixValue(context, np.concatenate([q, v]))
+    context.SetTime(0.0)
+    return monitor.check(context)
+
+
+def _where(exit_: dict) -> str:
+    if exit_["obstacle"] == "joint_limit":
+        return f"joint {exit_['joint']!r} at its {exit_['limit']} limit"
+    sphere = exit_.get("sphere", "end_effector")
+    what = (
+        "the end effector"
+        if sphere == "end_effector"
+        else f"arm.collision_spheres[{sphere}]"
+    )
+    into = (
+        "the wall"
+        if exit_["obstacle"] == "boundary"
+        else f"workspace.obstacles[{exit_['obstacle']}]"
+    )
+    return f"{what} (at {into})"
+
+
+class _Stop(Exception):
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+        self.message = message
+
+
+@dataclass
+class ControllerRun:
+    """A finished client run: the cycles' data and the summary."""
+
+    summary: dict
+    rows: dict
+    q0: np.ndarray | None
+    r0: float | None
+    log: Path | None
+    message: str = ""
+
+
+def run(
+    *,
+    scenario: Scenario,
+    lcm_url: str,
+    output: Path,
+    duration: float | None = None,
+    start_timeout: float = 30.0,
+    figures: bool = False,
+) -> ControllerRun:
+    """Runs the client until it stops, then writes summary.json and lcm.log.
+
+    Args:
+        scenario: the scenario.
+        lcm_url: the network's LCM URL.
+        output: the folder for summary.json, lcm.log (and the figures).
+        duration: overrides ``simulation.duration`` [s], from the first status.
+        start_timeout: [s] how long to wait for the first status.
+        figures: also write the standard figures, from lcm.log.
+
+    Raises:
+        StartRefused: the first status is not a start it may take (nothing
+            was published, nothing written).
+    """
+    output = Path(output)
+    duration = scenario.simulation.duration if duration is None else duration
+    temporary = output / f".lcm.log.{os.getpid()}"
+    log = DrakeLcm(f"file://{temporary}?mode=w")
+    lcm = DrakeLcm(lcm_url)
+    try:
+        diagram, handles = make_lcm_controller(scenario, lcm, log)
+        loop = _Loop(scenario, diagram, handles, lcm, log, duration, start_timeout)
+        loop.run()
+    except BaseException:
+        # a refused start (or a failure) leaves no file behind
+        temporary.unlink(missing_ok=True)
+        raise
+    summary = loop.summary()
+    rows = loop.rows()
+    q0, r0 = loop.q0, loop.r0
+    del loop, diagram, handles, log  # closes the log file
+    log_path = output / "lcm.log"
+    os.replace(temporary, log_path)
+    write_json_atomically(summary, output / "summary.json")
+    result = ControllerRun(summary, rows, q0, r0, log_path)
+    if figures:
+        write_log_figures(scenario, log_path, summary, output)
+    return result
+
+
+class _Loop:
+    """One run of the message-driven loop (run())."""
+
+    def __init__(self, scenario, diagram, handles, lcm, log, duration, start_timeout):
+        self.scenario = scenario
+        self.diagram = diagram
+        self.handles = handles
+        self.lcm = lcm
+        self.log = log
+        self.duration = float(duration)
+        self.start_timeout = float(start_timeout)
+        self.context = diagram.CreateDefaultContext()
+        self.inbox = []
+        lcm.Subscribe(handles.driver.status_channel, self._on_status)
+        self.cycles = 0
+        self.compute = []
+        self.late = 0
+        self.stopped = None
+        self.collision = None
+        self.q0 = None
+        self.r0 = None
+        self._rows = {name: [] for name in ("t", "state", "torque", "command")}
+        for name in CONTROLLER_LOGS:
+            self._rows[name] = []
+        self._utime0 = None
+        self._last_utime = None
+        self._last_command = None
+        self._last_t = 0.0
+        self._last_arrival = None
+        self._wall_start = None
+        self._hardware = scenario.hardware
+        self._effort = handles.plant.GetEffortUpperLimits()
+        self._gravity_context = handles.plant.CreateDefaultContext()
+        self._sampled_context = handles.sampled.GetMyMutableContextFromRoot(
+            self.context
+        )
+        self._publisher_context = handles.publisher.GetMyContextFromRoot(self.context)
+        self._log_context = handles.log_publisher.GetMyContextFromRoot(self.context)
+
+    def _on_status(self, data: bytes) -> None:
+        self.inbox.append((time.perf_counter(), data))
+
+    def run(self) -> None:
+        try:
+            while True:
+                self._cycle()
+        except _Stop as stop:
+            self.stopped = {
+                "reason": stop.reason,
+                "time": float(self._last_t),
+                "message": stop.message,
+            }
+        except KeyboardInterrupt:
+            self.stopped = {
+                "reason": "interrupted",
+                "time": float(self._last_t),
+                "message": "Ctrl-C",
+            }
+
+    def _wait(self):
+        """The newest status's (arrival, bytes), the older ones counted late."""
+        if self._last_arrival is None:
+            deadline = time.perf_counter() + self.start_timeout
+        else:
+            deadline = self._last_arrival + self._hardware.status_timeout
+        while not self.inbox:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                what = (
+                    f"no status for {self.start_timeout:g} s"
+                    if self._last_arrival is None
+                    else f"no status for {self._hardware.status_timeout:g} s "
+                    "(hardware.status_timeout)"
+                )
+                if self._last_arrival is not None:
+                    self._last_t += time.perf_counter() - self._last_arrival
+                raise _Stop("stale_status", what)
+            self.lcm.HandleSubscriptions(max(1, min(10, int(remaining * 1e3))))
+        newest = self.inbox[-1]
+        self.late += len(self.inbox) - 1
+        self.inbox.clear()
+        return newest
+
+    def _cycle(self) -> None:
+        h = self.handles
+        driver = h.driver
+        arrival, data = self._wait()
+        try:
+            message = driver.decode_status(data)
+        except BadMessage as error:
+            raise _Stop("bad_message", str(error)) from None
+        utime = int(message.utime)
+        if utime == self._last_utime:
+            # a re-published status (lockstep): the same command again
+            if self._last_command is not None:
+                h.publisher.ForcedPublish(self._publisher_context)
+            return
+        self.log.Publish(driver.status_channel, data)
+        q = np.asarray(message.joint_position, dtype=float)
+        v = np.asarray(message.joint_velocity, dtype=float)
+        if self._utime0 is None:
+            self._utime0 = utime
+            self._wall_start = time.perf_counter()
+            self.r0, z0 = start_from(self.scenario, h, q)
+            self.q0 = q
+            h.sampled.set_initial_state(z0)
+            # the watchdog counts from the end of the start's computation
+            arrival = time.perf_counter()
+        t = (utime - self._utime0) / 1e6
+        dt = t - self._last_t
+        self._last_t = t
+        self._last_utime = utime
+        self._last_arrival = arrival
+        if t >= self.duration:
+            raise _Stop("duration", f"the duration {self.duration:g} s is over")
+        exit_ = _exit_at(h, q, v)
+        if exit_ is not None:
+            exit_["time"] = float(t)
+            self.collision = exit_
+            raise _Stop("left_free_space", f"{_where(exit_)} left F")
+        self.diagram.GetInputPort("sample_time").FixValue(self.context, [t])
+        self.diagram.ExecuteForcedEvents(self.context, publish=False)
+        u = self.diagram.GetOutputPort("generalized_force").Eval(self.context)
+        h.plant.SetPositions(self._gravity_context, q)
+        tau_g = h.plant.CalcGravityGeneralizedForces(self._gravity_context)
+        scale = ramp_scale(t, self._hardware.ramp_in_time)
+        command = command_torque(
+            u, tau_g, scale, includes_gravity=self._hardware.command_includes_gravity
+        )
+        applied = scale * (u + tau_g) - tau_g
+        over = np.nonzero(np.abs(applied) > self._effort)[0]
+        self._record(t, q, v, applied, command)
+        if over.size:
+            j = int(over[0])
+            raise _Stop(
+                "effort_limit",
+                f"joint {j} torque {applied[j]:.6g} N m is beyond its effort limit "
+                f"{self._effort[j]:.6g} N m",
+            )
+        if self._last_command is not None and t > self._hardware.ramp_in_time:
+            rate = np.abs(command - self._last_command) / dt
+            fast = np.nonzero(rate > driver.torque_rate_limit)[0]
+            if fast.size:
+                j = int(fast[0])
+                raise _Stop(
+                    "torque_rate",
+                    f"joint {j} torque rate {rate[j]:.6g} N m/s is beyond the "
+                    f"{driver.name}'s limit {driver.torque_rate_limit[j]:.6g} N m/s",
+                )
+        self.diagram.GetInputPort("torque_command").FixValue(self.context, command)
+        stamp = time.time_ns() // 1000
+        self.context.SetTime(stamp_time(stamp))
+        h.publisher.ForcedPublish(self._publisher_context)
+        published = time.perf_counter()
+        h.log_publisher.ForcedPublish(self._log_context)
+        self._log_controller(t)
+        self._last_command = command
+        self.cycles += 1
+        self.compute.append(published - arrival)
+        if published - arrival > LATE_CYCLE:
+            self.late += 1
+
+    def _record(self, t, q, v, applied, command) -> None:
+        rows = self._rows
+        rows["t"].append(t)
+        rows["state"].append(np.concatenate([q, v]))
+        rows["torque"].append(np.array(applied))
+        rows["command"].append(np.array(command))
+        context = self.handles.sampled.controller_context
+        diagram = self.handles.controller_diagram
+        for name in CONTROLLER_LOGS:
+            rows[name].append(diagram.GetOutputPort(name).Eval(context).copy())
+
+    def _log_controller(self, t: float) -> None:
+        outputs = {name: self._rows[name][-1] for name in CONTROLLER_LOGS}
+        self.log.Publish(CONTROLLER_CHANNEL, controller_signal(t, outputs))
+
+    def rows(self) -> dict:
+        return {name: np.array(values) for name, values in self._rows.items()}
+
+    def summary(self) -> dict:
+        wall = (
+            0.0 if self._wall_start is None else time.perf_counter() - self._wall_start
+        )
+        summary = summarize_rows(
+            self.scenario,
+            self.rows(),
+            collision=self.collision,
+            wall_time_s=wall,
+            lead_in=self.handles.parts.lead_in,
+            chain_model=self.handles.controller.uses_chain_model,
+        )
+        compute = np.array(self.compute) * 1e6
+        summary["cycles"] = int(self.cycles)
+        summary["compute_us"] = (
+            {
+                "p50": float(np.percentile(compute, 50)),
+                "p99": float(np.percentile(compute, 99)),
+                "max": float(compute.max()),
+            }
+            if compute.size
+            else None
+        )
+        summary["late_cycles"] = int(self.late)
+        summary["stopped"] = self.stopped
+        summary["r0"] = self.r0
+        summary["q0"] = None if self.q0 is None else [float(x) for x in self.q0]
+        return summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenario", required=True, help="scenario YAML file")
+    parser.add_argument(
+        "--lcm-url",
+        required=True,
+        help="the LCM URL of the driver's network, e.g. "
+        "'udpm://239.255.76.67:7667?ttl=0'",
+    )
+    parser.add_argument(
+        "--output", required=True, help="folder for summary.json and lcm.log"
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="override simulation.duration [s], counted from the first status",
+    )
+    parser.add_argument(
+        "--ramp-in-time",
+        type=float,
+        default=None,
+        help="override hardware.ramp_in_time [s] (0: no ramp-in)",
+    )
+    parser.add_argument(
+        "--start-timeout",
+        type=float,
+        default=30.0,
+        help="how long to wait for the first status [s] (default 30)",
+    )
+    parser.add_argument(
+        "--figures",
+        action="store_true",
+        help="also write the standard figures, drawn from lcm.log",
+    )
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        for flag, value in (
+            ("--duration", args.duration),
+            ("--start-timeout", args.start_timeout),
+        ):
+            if value is not None and not 0 < value < float("inf"):
+                raise ScenarioError(f"{flag}: must be > 0 and finite, got {value}")
+        if args.ramp_in_time is not None:
+            if not 0 <= args.ramp_in_time < float("inf"):
+                raise ScenarioError(
+                    f"--ramp-in-time: must be >= 0 and finite, got {args.ramp_in_time}"
+                )
+            scenario.hardware.ramp_in_time = args.ramp_in_time
+        output = prepare_output_folder(args.output)
+    except (ScenarioError, OutputFolderError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    try:
+        result = run(
+            scenario=scenario,
+            lcm_url=args.lcm_url,
+            output=output,
+            duration=args.duration,
+            start_timeout=args.start_timeout,
+            figures=args.figures,
+        )
+    except StartRefused as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    stopped = result.summary["stopped"]
+    print(
+        f"stopped: {stopped['reason']} at t = {stopped['time']:.6g} s "
+        f"({stopped['message']}); wrote {output / 'summary.json'}, {result.log}"
+    )
+    return 0 if stopped["reason"] in ("duration", "interrupted") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

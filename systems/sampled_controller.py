@@ -1,0 +1,163 @@
+"""The controller of a sampled loop: one torque per measured state.
+
+On a robot the state arrives as samples x_k = (q_k, qdot_k) at t_k (a status
+message each), and a torque command answers each. The controller's own
+continuous state z (the velocity filter's output, when there is one, and
+(g, r) of (28) and (34)) is then integrated from sample to sample by Heun's
+method (the explicit trapezoidal rule), with the derivative f(z, x) of the
+very controller diagram the continuous-time loop uses:
+
+    z~_k = z_k-1 + h_k f(z_k-1, x_k-1)                   (predictor)
+    z_k  = z_k-1 + h_k / 2 (f(z_k-1, x_k-1) + f(z~_k, x_k)),   h_k = t_k - t_k-1,
+
+and the torque is u_k = u(z_k, x_k). The corrector needs the measurement at
+the end of the step, x_k, which has just arrived, so the step from t_k-1 to
+t_k is completed when x_k arrives and before u_k is computed: two
+evaluations of the controller per cycle (f at the predictor, then u and f at
+z_k, which share their terms). The method is second order: its global
+error against the continuous integration of z with the measured x(t) is
+O(h^2) (the README gives the measured one).
+
+The command then leaves gravity to the robot, as drivers in torque mode
+expect, and scales the law's torque in over a ramp-in (command_torque).
+"""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+
+def heun_step(z, f_previous, h: float, derivative) -> np.ndarray:
+    """z_k from z_k-1 by the explicit trapezoidal rule.
+
+    Args:
+        z: z_k-1.
+        f_previous: f(z_k-1, x_k-1).
+        h: t_k - t_k-1 [s].
+        derivative: z -> f(z, x_k).
+    """
+    predictor = z + h * f_previous
+    return z + 0.5 * h * (f_previous + derivative(predictor))
+
+
+def ramp_scale(t: float, ramp_in_time: float) -> float:
+    """The ramp-in's scale of the law's torque at t [s] after the first
+    sample: t / ramp_in_time, at most 1 (1 for no ramp-in)."""
+    if not ramp_in_time > 0.0:
+        return 1.0
+    return min(1.0, max(0.0, t / ramp_in_time))
+
+
+def command_torque(u, tau_g, scale: float, *, includes_gravity: bool) -> np.ndarray:
+    """The torque command for the law's torque u at a sample.
+
+    u compensates gravity (it contains -tau_g(q), systems.
+    path_tracking_controller.generalized_force). The joint torque the robot
+    applies is its own gravity compensation -tau_g plus the command (a
+    command without gravity), or the command itself; either way it is
+
+        -tau_g + scale (u + tau_g),
+
+    the law's torque once scale = 1, and gravity compensation alone (what
+    the robot applies before the first command) at scale = 0.
+    """
+    without_gravity = scale * (np.asarray(u) + np.asarray(tau_g))
+    return without_gravity - tau_g if includes_gravity else without_gravity
+
+
+class SampledController(LeafSystem):
+    """The controller diagram's state advanced one Heun step per sample.
+
+    .. pydrake_system::
+
+        name: SampledController
+        input_ports:
+        - estimated_state
+        - sample_time
+        output_ports:
+        - generalized_force
+        - controller_state
+
+    A forced discrete update (``ExecuteForcedEvents``) takes the sample x_k
+    at ``sample_time`` t_k [s]: it completes the step from the previous
+    sample (none for the first, whose state is `initial_state`), then holds
+    u_k = u(z_k, x_k) on ``generalized_force`` and z_k on
+    ``controller_state``. It evaluates the wrapped diagram in a context of
+    its own, whose outputs (controller_context) are those at (z_k, x_k) after
+    each update.
+    """
+
+    def __init__(self, controller_diagram, initial_state):
+        """
+        Args:
+            controller_diagram: a diagram with the input port
+                ``estimated_state`` (q, qdot), the output port
+                ``generalized_force``, and continuous state only (the filter
+                and the controller of diagrams.path_tracking).
+            initial_state: z at the first sample.
+        """
+        super().__init__()
+        self._diagram = controller_diagram
+        self._context = controller_diagram.CreateDefaultContext()
+        self._input = controller_diagram.GetInputPort("estimated_state")
+        self._force = controller_diagram.GetOutputPort("generalized_force")
+        nx = self._input.size()
+        nu = self._force.size()
+        nz = self._context.num_continuous_states()
+        self._sizes = (nz, nu)
+        self.DeclareVectorInputPort("estimated_state", nx)
+        self.DeclareVectorInputPort("sample_time", 1)
+        # [samples so far, t_k, z_k, f(z_k, x_k), u_k]
+        self._state = self.DeclareDiscreteState(2 + 2 * nz + nu)
+        self._initial = np.asarray(initial_state, dtype=float).copy()
+        self.DeclareForcedDiscreteUpdateEvent(self._update)
+        self.DeclareVectorOutputPort("generalized_force", nu, self._calc_force)
+        self.DeclareVectorOutputPort("controller_state", nz, self._calc_z)
+
+    def set_initial_state(self, initial_state) -> None:
+        """z at the first sample (before any update of a context)."""
+        self._initial = np.asarray(initial_state, dtype=float).copy()
+
+    @property
+    def controller_context(self):
+        """The wrapped diagram's context at (z_k, x_k) of the last update."""
+        return self._context
+
+    def _evaluate(self, z, x, t):
+        context = self._context
+        context.SetTime(t)
+        context.SetContinuousState(z)
+        self._input.FixValue(context, x)
+        return self._diagram.EvalTimeDerivatives(context).CopyToVector()
+
+    def _update(self, context, discrete_state):
+        nz, nu = self._sizes
+        x = self.get_input_port(0).Eval(context)
+        t = float(self.get_input_port(1).Eval(context)[0])
+        previous = context.get_discrete_state(0).get_value()
+        count = previous[0]
+        if count == 0:
+            z = self._initial
+        else:
+            t_previous = previous[1]
+            z_previous = previous[2 : 2 + nz]
+            f_previous = previous[2 + nz : 2 + 2 * nz]
+            z = heun_step(
+                z_previous,
+                f_previous,
+                t - t_previous,
+                lambda zp: self._evaluate(zp, x, t),
+            )
+        f = self._evaluate(z, x, t)
+        u = self._force.Eval(self._context)
+        discrete_state.get_mutable_vector(0).set_value(
+            np.concatenate([[count + 1, t], z, f, u])
+        )
+        return EventStatus.Succeeded()
+
+    def _calc_force(self, context, output: BasicVector):
+        nz, nu = self._sizes
+        output.SetFromVector(context.get_discrete_state(0).get_value()[2 + 2 * nz :])
+
+    def _calc_z(self, context, output: BasicVector):
+        nz, _ = self._sizes
+        output.SetFromVector(context.get_discrete_state(0).get_value()[2 : 2 + nz])
