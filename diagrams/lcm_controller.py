@@ -32,6 +32,7 @@ Example (both processes in one network namespace, see the README):
 
 import argparse
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -275,12 +276,24 @@ def start_from(scenario: Scenario, handles: LcmControllerHandles, q0) -> tuple:
     return float(r0), context.get_continuous_state_vector().CopyToVector()
 
 
-def _exit_at(handles, q, v) -> dict | None:
-    monitor = handles.monitor
-    context = monitor.CreateDefaultContext()
-    monitor.get_input_port().FixValue(context, np.concatenate([q, v]))
-    context.SetTime(0.0)
-    return monitor.check(context)
+def _exit_at(handles, q, v, context=None) -> dict | None:
+    """The free-space monitor's exit at (q, v), or None; `context`: a
+    context of the monitor to reuse (MonitorContext)."""
+    context = context or MonitorContext(handles.monitor)
+    context.set_state(np.concatenate([q, v]))
+    return handles.monitor.check(context.context)
+
+
+class MonitorContext:
+    """A context of the free-space monitor whose state input is set in place."""
+
+    def __init__(self, monitor):
+        self.context = monitor.CreateDefaultContext()
+        size = monitor.get_input_port().size()
+        self._fixed = monitor.get_input_port().FixValue(self.context, np.zeros(size))
+
+    def set_state(self, x) -> None:
+        self._fixed.GetMutableData().get_mutable_value().SetFromVector(x)
 
 
 def _where(exit_: dict) -> str:
@@ -401,6 +414,7 @@ class _Loop:
         self._hardware = scenario.hardware
         self._effort = handles.plant.GetEffortUpperLimits()
         self._gravity_context = handles.plant.CreateDefaultContext()
+        self._monitor_context = MonitorContext(handles.monitor)
         self._sampled_context = handles.sampled.GetMyMutableContextFromRoot(
             self.context
         )
@@ -481,9 +495,9 @@ class _Loop:
         self._last_t = t
         self._last_utime = utime
         self._last_arrival = arrival
-        if t >= self.duration:
+        if t > self.duration:  # the status at t = duration is answered
             raise _Stop("duration", f"the duration {self.duration:g} s is over")
-        exit_ = _exit_at(h, q, v)
+        exit_ = _exit_at(h, q, v, self._monitor_context)
         if exit_ is not None:
             exit_["time"] = float(t)
             self.collision = exit_
@@ -499,8 +513,8 @@ class _Loop:
         )
         applied = scale * (u + tau_g) - tau_g
         over = np.nonzero(np.abs(applied) > self._effort)[0]
-        self._record(t, q, v, applied, command)
         if over.size:
+            self._record(t, q, v, applied, command)
             j = int(over[0])
             raise _Stop(
                 "effort_limit",
@@ -511,6 +525,7 @@ class _Loop:
             rate = np.abs(command - self._last_command) / dt
             fast = np.nonzero(rate > driver.torque_rate_limit)[0]
             if fast.size:
+                self._record(t, q, v, applied, command)
                 j = int(fast[0])
                 raise _Stop(
                     "torque_rate",
@@ -522,6 +537,7 @@ class _Loop:
         self.context.SetTime(stamp_time(stamp))
         h.publisher.ForcedPublish(self._publisher_context)
         published = time.perf_counter()
+        self._record(t, q, v, applied, command)
         h.log_publisher.ForcedPublish(self._log_context)
         self._log_controller(t)
         self._last_command = command
@@ -616,6 +632,9 @@ def main(argv=None) -> int:
         help="also write the standard figures, drawn from lcm.log",
     )
     args = parser.parse_args(argv)
+    # Ctrl-C stops the loop cleanly, even where this process was started with
+    # SIGINT ignored (a shell's background job)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         scenario = load_scenario(args.scenario)
         for flag, value in (

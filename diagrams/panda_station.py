@@ -24,6 +24,7 @@ Example (in a network namespace of its own, see the README):
 """
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -386,6 +387,9 @@ def main(argv=None) -> int:
         help="folder for station.json, the station's counts (optional)",
     )
     args = parser.parse_args(argv)
+    # Ctrl-C stops the loop cleanly, even where this process was started with
+    # SIGINT ignored (a shell's background job)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         scenario = load_scenario(args.scenario, check_navigation_function=False)
         duration = (

@@ -62,6 +62,22 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.fixture
+def lcm_namespace():
+    """A private network namespace for the test's LCM processes
+    (tests/lcm_namespace.py), closed after it."""
+    from tests.lcm_namespace import Namespace, unavailable
+
+    reason = unavailable()
+    if reason is not None:
+        pytest.skip(f"no private network namespace for LCM: {reason}")
+    space = Namespace()
+    try:
+        yield space
+    finally:
+        space.close()
+
+
 def run_module(module: str, *arguments, timeout: float = 300):
     """``python -m module arguments`` in the repository, its output captured."""
     import subprocess
