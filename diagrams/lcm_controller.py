@@ -318,6 +318,7 @@ class _Stop(Exception):
         super().__init__(message)
         self.reason = reason
         self.message = message
+        self.status_age = None  # [s] stale_status: the last status's age
 
 
 @dataclass
@@ -433,12 +434,14 @@ class _Loop:
                 "reason": stop.reason,
                 "time": float(self._last_t),
                 "message": stop.message,
+                "status_age": stop.status_age,
             }
         except KeyboardInterrupt:
             self.stopped = {
                 "reason": "interrupted",
                 "time": float(self._last_t),
                 "message": "Ctrl-C",
+                "status_age": None,
             }
 
     def _wait(self):
@@ -456,9 +459,11 @@ class _Loop:
                     else f"no status for {self._hardware.status_timeout:g} s "
                     "(hardware.status_timeout)"
                 )
+                stop = _Stop("stale_status", what)
                 if self._last_arrival is not None:
-                    self._last_t += time.perf_counter() - self._last_arrival
-                raise _Stop("stale_status", what)
+                    stop.status_age = time.perf_counter() - self._last_arrival
+                    self._last_t += stop.status_age
+                raise stop
             self.lcm.HandleSubscriptions(max(1, min(10, int(remaining * 1e3))))
         newest = self.inbox[-1]
         self.late += len(self.inbox) - 1

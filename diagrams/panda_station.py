@@ -377,6 +377,12 @@ def main(argv=None) -> int:
         "scenario's initial",
     )
     parser.add_argument(
+        "--start-timeout",
+        type=float,
+        default=60.0,
+        help="in lockstep, how long to wait for the first command [s] (default 60)",
+    )
+    parser.add_argument(
         "--no-meshcat",
         action="store_true",
         help="do not draw the robot and the obstacles in meshcat",
@@ -432,6 +438,7 @@ def main(argv=None) -> int:
         meshcat=meshcat,
         q0=q0,
         expire_time=args.expire_sec,
+        start_timeout=args.start_timeout,
     )
     if output is not None:
         write_json_atomically(summary, Path(output) / "station.json")
@@ -440,7 +447,8 @@ def main(argv=None) -> int:
         f"{summary['applied']} applied, {summary['expired']} expired, "
         f"{summary['without_command']} without a command"
     )
-    return 0 if summary["ended"] in ("duration", "no_answer", "interrupted") else 1
+    ok = ("duration", "no_answer", "interrupted")
+    return 0 if summary["ended"] in ok else 1
 
 
 if __name__ == "__main__":
