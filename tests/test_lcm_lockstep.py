@@ -5,74 +5,16 @@ import json
 
 import numpy as np
 import pytest
-from pydrake.lcm import DrakeLcm
 
-from diagrams.lcm_controller import make_lcm_controller, start_from
+from diagrams.lcm_agreement import clearances, one_process
 from diagrams.lcm_log import read_log, summarize_rows
-from diagrams.panda_station import Station
 from diagrams.run_scenario import simulate
 from diagrams.scenario import load_scenario
-from systems.sampled_controller import command_torque, ramp_scale
 from tests.conftest import REPO
 from tests.lcm_namespace import LCM_URL, finish
 
 PANDA = REPO / "models" / "panda.yaml"
 DURATION = 0.3  # [s] 300 cycles: the lead-in's steep start, where errors grow
-
-
-def one_process(scenario, duration: float) -> dict:
-    """The station's plant and the client's controller, stepped in one loop
-    without LCM: each tick the controller takes the plant's (q, v) at
-    t_k = k ms and the plant applies the command over the tick."""
-    station = Station(scenario)
-    _, handles = make_lcm_controller(scenario, DrakeLcm("memq://"))
-    dut = handles.sampled
-    context = dut.CreateDefaultContext()
-    plant = handles.plant
-    plant_context = plant.CreateDefaultContext()
-    rows = {"t": [], "state": [], "torque": []}
-    rows.update({name: [] for name in ("navigation_value", "path_parameter")})
-    rows.update({name: [] for name in ("path_speed", "reference_state", "g")})
-    k = 0
-    while True:
-        q, v = station.state()
-        t = (k * 1000) / 1e6
-        if t > duration:
-            break
-        if k == 0:
-            dut.set_initial_state(start_from(scenario, handles, q)[1])
-        dut.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
-        dut.GetInputPort("sample_time").FixValue(context, [t])
-        dut.ExecuteForcedEvents(context, publish=False)
-        u = dut.GetOutputPort("generalized_force").Eval(context)
-        plant.SetPositions(plant_context, q)
-        tau_g = plant.CalcGravityGeneralizedForces(plant_context)
-        scale = ramp_scale(t, scenario.hardware.ramp_in_time)
-        command = command_torque(u, tau_g, scale, includes_gravity=False)
-        rows["t"].append(t)
-        rows["state"].append(np.concatenate([q, v]))
-        rows["torque"].append(scale * (u + tau_g) - tau_g)
-        for name in ("navigation_value", "path_parameter", "path_speed"):
-            port = handles.controller_diagram.GetOutputPort(name)
-            rows[name].append(port.Eval(dut.controller_context).copy())
-        for name in ("reference_state", "g"):
-            port = handles.controller_diagram.GetOutputPort(name)
-            rows[name].append(port.Eval(dut.controller_context).copy())
-        station.step(command)
-        k += 1
-    return {name: np.array(values) for name, values in rows.items()}
-
-
-def clearances(summary: dict) -> np.ndarray:
-    """Every least clearance of a summary: the end effector's to the wall and
-    each obstacle, then each collision sphere's to each obstacle [m]."""
-    values = [
-        summary["min_clearance"]["boundary"],
-        *summary["min_clearance"]["obstacles"],
-    ]
-    for sphere in summary["min_clearance_spheres"]:
-        values += sphere["obstacles"]
-    return np.array(values)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,138 @@
+"""The LCM client's pieces without LCM: the per-cycle mathematics, the
+SampledController, the driver's message checks and the hardware keys."""
+
+import drake
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+
+from diagrams.lcm_controller import make_lcm_controller, start_from
+from diagrams.robot_drivers import PANDA, BadMessage, stamp_time
+from diagrams.scenario import ScenarioError, load_scenario, validate_scenario
+from systems.sampled_controller import command_torque, heun_step, ramp_scale
+from tests.conftest import REPO
+
+PANDA_SCENARIO = REPO / "models" / "panda.yaml"
+
+
+def test_heun_step_is_the_trapezoidal_rule_on_a_linear_equation():
+    # z' = a z: one step is z (1 + a h + (a h)^2 / 2), the Taylor polynomial
+    # of exp(a h) to second order (the method's order).
+    a, h = -3.0, 0.01
+    z = np.array([2.0, -1.0])
+    dut = heun_step(z, a * z, h, lambda zp: a * zp)
+    np.testing.assert_allclose(
+        dut, z * (1 + a * h + (a * h) ** 2 / 2), rtol=1e-15
+    )  # one rounding per operation
+
+
+def test_heun_step_error_is_second_order():
+    # z' = cos(t) z from z(0) = 1: z(t) = exp(sin t). Halving h divides the
+    # global error by 4 (ratio within [3.5, 4.5]: the O(h^3) remainder).
+    def error(h):
+        z, t = np.array([1.0]), 0.0
+        for _ in range(round(1.0 / h)):
+            z = heun_step(z, np.cos(t) * z, h, lambda zp, t=t: np.cos(t + h) * zp)
+            t += h
+        return abs(z[0] - np.exp(np.sin(1.0)))
+
+    ratio = error(1e-2) / error(5e-3)
+    assert 3.5 < ratio < 4.5, ratio
+
+
+@pytest.mark.parametrize(
+    "t, T, expected",
+    [(0.0, 0.1, 0.0), (0.05, 0.1, 0.5), (0.1, 0.1, 1.0), (3.0, 0.1, 1.0)],
+)
+def test_ramp_scale(t, T, expected):
+    assert ramp_scale(t, T) == pytest.approx(expected, abs=1e-15)
+
+
+def test_no_ramp_in_is_the_full_torque_at_once():
+    assert ramp_scale(0.0, 0.0) == 1.0
+
+
+def test_command_torque_leaves_gravity_to_the_robot_unless_told():
+    u = np.array([1.0, -2.0])
+    tau_g = np.array([5.0, 7.0])  # the gravity force; u contains -tau_g
+    without = command_torque(u, tau_g, 0.5, includes_gravity=False)
+    with_gravity = command_torque(u, tau_g, 0.5, includes_gravity=True)
+    np.testing.assert_allclose(without, 0.5 * (u + tau_g), rtol=0, atol=1e-15)
+    # the robot applies -tau_g + command (without) or the command (with):
+    # the same joint torque either way
+    np.testing.assert_allclose(without - tau_g, with_gravity, rtol=0, atol=1e-15)
+    full = command_torque(u, tau_g, 1.0, includes_gravity=True)
+    np.testing.assert_allclose(full, u, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("utime", [0, 1000, 2999000, 1_766_640_000_123_456])
+def test_stamp_time_gives_the_senders_utime_back(utime):
+    # Drake's senders write int(time * 1e6), a truncation
+    assert int(stamp_time(utime) * 1e6) == utime
+
+
+def test_the_status_is_checked_before_it_is_read():
+    good = drake.lcmt_panda_status()
+    good.num_joints = 7
+    for name in good.__slots__:
+        if isinstance(getattr(good, name), list):
+            setattr(good, name, [0.5] * 7)
+    assert PANDA.decode_status(good.encode()).joint_position == tuple([0.5] * 7)
+    with pytest.raises(BadMessage, match="is not lcmt_panda_status"):
+        PANDA.decode_status(drake.lcmt_iiwa_status().encode())
+    with pytest.raises(BadMessage, match="is not lcmt_panda_status"):
+        PANDA.decode_status(b"\x00\x01garbage")
+
+
+def test_hardware_keys_default_and_refuse_bad_values():
+    scenario = load_scenario(PANDA_SCENARIO, check_navigation_function=False)
+    hardware = scenario.hardware
+    assert hardware.driver == "panda" and not hardware.command_includes_gravity
+    assert hardware.ramp_in_time == 0.1 and hardware.status_timeout == 0.1
+    scenario.hardware.ramp_in_time = -1.0
+    with pytest.raises(ScenarioError, match=r"^hardware.ramp_in_time: must be >= 0"):
+        validate_scenario(scenario, check_navigation_function=False)
+    scenario.hardware.ramp_in_time = 0.1
+    scenario.hardware.driver = "kuka"
+    with pytest.raises(ScenarioError, match=r"^hardware.driver: must be one of panda"):
+        validate_scenario(scenario, check_navigation_function=False)
+
+
+def test_sampled_controller_steps_the_controller_diagram_by_heun():
+    scenario = load_scenario(PANDA_SCENARIO, check_navigation_function=False)
+    _, handles = make_lcm_controller(scenario, DrakeLcm("memq://"))
+    q0 = np.array(scenario.initial.joints)
+    r0, z0 = start_from(scenario, handles, q0)
+    dut = handles.sampled
+    dut.set_initial_state(z0)
+    context = dut.CreateDefaultContext()
+    # an independent evaluation of the same controller diagram
+    diagram = handles.controller_diagram
+    reference = diagram.CreateDefaultContext()
+
+    def f(z, x, t):  # the controller's law depends on t too
+        reference.SetTime(t)
+        reference.SetContinuousState(z)
+        diagram.get_input_port().FixValue(reference, x)
+        return diagram.EvalTimeDerivatives(reference).CopyToVector()
+
+    x0 = np.concatenate([q0, np.zeros(7)])
+    x1 = np.concatenate([q0 + 1e-3, np.full(7, 0.1)])
+    h = 1e-3
+    f0 = f(z0, x0, 0.0)
+    z1 = z0 + h / 2 * (f0 + f(z0 + h * f0, x1, h))
+    for t, x in ((0.0, x0), (h, x1)):
+        dut.GetInputPort("estimated_state").FixValue(context, x)
+        dut.GetInputPort("sample_time").FixValue(context, [t])
+        dut.ExecuteForcedEvents(context, publish=False)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("controller_state").Eval(context), z1, rtol=0, atol=1e-15
+    )  # the same operations in the same order
+    f(z1, x1, h)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("generalized_force").Eval(context),
+        diagram.GetOutputPort("generalized_force").Eval(reference),
+        rtol=0,
+        atol=1e-12,
+    )
+    assert z0[-1] == r0  # (g, r) come last, r(0) from initial.r0: nearest
