@@ -108,7 +108,13 @@ def run(*, scenario, client_output, duration: float | None = None) -> dict:
     in_process = summarize_rows(scenario, reference, collision=None, wall_time_s=0.0)
     held = scenario.copy()
     held.implementation.sample_period = 1e-3
-    continuous = simulate(scenario=held, duration=duration).summary
+    simulated = simulate(scenario=held, duration=duration)
+    continuous = simulated.summary
+    tr = simulated.trajectory
+    # (g, r) at the cycles' times, from the continuous loop's steps (its hold
+    # ends a step at every 1 ms, so these are its step ends)
+    r_continuous = np.interp(logged["t"], tr.t, tr.r)
+    g_continuous = np.interp(logged["t"], tr.t, tr.g)
     size = min(len(logged["t"]), len(reference["t"]))
     return {
         "cycles": summary["cycles"],
@@ -131,6 +137,10 @@ def run(*, scenario, client_output, duration: float | None = None) -> dict:
             "min_clearances": float(
                 np.max(np.abs(clearances(summary) - clearances(continuous)))
             ),
+            "max_r": float(
+                np.max(np.abs(logged["path_parameter"][:, 0] - r_continuous))
+            ),
+            "max_g": float(np.max(np.abs(logged["g"][:, 0] - g_continuous))),
             "collided": [summary["collided"], continuous["collided"]],
             "final_tracking_error_values": [
                 summary["final_tracking_error"],

@@ -416,6 +416,12 @@ class _Loop:
         self._effort = handles.plant.GetEffortUpperLimits()
         self._gravity_context = handles.plant.CreateDefaultContext()
         self._monitor_context = MonitorContext(handles.monitor)
+        self._sample_time = diagram.GetInputPort("sample_time").FixValue(
+            self.context, [0.0]
+        )
+        self._torque_command = diagram.GetInputPort("torque_command").FixValue(
+            self.context, np.zeros(handles.driver.num_joints)
+        )
         self._sampled_context = handles.sampled.GetMyMutableContextFromRoot(
             self.context
         )
@@ -507,7 +513,7 @@ class _Loop:
             exit_["time"] = float(t)
             self.collision = exit_
             raise _Stop("left_free_space", f"{_where(exit_)} left F")
-        self.diagram.GetInputPort("sample_time").FixValue(self.context, [t])
+        self._sample_time.GetMutableData().get_mutable_value().SetFromVector([t])
         self.diagram.ExecuteForcedEvents(self.context, publish=False)
         u = self.diagram.GetOutputPort("generalized_force").Eval(self.context)
         h.plant.SetPositions(self._gravity_context, q)
@@ -537,7 +543,7 @@ class _Loop:
                     f"joint {j} torque rate {rate[j]:.6g} N m/s is beyond the "
                     f"{driver.name}'s limit {driver.torque_rate_limit[j]:.6g} N m/s",
                 )
-        self.diagram.GetInputPort("torque_command").FixValue(self.context, command)
+        self._torque_command.GetMutableData().get_mutable_value().SetFromVector(command)
         stamp = time.time_ns() // 1000
         self.context.SetTime(stamp_time(stamp))
         h.publisher.ForcedPublish(self._publisher_context)

@@ -103,6 +103,9 @@ class SampledController(LeafSystem):
         nx = self._input.size()
         nu = self._force.size()
         nz = self._context.num_continuous_states()
+        # the input is fixed once and then written in place (FixValue
+        # allocates)
+        self._fixed_input = self._input.FixValue(self._context, np.zeros(nx))
         self._sizes = (nz, nu)
         self.DeclareVectorInputPort("estimated_state", nx)
         self.DeclareVectorInputPort("sample_time", 1)
@@ -126,7 +129,7 @@ class SampledController(LeafSystem):
         context = self._context
         context.SetTime(t)
         context.SetContinuousState(z)
-        self._input.FixValue(context, x)
+        self._fixed_input.GetMutableData().get_mutable_value().SetFromVector(x)
         return self._diagram.EvalTimeDerivatives(context).CopyToVector()
 
     def _update(self, context, discrete_state):
