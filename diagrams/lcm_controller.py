@@ -41,7 +41,6 @@ from pathlib import Path
 import numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import Multiplexer, PassThrough
 
 from diagrams import robot
@@ -62,11 +61,24 @@ from diagrams.path_tracking import (
     initial_configuration,
     start_parts,
 )
-from diagrams.robot_drivers import DRIVERS, BadMessage, RobotDriver, stamp_time
+from diagrams.robot_drivers import (
+    DRIVERS,
+    BadMessage,
+    RobotDriver,
+    add_lcm_arguments,
+    add_publisher,
+    add_subscriber,
+    stamp_time,
+)
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import model_joint_limits
-from systems.sampled_controller import SampledController, command_torque, ramp_scale
+from systems.sampled_controller import (
+    SampledController,
+    command_torque,
+    first_beyond,
+    ramp_scale,
+)
 
 STOP_REASONS = (
     "duration",
@@ -158,11 +170,8 @@ def make_lcm_controller(
         )
     controller_diagram = make_controller_diagram(scenario, controller, nq, nv)
     builder = DiagramBuilder()
-    subscriber = builder.AddNamedSystem(
-        "status_subscriber",
-        LcmSubscriberSystem.Make(
-            driver.status_channel, driver.status_type, lcm, use_cpp_serializer=True
-        ),
+    subscriber = add_subscriber(
+        builder, "status_subscriber", driver.status_channel, driver.status_type, lcm
     )
     receiver = builder.AddNamedSystem("status_receiver", driver.make_status_receiver())
     builder.Connect(subscriber.get_output_port(), receiver.get_input_port())
@@ -189,18 +198,14 @@ def make_lcm_controller(
     builder.ExportOutput(state.get_output_port(), "measured_state")
 
     def command_publisher(name, bus):
-        system = builder.AddNamedSystem(
+        return add_publisher(
+            builder,
             name,
-            LcmPublisherSystem.Make(
-                driver.command_channel,
-                driver.command_type,
-                bus,
-                use_cpp_serializer=True,
-                publish_period=0.0,
-            ),
+            driver.command_channel,
+            driver.command_type,
+            bus,
+            sender.get_output_port(),
         )
-        builder.Connect(sender.get_output_port(), system.get_input_port())
-        return system
 
     publisher = command_publisher("command_publisher", lcm)
     log_publisher = command_publisher("command_log", log) if log is not None else None
@@ -523,25 +528,22 @@ class _Loop:
             u, tau_g, scale, includes_gravity=self._hardware.command_includes_gravity
         )
         applied = scale * (u + tau_g) - tau_g
-        over = np.nonzero(np.abs(applied) > self._effort)[0]
-        if over.size:
-            self._record(t, q, v, applied, command)
-            j = int(over[0])
-            raise _Stop(
-                "effort_limit",
-                f"joint {j} torque {applied[j]:.6g} N m is beyond its effort limit "
-                f"{self._effort[j]:.6g} N m",
-            )
+        checks = [("effort_limit", applied, self._effort, "N m", "its effort limit")]
         if self._last_command is not None and t > self._hardware.ramp_in_time:
             rate = np.abs(command - self._last_command) / dt
-            fast = np.nonzero(rate > driver.torque_rate_limit)[0]
-            if fast.size:
+            limit = f"the {driver.name}'s limit"
+            checks.append(
+                ("torque_rate", rate, driver.torque_rate_limit, "N m/s", limit)
+            )
+        for reason, values, limits, unit, what in checks:
+            j = first_beyond(values, limits)
+            if j is not None:
                 self._record(t, q, v, applied, command)
-                j = int(fast[0])
+                quantity = "torque" if reason == "effort_limit" else "torque rate"
                 raise _Stop(
-                    "torque_rate",
-                    f"joint {j} torque rate {rate[j]:.6g} N m/s is beyond the "
-                    f"{driver.name}'s limit {driver.torque_rate_limit[j]:.6g} N m/s",
+                    reason,
+                    f"joint {j} {quantity} {values[j]:.6g} {unit} is beyond {what} "
+                    f"{limits[j]:.6g} {unit}",
                 )
         self._torque_command.GetMutableData().get_mutable_value().SetFromVector(command)
         stamp = time.time_ns() // 1000
@@ -609,13 +611,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenario", required=True, help="scenario YAML file")
-    parser.add_argument(
-        "--lcm-url",
-        required=True,
-        help="the LCM URL of the driver's network, e.g. "
-        "'udpm://239.255.76.67:7667?ttl=0'",
-    )
+    add_lcm_arguments(parser)
     parser.add_argument(
         "--output", required=True, help="folder for summary.json and lcm.log"
     )

@@ -34,7 +34,6 @@ from pydrake.lcm import DrakeLcm
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 from diagrams import robot
 from diagrams.atomic_files import (
@@ -43,7 +42,14 @@ from diagrams.atomic_files import (
     write_json_atomically,
 )
 from diagrams.path_tracking import exclude_contact
-from diagrams.robot_drivers import DRIVERS, RobotDriver, stamp_time
+from diagrams.robot_drivers import (
+    DRIVERS,
+    RobotDriver,
+    add_lcm_arguments,
+    add_publisher,
+    add_subscriber,
+    stamp_time,
+)
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from diagrams.workspace_geometry import register_workspace_geometry
 from models import load_arm
@@ -118,14 +124,12 @@ class Station:
     def _make_interface(self, lcm: DrakeLcm) -> None:
         driver, n = self.driver, self.plant.num_positions()
         builder = DiagramBuilder()
-        subscriber = builder.AddNamedSystem(
+        subscriber = add_subscriber(
+            builder,
             "command_subscriber",
-            LcmSubscriberSystem.Make(
-                driver.command_channel,
-                driver.command_type,
-                lcm,
-                use_cpp_serializer=True,
-            ),
+            driver.command_channel,
+            driver.command_type,
+            lcm,
         )
         receiver = builder.AddNamedSystem(
             "command_receiver", driver.make_command_receiver()
@@ -136,17 +140,14 @@ class Station:
         sender = builder.AddNamedSystem("status_sender", driver.make_status_sender())
         for what, port in driver.station_inputs.items():
             builder.ExportInput(sender.GetInputPort(port), what)
-        publisher = builder.AddNamedSystem(
+        publisher = add_publisher(
+            builder,
             "status_publisher",
-            LcmPublisherSystem.Make(
-                driver.status_channel,
-                driver.status_type,
-                lcm,
-                use_cpp_serializer=True,
-                publish_period=0.0,
-            ),
+            driver.status_channel,
+            driver.status_type,
+            lcm,
+            sender.get_output_port(),
         )
-        builder.Connect(sender.get_output_port(), publisher.get_input_port())
         self.interface = builder.Build()
         self._interface_context = self.interface.CreateDefaultContext()
         self._publisher = publisher
@@ -345,12 +346,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenario", required=True, help="scenario YAML file")
-    parser.add_argument(
-        "--lcm-url",
-        required=True,
-        help="the LCM URL, e.g. 'udpm://239.255.76.67:7667?ttl=0'",
-    )
+    add_lcm_arguments(parser)
     parser.add_argument(
         "--duration",
         type=float,

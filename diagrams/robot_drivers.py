@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import drake
 import numpy as np
+from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     PandaCommandReceiver,
     PandaCommandSender,
@@ -34,6 +35,7 @@ from pydrake.manipulation import (
     PandaStatusReceiver,
     PandaStatusSender,
 )
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 
 
 class BadMessage(ValueError):
@@ -167,3 +169,37 @@ def stamp_time(utime: int) -> float:
     to 2^52 us, beyond any wall clock).
     """
     return (int(utime) + 0.5) / 1e6
+
+
+def add_subscriber(builder, name: str, channel: str, message_type, lcm: DrakeLcm):
+    """An LcmSubscriberSystem of a driver's message, as the C++ message
+    that Drake's receivers take (use_cpp_serializer)."""
+    return builder.AddNamedSystem(
+        name,
+        LcmSubscriberSystem.Make(channel, message_type, lcm, use_cpp_serializer=True),
+    )
+
+
+def add_publisher(builder, name: str, channel: str, message_type, lcm, source):
+    """An LcmPublisherSystem of a driver's message from the output port
+    `source` (a Drake sender's C++ message), published on ForcedPublish
+    only."""
+    publisher = builder.AddNamedSystem(
+        name,
+        LcmPublisherSystem.Make(
+            channel, message_type, lcm, use_cpp_serializer=True, publish_period=0.0
+        ),
+    )
+    builder.Connect(source, publisher.get_input_port())
+    return publisher
+
+
+def add_lcm_arguments(parser) -> None:
+    """The flags the station and the client share: --scenario, --lcm-url."""
+    parser.add_argument("--scenario", required=True, help="scenario YAML file")
+    parser.add_argument(
+        "--lcm-url",
+        required=True,
+        help="the LCM URL of the driver's network, e.g. "
+        "'udpm://239.255.76.67:7667?ttl=0' (one host only)",
+    )

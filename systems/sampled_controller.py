@@ -64,6 +64,12 @@ def command_torque(u, tau_g, scale: float, *, includes_gravity: bool) -> np.ndar
     return without_gravity - tau_g if includes_gravity else without_gravity
 
 
+def first_beyond(values, limits) -> int | None:
+    """The first index where |values| exceeds limits, or None."""
+    over = np.nonzero(np.abs(values) > limits)[0]
+    return int(over[0]) if over.size else None
+
+
 class SampledController(LeafSystem):
     """The controller diagram's state advanced one Heun step per sample.
 

@@ -47,6 +47,18 @@ SUMMARY_KEYS = {
 }
 
 
+# The summary.json of diagrams.lcm_controller (README, "On a real robot"):
+# run_scenario's keys and the client's own.
+LCM_SUMMARY_KEYS = SUMMARY_KEYS | {
+    "cycles",
+    "compute_us",
+    "late_cycles",
+    "stopped",
+    "q0",
+    "r0",
+}
+
+
 def default_sigint() -> None:
     """A subprocess preexec_fn: SIGINT at its default disposition in the child.
 

@@ -75,21 +75,15 @@ class Namespace:
 
     def popen(self, module: str, *arguments: str) -> subprocess.Popen:
         """``python -m module arguments`` in the namespace, output captured."""
-        process = subprocess.Popen(
-            ["nsenter", f"--net={self._net}", sys.executable, "-m", module, *arguments],
-            cwd=REPO,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            preexec_fn=default_sigint,
-        )
-        self.processes.append(process)
-        return process
+        return self._start("-m", module, *arguments)
 
     def python(self, code: str) -> subprocess.Popen:
         """``python -c code`` in the namespace, output captured."""
+        return self._start("-c", code)
+
+    def _start(self, *arguments: str) -> subprocess.Popen:
         process = subprocess.Popen(
-            ["nsenter", f"--net={self._net}", sys.executable, "-c", code],
+            ["nsenter", f"--net={self._net}", sys.executable, *arguments],
             cwd=REPO,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

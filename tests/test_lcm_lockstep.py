@@ -6,11 +6,12 @@ import json
 import numpy as np
 import pytest
 
+from diagrams.figures import STANDARD_FIGURES
 from diagrams.lcm_agreement import clearances, one_process
 from diagrams.lcm_log import read_log, summarize_rows
 from diagrams.run_scenario import simulate
 from diagrams.scenario import load_scenario
-from tests.conftest import REPO
+from tests.conftest import LCM_SUMMARY_KEYS, REPO
 from tests.lcm_namespace import LCM_URL, finish
 
 PANDA = REPO / "models" / "panda.yaml"
@@ -40,6 +41,7 @@ def test_lockstep_two_processes_agree_with_one_process_and_run_scenario(
         str(DURATION),
         "--ramp-in-time",
         "0",
+        "--figures",
     )
     station = lcm_namespace.popen(
         "diagrams.panda_station",
@@ -59,7 +61,11 @@ def test_lockstep_two_processes_agree_with_one_process_and_run_scenario(
     code_station, _, err_station = finish(station)
     assert code_station == 0, err_station
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == LCM_SUMMARY_KEYS
+    assert set(summary["compute_us"]) == {"p50", "p99", "max"}
     assert summary["stopped"]["reason"] == "duration"
+    for name in STANDARD_FIGURES:  # --figures, drawn from lcm.log
+        assert (tmp_path / f"{name}.png").stat().st_size > 0
     cycles = round(DURATION / 1e-3) + 1  # t = 0, 1 ms, ..., DURATION
     assert summary["cycles"] == cycles
     station_counts = json.loads((tmp_path / "station.json").read_text())
