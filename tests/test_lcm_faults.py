@@ -84,15 +84,13 @@ def test_a_command_stamped_with_the_simulation_clock_expires(lcm_namespace, tmp_
     # must find every such command expired and brake instead.
     sender = lcm_namespace.python(
         f"""
-import time, numpy as np
+import pathlib, time, numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.manipulation import PandaCommandSender, PandaControlMode
 from drake import lcmt_panda_command
 lcm = DrakeLcm({LCM_URL!r})
-statuses = []
-lcm.Subscribe("PANDA_STATUS", statuses.append)
 builder = DiagramBuilder()
 sender = builder.AddSystem(PandaCommandSender(7, PandaControlMode.kTorque))
 publisher = builder.AddSystem(LcmPublisherSystem.Make(
@@ -103,13 +101,13 @@ diagram = builder.Build()
 context = diagram.CreateDefaultContext()
 sender.get_input_port().FixValue(sender.GetMyMutableContextFromRoot(context),
                                  np.full(7, 20.0))
+done = pathlib.Path({str(tmp_path / "station.json")!r})
 k = 0
-while len(statuses) < 1500:  # until the station has run 1.5 s
+while not done.exists():  # until the station has finished
     context.SetTime(k * 1e-3)
     publisher.ForcedPublish(publisher.GetMyContextFromRoot(context))
-    lcm.HandleSubscriptions(1)
+    time.sleep(1e-3)
     k += 1
-print(k)
 """
     )
     robot = station(lcm_namespace, tmp_path, "--duration", "2")
