@@ -513,13 +513,15 @@ class _Loop:
         self._last_arrival = arrival
         if t > self.duration:  # the status at t = duration is answered
             raise _Stop("duration", f"the duration {self.duration:g} s is over")
-        exit_ = _exit_at(h, q, v, self._monitor_context)
-        if exit_ is not None:
-            exit_["time"] = float(t)
-            self.collision = exit_
-            raise _Stop("left_free_space", f"{_where(exit_)} left F")
+        # The controller first: its kinematics at q serve the free-space
+        # check too (robot_points keeps the latest q's points).
         self._sample_time.GetMutableData().get_mutable_value().SetFromVector([t])
-        self.diagram.ExecuteForcedEvents(self.context, publish=False)
+        try:
+            self.diagram.ExecuteForcedEvents(self.context, publish=False)
+        except Exception:
+            self._check_free_space(t, q, v)  # outside F: the reason
+            raise
+        self._check_free_space(t, q, v)
         u = self.diagram.GetOutputPort("generalized_force").Eval(self.context)
         h.plant.SetPositions(self._gravity_context, q)
         tau_g = h.plant.CalcGravityGeneralizedForces(self._gravity_context)
@@ -558,6 +560,13 @@ class _Loop:
         self.compute.append(published - arrival)
         if published - arrival > LATE_CYCLE:
             self.late += 1
+
+    def _check_free_space(self, t, q, v) -> None:
+        exit_ = _exit_at(self.handles, q, v, self._monitor_context)
+        if exit_ is not None:
+            exit_["time"] = float(t)
+            self.collision = exit_
+            raise _Stop("left_free_space", f"{_where(exit_)} left F")
 
     def _record(self, t, q, v, applied, command) -> None:
         rows = self._rows
