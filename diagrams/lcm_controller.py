@@ -404,6 +404,7 @@ class _Loop:
         self.cycles = 0
         self.compute = []
         self.late = 0
+        self.unanswered = 0  # statuses a newer one overtook (counted late)
         self.stopped = None
         self.collision = None
         self.q0 = None
@@ -478,6 +479,7 @@ class _Loop:
             self.lcm.HandleSubscriptions(max(1, min(10, int(remaining * 1e3))))
         newest = self.inbox[-1]
         self.late += len(self.inbox) - 1
+        self.unanswered += len(self.inbox) - 1
         self.inbox.clear()
         return newest
 
@@ -603,13 +605,16 @@ class _Loop:
         summary["compute_us"] = (
             {
                 "p50": float(np.percentile(compute, 50)),
+                "p90": float(np.percentile(compute, 90)),
                 "p99": float(np.percentile(compute, 99)),
+                "p999": float(np.percentile(compute, 99.9)),
                 "max": float(compute.max()),
             }
             if compute.size
             else None
         )
         summary["late_cycles"] = int(self.late)
+        summary["unanswered_statuses"] = int(self.unanswered)
         summary["stopped"] = self.stopped
         summary["r0"] = self.r0
         summary["q0"] = None if self.q0 is None else [float(x) for x in self.q0]

@@ -53,6 +53,7 @@ LCM_SUMMARY_KEYS = SUMMARY_KEYS | {
     "cycles",
     "compute_us",
     "late_cycles",
+    "unanswered_statuses",
     "stopped",
     "q0",
     "r0",

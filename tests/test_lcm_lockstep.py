@@ -62,7 +62,8 @@ def test_lockstep_two_processes_agree_with_one_process_and_run_scenario(
     assert code_station == 0, err_station
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary) == LCM_SUMMARY_KEYS
-    assert set(summary["compute_us"]) == {"p50", "p99", "max"}
+    assert set(summary["compute_us"]) == {"p50", "p90", "p99", "p999", "max"}
+    assert summary["unanswered_statuses"] == 0  # lockstep: each one answered
     assert summary["stopped"]["reason"] == "duration"
     for name in STANDARD_FIGURES:  # --figures, drawn from lcm.log
         assert (tmp_path / f"{name}.png").stat().st_size > 0
