@@ -103,6 +103,17 @@ class Namespace:
         self._holder.wait()
 
 
+def patient_scenario(folder, status_timeout: float = 5.0, source=None):
+    """A copy of `source` (models/panda.yaml) whose watchdog waits
+    `status_timeout` [s]: a loaded machine may hold a process back for more
+    than the default 0.1 s, which would end a test's run as stale_status."""
+    source = REPO / "models" / "panda.yaml" if source is None else source
+    text = source.read_text() if hasattr(source, "read_text") else str(source)
+    path = folder / f"patient_{status_timeout:g}.yaml"
+    path.write_text(text + f"hardware: {{status_timeout: {status_timeout}}}\n")
+    return path
+
+
 def finish(process: subprocess.Popen, timeout: float = 240.0) -> tuple[int, str, str]:
     """(return code, stdout, stderr) of a process, once it ends."""
     out, err = process.communicate(timeout=timeout)

@@ -11,7 +11,7 @@ import pytest
 from diagrams.lcm_log import read_log
 from diagrams.scenario import load_scenario
 from tests.conftest import REPO
-from tests.lcm_namespace import LCM_URL, finish
+from tests.lcm_namespace import LCM_URL, finish, patient_scenario
 
 PANDA = REPO / "models" / "panda.yaml"
 Q0 = [-0.824, -0.06, -0.39, -2.215, 0.705, 1.643, 0.785]  # models/panda.yaml
@@ -31,7 +31,7 @@ def station(space, output, *extra):
     )
 
 
-def client(space, output, *extra, scenario=PANDA):
+def client(space, output, *extra, scenario):
     return space.popen(
         "diagrams.lcm_controller",
         "--scenario",
@@ -61,9 +61,10 @@ def summary_of(output) -> dict:
 
 
 def test_killed_station_stops_the_client_with_stale_status(lcm_namespace, tmp_path):
-    scenario = load_scenario(PANDA, check_navigation_function=False)
-    robot = station(lcm_namespace, tmp_path / "station", "--duration", "120")
-    dut = client(lcm_namespace, tmp_path, "--duration", "60")
+    patient = patient_scenario(tmp_path, status_timeout=2.0)
+    scenario = load_scenario(patient, check_navigation_function=False)
+    robot = station(lcm_namespace, tmp_path / "station", "--lockstep")
+    dut = client(lcm_namespace, tmp_path, "--duration", "60", scenario=patient)
     wait_until_cycling(tmp_path, dut)
     robot.kill()
     code, _, err = finish(dut)
@@ -142,7 +143,13 @@ def test_a_start_it_may_not_take_is_refused_and_nothing_published(
         "--lockstep",
         "--joints=" + ",".join(str(x) for x in joints),
     )
-    dut = client(lcm_namespace, tmp_path / "client", "--duration", "1")
+    dut = client(
+        lcm_namespace,
+        tmp_path / "client",
+        "--duration",
+        "1",
+        scenario=patient_scenario(tmp_path),
+    )
     code, out, err = finish(dut)
     assert code == 2, (out, err)
     lines = err.strip().splitlines()
@@ -165,8 +172,7 @@ def test_a_torque_beyond_the_effort_limits_stops_and_is_named(lcm_namespace, tmp
         "D1: [2000.0, 2000.0, 2000.0, 2000.0, 2000.0, 2000.0, 2000.0]",
     )
     assert "2000.0" in text
-    strong = tmp_path / "strong.yaml"
-    strong.write_text(text)
+    strong = patient_scenario(tmp_path, source=text)
     robot = station(lcm_namespace, tmp_path / "station", "--lockstep")
     dut = client(lcm_namespace, tmp_path, "--duration", "1", scenario=strong)
     code, _, err = finish(dut)
@@ -181,9 +187,10 @@ def test_a_torque_beyond_the_effort_limits_stops_and_is_named(lcm_namespace, tmp
 def test_ctrl_c_stops_cleanly_with_the_log_and_summary_complete(
     lcm_namespace, tmp_path
 ):
-    scenario = load_scenario(PANDA, check_navigation_function=False)
+    patient = patient_scenario(tmp_path)
+    scenario = load_scenario(patient, check_navigation_function=False)
     robot = station(lcm_namespace, tmp_path / "station", "--lockstep")
-    dut = client(lcm_namespace, tmp_path, "--duration", "20")
+    dut = client(lcm_namespace, tmp_path, "--duration", "20", scenario=patient)
     wait_until_cycling(tmp_path, dut)
     dut.send_signal(signal.SIGINT)
     code, _, err = finish(dut)
@@ -230,7 +237,9 @@ while not summary.exists():
     time.sleep(0.01)
 """
     )
-    dut = client(lcm_namespace, tmp_path, "--duration", "5")
+    dut = client(
+        lcm_namespace, tmp_path, "--duration", "5", scenario=patient_scenario(tmp_path)
+    )
     code, out, err = finish(dut)
     assert code == 1, err
     stopped = summary_of(tmp_path)["stopped"]

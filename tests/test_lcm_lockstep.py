@@ -12,7 +12,7 @@ from diagrams.lcm_log import read_log, summarize_rows
 from diagrams.run_scenario import simulate
 from diagrams.scenario import load_scenario
 from tests.conftest import LCM_SUMMARY_KEYS, REPO
-from tests.lcm_namespace import LCM_URL, finish
+from tests.lcm_namespace import LCM_URL, finish, patient_scenario
 
 PANDA = REPO / "models" / "panda.yaml"
 DURATION = 0.3  # [s] 300 cycles: the lead-in's steep start, where errors grow
@@ -32,7 +32,7 @@ def test_lockstep_two_processes_agree_with_one_process_and_run_scenario(
     client = lcm_namespace.popen(
         "diagrams.lcm_controller",
         "--scenario",
-        str(PANDA),
+        str(patient_scenario(tmp_path)),
         "--lcm-url",
         LCM_URL,
         "--output",
