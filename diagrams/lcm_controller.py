@@ -404,7 +404,8 @@ class _Loop:
         self.cycles = 0
         self.compute = []
         self.late = 0
-        self.unanswered = 0  # statuses a newer one overtook (counted late)
+        self.unanswered = 0  # statuses never answered (counted late)
+        self.latency = []  # [us] command stamp - status stamp, per cycle
         self.stopped = None
         self.collision = None
         self.q0 = None
@@ -477,6 +478,9 @@ class _Loop:
                     self._last_t += stop.status_age
                 raise stop
             self.lcm.HandleSubscriptions(max(1, min(10, int(remaining * 1e3))))
+        # the statuses already queued too: the newest is answered
+        while self.lcm.HandleSubscriptions(0) > 0:
+            pass
         newest = self.inbox[-1]
         self.late += len(self.inbox) - 1
         self.unanswered += len(self.inbox) - 1
@@ -510,6 +514,13 @@ class _Loop:
             arrival = time.perf_counter()
         t = (utime - self._utime0) / 1e6
         dt = t - self._last_t
+        if self._last_utime is not None:
+            # statuses the LCM queue dropped while this client was busy (it
+            # keeps the first pending one): gaps in the driver's period
+            missed = round(dt / self.handles.driver.status_period) - 1
+            if missed > 0:
+                self.late += missed
+                self.unanswered += missed
         self._last_t = t
         self._last_utime = utime
         self._last_arrival = arrival
@@ -534,7 +545,10 @@ class _Loop:
         applied = scale * (u + tau_g) - tau_g
         checks = [("effort_limit", applied, self._effort, "N m", "its effort limit")]
         if self._last_command is not None and t > self._hardware.ramp_in_time:
-            rate = np.abs(command - self._last_command) / dt
+            # per the robot's period at least: statuses that come closer
+            # together (a station catching up) are not applied faster
+            period = max(dt, driver.status_period)
+            rate = np.abs(command - self._last_command) / period
             limit = f"the {driver.name}'s limit"
             checks.append(
                 ("torque_rate", rate, driver.torque_rate_limit, "N m/s", limit)
@@ -554,6 +568,7 @@ class _Loop:
         self.context.SetTime(stamp_time(stamp))
         h.publisher.ForcedPublish(self._publisher_context)
         published = time.perf_counter()
+        self.latency.append(stamp - utime)
         self._record(t, q, v, applied, command)
         h.log_publisher.ForcedPublish(self._log_context)
         self._log_controller(t)
@@ -611,6 +626,16 @@ class _Loop:
                 "max": float(compute.max()),
             }
             if compute.size
+            else None
+        )
+        latency = np.array(self.latency, dtype=float)
+        summary["status_latency_us"] = (
+            {
+                "p50": float(np.percentile(latency, 50)),
+                "p99": float(np.percentile(latency, 99)),
+                "max": float(latency.max()),
+            }
+            if latency.size
             else None
         )
         summary["late_cycles"] = int(self.late)

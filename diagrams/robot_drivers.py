@@ -64,6 +64,7 @@ class RobotDriver:
             rate, per joint.
         expire_time: [s] the driver's command expiry (its README's
             ``--expire_sec``).
+        status_period: [s] the driver's status period.
         brake_damping: [N m s/rad] kd of the driver's brake tau = -kd v.
     """
 
@@ -86,6 +87,7 @@ class RobotDriver:
     torque_rate_limit: np.ndarray
     expire_time: float
     brake_damping: np.ndarray
+    status_period: float = 1e-3
 
     def decode_status(self, data: bytes):
         """The status message in `data`, its joint arrays checked.

@@ -54,6 +54,7 @@ LCM_SUMMARY_KEYS = SUMMARY_KEYS | {
     "compute_us",
     "late_cycles",
     "unanswered_statuses",
+    "status_latency_us",
     "stopped",
     "q0",
     "r0",
