@@ -416,6 +416,7 @@ class _Loop:
         self._utime0 = None
         self._last_utime = None
         self._last_command = None
+        self._status_data = None
         self._last_t = 0.0
         self._last_arrival = None
         self._wall_start = None
@@ -443,6 +444,8 @@ class _Loop:
             while True:
                 self._cycle()
         except _Stop as stop:
+            if self._status_data is not None:  # the status it stopped at
+                self.log.Publish(self.handles.driver.status_channel, self._status_data)
             self.stopped = {
                 "reason": stop.reason,
                 "time": float(self._last_t),
@@ -501,7 +504,7 @@ class _Loop:
             if self._last_command is not None:
                 h.publisher.ForcedPublish(self._publisher_context)
             return
-        self.log.Publish(driver.status_channel, data)
+        self._status_data = data  # logged once the command is out
         q = np.asarray(message.joint_position, dtype=float)
         v = np.asarray(message.joint_velocity, dtype=float)
         if self._utime0 is None:
@@ -570,6 +573,8 @@ class _Loop:
         published = time.perf_counter()
         self.latency.append(stamp - utime)
         self._record(t, q, v, applied, command)
+        self.log.Publish(driver.status_channel, data)
+        self._status_data = None
         h.log_publisher.ForcedPublish(self._log_context)
         self._log_controller(t)
         self._last_command = command
