@@ -876,6 +876,51 @@ class Simulation:
 
 
 @dataclass
+class Hardware:
+    """``hardware``: the controller as an LCM client of a robot's driver
+    (diagrams/lcm_controller.py); no other script reads it."""
+
+    driver: str = field(
+        default="panda",
+        metadata=key(
+            "The robot's driver whose messages the client speaks "
+            "(`diagrams.robot_drivers.DRIVERS`): `panda`, drake-franka-driver's "
+            "`lcmt_panda_command` / `lcmt_panda_status`.",
+            check="`_check_hardware` (one of DRIVERS)",
+        ),
+    )
+    command_includes_gravity: bool = field(
+        default=False,
+        metadata=key(
+            "Whether the torque command includes the gravity compensation "
+            "-tau_g(q): false for a driver whose robot adds it (the Franka "
+            "Control Interface; run drake-franka-driver without "
+            "`--remove_gravity_compensation`), true with "
+            "`--remove_gravity_compensation`."
+        ),
+    )
+    ramp_in_time: float = field(
+        default=0.1,
+        metadata=key(
+            "The first commands scale the law's torque (without gravity) from "
+            "0 to 1 over this time, so that the torque rate stays within the "
+            "robot's limit; 0: the law's torque from the first command.",
+            units="s",
+            check="`_check_hardware` (>= 0 and finite)",
+        ),
+    )
+    status_timeout: float = field(
+        default=0.1,
+        metadata=key(
+            "The watchdog: a status older than this (wall clock) stops the "
+            "client (`stale_status`).",
+            units="s",
+            check="`_check_hardware` (> 0 and finite)",
+        ),
+    )
+
+
+@dataclass
 class Scenario:
     arm: Arm = field(
         default_factory=Arm,
@@ -907,6 +952,13 @@ class Scenario:
     simulation: Simulation = field(
         default_factory=Simulation,
         metadata=key("How long and how the loop is simulated."),
+    )
+    hardware: Hardware = field(
+        default_factory=Hardware,
+        metadata=key(
+            "The controller as an LCM client of a robot's driver "
+            "(`diagrams.lcm_controller`); no other command reads it."
+        ),
     )
 
     @property

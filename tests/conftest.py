@@ -45,6 +45,20 @@ SUMMARY_KEYS = {
 }
 
 
+# The summary.json of diagrams.lcm_controller (README, "On a real robot"):
+# run_scenario's keys and the client's own.
+LCM_SUMMARY_KEYS = SUMMARY_KEYS | {
+    "cycles",
+    "compute_us",
+    "late_cycles",
+    "unanswered_statuses",
+    "status_latency_us",
+    "stopped",
+    "q0",
+    "r0",
+}
+
+
 def default_sigint() -> None:
     """A subprocess preexec_fn: SIGINT at its default disposition in the child.
 
@@ -58,6 +72,22 @@ def default_sigint() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def lcm_namespace():
+    """A private network namespace for the test's LCM processes
+    (tests/lcm_namespace.py), closed after it."""
+    from tests.lcm_namespace import Namespace, unavailable
+
+    reason = unavailable()
+    if reason is not None:
+        pytest.skip(f"no private network namespace for LCM: {reason}")
+    space = Namespace()
+    try:
+        yield space
+    finally:
+        space.close()
 
 
 def run_module(module: str, *arguments, timeout: float = 300):

@@ -42,6 +42,9 @@ COMMANDS = (
     "diagrams.scaling_study",
     "diagrams.qp_study",
     "diagrams.benchmark",
+    "diagrams.panda_station",
+    "diagrams.lcm_controller",
+    "diagrams.lcm_agreement",
 )
 """Every runnable ``python -m diagrams.X`` script."""
 
