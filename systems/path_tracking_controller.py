@@ -1165,24 +1165,32 @@ def PathTrackingController_(T):
             point = self._path.evaluate(r)
             terms = self._kernel_rate_terms(t, q, v, g, point)
             if terms is None:
-                qbar = q - point.phi
-                W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
-                terms = path_rate(
+                terms = _with_acceleration(
                     t=t,
-                    v=v,
                     g=g,
                     point=point,
-                    W=W,
-                    dW_dqbar=dW_dqbar,
-                    dW_dphi=dW_dphi,
-                    qbar=qbar,
+                    terms=self._generic_rate_terms(t, q, v, g, point),
                     params=self._params,
-                )
-                terms = _with_acceleration(
-                    t=t, g=g, point=point, terms=terms, params=self._params
                 )
             values.write(terms, r)
             values.pending = (terms, q, v)
+
+        def _generic_rate_terms(self, t, q, v, g, point) -> ControlTerms:
+            """path_rate with the generic potential on the plant (float or
+            AutoDiffXd)."""
+            qbar = q - point.phi
+            W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
+            return path_rate(
+                t=t,
+                v=v,
+                g=g,
+                point=point,
+                W=W,
+                dW_dqbar=dW_dqbar,
+                dW_dphi=dW_dphi,
+                qbar=qbar,
+                params=self._params,
+            )
 
         def _complete_force(self, values) -> None:
             """u of the plant path's pending terms, from the plant."""
@@ -1271,20 +1279,7 @@ def PathTrackingController_(T):
             g, r = context.get_continuous_state_vector().CopyToVector()
             q, v = x[: self._nq], x[self._nq :]
             self.rate_term_computations += 1
-            point = self._path.evaluate(r)
-            qbar = q - point.phi
-            W, dW_dqbar, dW_dphi = self._potential_at(q, qbar)
-            terms = path_rate(
-                t=t,
-                v=v,
-                g=g,
-                point=point,
-                W=W,
-                dW_dqbar=dW_dqbar,
-                dW_dphi=dW_dphi,
-                qbar=qbar,
-                params=self._params,
-            )
+            terms = self._generic_rate_terms(t, q, v, g, self._path.evaluate(r))
             terms.inputs = ControllerInputs(t, q, v, g, r, None)
             abstract_value.set_value(terms)
 
