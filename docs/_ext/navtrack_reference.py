@@ -42,6 +42,7 @@ COMMANDS = (
     "diagrams.scaling_study",
     "diagrams.qp_study",
     "diagrams.benchmark",
+    "diagrams.harness",
     "diagrams.panda_station",
     "diagrams.lcm_controller",
     "diagrams.lcm_agreement",
