@@ -15,9 +15,19 @@ function here declines) is the reference the tests hold them against. A
 function's plain Python stays reachable as ``function.py_func``. numba's
 on-disk cache (``cache=True``) compiles them once per installation: about
 2 s the first time, about 0.2 s to load in every later process.
+
+numba keys a function's cache on its own source file only, so a kernel
+that calls a function of another kernel module would keep the old version
+of that function after the other module changed. One digest of all the
+kernel modules' sources is therefore kept beside the caches
+(drop_stale_caches), and the caches of every kernel module are removed
+when it no longer matches, before any function is loaded.
 """
 
+import hashlib
 import math
+import os
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -37,6 +47,65 @@ def _dot(a, b):
     for i in range(a.size):
         total += a[i] * b[i]
     return total
+
+
+KERNEL_MODULES = (
+    "float_kernel",
+    "shapes",
+    "reference_path",
+    "chain_model",
+    "stage_kernel",
+)
+"""The modules of systems/ whose functions are compiled() and call each
+other's."""
+
+CACHE_DIGEST_FILE = "navtrack_kernels.digest"
+"""The kernel sources' digest, in numba's cache folder of systems/."""
+
+
+def kernel_digest() -> str:
+    """A digest of every kernel module's source (KERNEL_MODULES)."""
+    folder = Path(__file__).parent
+    digest = hashlib.sha256()
+    for name in KERNEL_MODULES:
+        digest.update((folder / f"{name}.py").read_bytes())
+    return digest.hexdigest()
+
+
+def drop_stale_caches(cache_folder: Path) -> bool:
+    """Removes the kernel modules' numba caches from `cache_folder` unless
+    they were compiled from today's sources (their digest is the stored one),
+    then stores today's digest. Called once, at import, before any compiled
+    function is loaded; a folder that cannot be written is left as it is
+    (numba then compiles in memory).
+
+    Returns:
+        Whether caches were removed.
+    """
+    cache_folder = Path(cache_folder)
+    digest = kernel_digest()
+    stamp = cache_folder / CACHE_DIGEST_FILE
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        cache_folder.mkdir(parents=True, exist_ok=True)
+        removed = False
+        for name in KERNEL_MODULES:
+            for path in cache_folder.glob(f"{name}.*.nb[ic]"):
+                path.unlink(missing_ok=True)
+                removed = True
+        temporary = stamp.with_name(f"{stamp.name}.{os.getpid()}")
+        temporary.write_text(digest)
+        os.replace(temporary, stamp)
+    except OSError:
+        return False
+    return removed
+
+
+drop_stale_caches(_dot._cache._cache_path)
 
 
 @compiled
@@ -360,6 +429,39 @@ def _factor_into(x, kind, center, rotation, inverse_axes, exponent, size2, sign,
 
 
 @compiled
+def _pair_factor_into(points, c, m, shapes, out):
+    """_factor_into for pair m at point c of points; `shapes`: the pairs'
+    (kinds, centers, rotations, inverse_axes, exponents, sizes2, signs)."""
+    kinds, centers, rotations, inverse_axes, exponents, sizes2, signs = shapes
+    return _factor_into(
+        points[c],
+        kinds[m],
+        centers[m],
+        rotations[m],
+        inverse_axes[m],
+        exponents[m],
+        sizes2[m],
+        signs[m],
+        out,
+    )
+
+
+@compiled
+def _superellipsoid_lower_bound(points, c, centers, rotations, inverse_axes, sizes2, m):
+    """A lower bound of an obstacle superellipsoid's factor O (pair m, sign
+    > 0) at point c without its powers: sigma >= 1 gives n^2 >= t^2
+    (pair_factor's notation), so O >= a_min^2 (t^2 - 1)."""
+    d = points.shape[1]
+    t = 0.0
+    for j in range(d):
+        y = 0.0
+        for i in range(d):
+            y += rotations[m, i, j] * (points[c, i] - centers[m, i])
+        t = max(t, abs(y * inverse_axes[m, j]))
+    return sizes2[m] * (t * t - 1.0)
+
+
+@compiled
 def pairs_interior(
     qbar,
     points,
@@ -400,31 +502,48 @@ def pairs_interior(
         return False, 0.0, dW_dqbar, dW_dphi
     values = np.empty(count)
     gradients = np.empty((count, d))
+    active = np.zeros(count, dtype=np.bool_)  # unsaturated: a gradient
     log_psi = math.log(lam)
+    # The arrays are indexed in place: a call taking them, once per pair,
+    # would cost more than the pair's arithmetic.
     for m in range(count):
-        value = _factor_into(
-            points[pair_point[m]],
-            kinds[m],
-            centers[m],
-            rotations[m],
-            inverse_axes[m],
-            exponents[m],
-            sizes2[m],
-            signs[m],
-            gradients[m],
-        )
+        c = pair_point[m]
+        if kinds[m] == 0:  # a sphere, as _factor_into
+            squared_distance = 0.0
+            for j in range(d):
+                offset = points[c, j] - centers[m, j]
+                squared_distance += offset * offset
+                gradients[m, j] = 2.0 * signs[m] * offset
+            value = signs[m] * (squared_distance - sizes2[m])
+        elif (
+            signs[m] > 0.0
+            and _superellipsoid_lower_bound(
+                points, c, centers, rotations, inverse_axes, sizes2, m
+            )
+            >= saturations[m]
+        ):
+            values[m] = 1.0  # saturated: log 1 = 0 adds nothing to log Psi
+            continue
+        else:
+            value = _pair_factor_into(
+                points,
+                c,
+                m,
+                (kinds, centers, rotations, inverse_axes, exponents, sizes2, signs),
+                gradients[m],
+            )
         if not value > 0.0:
             return False, 0.0, dW_dqbar, dW_dphi
         if saturations[m] < math.inf:  # navigation_function.saturated_factor
-            if value < saturations[m]:
-                u = 1.0 - value / saturations[m]
-                value = 1.0 - u * u * u
-                slope = 3.0 * u * u / saturations[m]
-            else:
-                value = 1.0
-                slope = 0.0
+            if not value < saturations[m]:
+                values[m] = 1.0  # saturated, no gradient
+                continue
+            u = 1.0 - value / saturations[m]
+            value = 1.0 - u * u * u
+            slope = 3.0 * u * u / saturations[m]
             for i in range(d):
                 gradients[m, i] *= slope
+        active[m] = True
         values[m] = value
         log_psi += math.log(value)
     limits = limit_index.size
@@ -447,12 +566,14 @@ def pairs_interior(
     # grad_q Psi / A = sum_m (Psi_{-m} / A) J_(point m)^T grad_x O_m
     grad = np.zeros(n)
     for m in range(count):
+        if not active[m]:
+            continue
         weight = math.exp(log_psi - log_a - math.log(values[m]))
-        J = jacobians[pair_point[m]]
+        c = pair_point[m]
         for j in range(n):
             projection = 0.0
             for i in range(d):
-                projection += gradients[m, i] * J[i, j]
+                projection += gradients[m, i] * jacobians[c, i, j]
             grad[j] += weight * projection
     for m in range(limits):
         weight = math.exp(log_psi - log_a - math.log(limit_values[m]))
@@ -568,18 +689,34 @@ def least_pair_level(
     a the factor's radius or least semi-axis), and the pair's index: the
     free-space monitor's witness for a ShapeWorld."""
     least, index = math.inf, 0
+    gradient = np.empty(points.shape[1])
     for m in range(pair_point.size):
-        value, _ = pair_factor(
-            points[pair_point[m]],
-            kinds[m],
-            centers[m],
-            rotations[m],
-            inverse_axes[m],
-            exponents[m],
-            sizes2[m],
-            signs[m],
-        )
-        level = value / (2.0 * math.sqrt(sizes2[m]))
+        c = pair_point[m]
+        scale = 2.0 * math.sqrt(sizes2[m])
+        if kinds[m] == 0:  # a sphere, indexed in place (pairs_interior)
+            squared_distance = 0.0
+            for j in range(points.shape[1]):
+                offset = points[c, j] - centers[m, j]
+                squared_distance += offset * offset
+            value = signs[m] * (squared_distance - sizes2[m])
+        elif (
+            signs[m] > 0.0
+            and not _superellipsoid_lower_bound(
+                points, c, centers, rotations, inverse_axes, sizes2, m
+            )
+            / scale
+            < least
+        ):
+            continue  # its level is not below the least so far
+        else:
+            value = _pair_factor_into(
+                points,
+                c,
+                m,
+                (kinds, centers, rotations, inverse_axes, exponents, sizes2, signs),
+                gradient,
+            )
+        level = value / scale
         if level < least:
             least, index = level, m
     return least, index

@@ -26,7 +26,7 @@ import numpy as np
 
 from systems.chain_model import barrier_dynamics_into, dynamics_into, points_into
 from systems.float_kernel import (
-    _factor_into,
+    _pair_factor_into,
     _shape_coordinate,
     compiled,
     force,
@@ -867,9 +867,7 @@ def _finish_rows(M, G, drift, alpha, A, b, h, h_dot, h_ddot_free):
 
 
 @compiled
-def _hessian_quadratic(
-    kind, x, xdot, center, rotation, inverse_axes, exponent, size2, sign
-):
+def _hessian_quadratic(x, xdot, m, shapes):
     """xdot^T Hess_x O xdot for a pair's function O (pair_factor's): 2 sign
     |xdot|^2 for a sphere; for a superellipsoid, with y = R^T (x - c),
     w = y / a, t = max |w_j|, v = w / t and T = sum v_j^p,
@@ -879,7 +877,11 @@ def _hessian_quadratic(
 
     (cbf_qp_controller.shape_hessian, which derives it; 2 I for p = 2, 0 at
     the centre), and xdot^T Hess_x O xdot = sign a_min^2 zd^T Hess_w n^2 zd
-    with zd = (R^T xdot) / a."""
+    with zd = (R^T xdot) / a. Pair m of `shapes` (_pair_factor_into's).
+    """
+    kinds, centers, rotations, axes, exponents, sizes2, signs = shapes
+    kind, center, rotation, inverse_axes = kinds[m], centers[m], rotations[m], axes[m]
+    exponent, size2, sign = exponents[m], sizes2[m], signs[m]
     d = x.size
     if kind == 0:
         total = 0.0
@@ -973,35 +975,28 @@ def pairs_barrier_stage(
     rows = count_pairs + limit_index.size
     G = np.zeros((n, rows))  # (grad_x O_m^T J_j)^T
     gradient = np.empty(dimension)
+    shapes = (kinds, centers, rotations, inverse_axes, exponents, sizes2, signs)
     for m in range(count_pairs):
         c = pair_point[m]
-        x = P[c]
-        value = _factor_into(
-            x,
-            kinds[m],
-            centers[m],
-            rotations[m],
-            inverse_axes[m],
-            exponents[m],
-            sizes2[m],
-            signs[m],
-            gradient,
-        )
+        if kinds[m] == 0:
+            # a sphere, indexed in place (float_kernel.pairs_interior): O =
+            # sign (|x - c|^2 - rho^2), xdot^T Hess O xdot = 2 sign |xdot|^2
+            squared_distance, speed2 = 0.0, 0.0
+            for r in range(dimension):
+                offset = P[c, r] - centers[m, r]
+                squared_distance += offset * offset
+                gradient[r] = 2.0 * signs[m] * offset
+                speed2 += xdot[c, r] * xdot[c, r]
+            value = signs[m] * (squared_distance - sizes2[m])
+            curvature = 2.0 * signs[m] * speed2
+        else:
+            value = _pair_factor_into(P, c, m, shapes, gradient)
+            curvature = _hessian_quadratic(P[c], xdot[c], m, shapes)
         hd, motion = 0.0, 0.0
         for r in range(dimension):
             hd += gradient[r] * xdot[c, r]
             motion += gradient[r] * accelerations[c, r]
-        motion += _hessian_quadratic(
-            kinds[m],
-            x,
-            xdot[c],
-            centers[m],
-            rotations[m],
-            inverse_axes[m],
-            exponents[m],
-            sizes2[m],
-            signs[m],
-        )
+        motion += curvature
         for j in range(n):
             s = 0.0
             for r in range(dimension):

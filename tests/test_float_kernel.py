@@ -127,3 +127,34 @@ def test_rate_kernel_matches_path_rate_and_acceleration(law):
         for a, b in pairs:
             scale = max(1.0, np.max(np.abs(b)))
             assert np.max(np.abs(np.asarray(a) - b)) <= 1e-12 * scale
+
+
+def test_stale_kernel_caches_are_dropped_once(tmp_path):
+    # numba keys a function's cache on its own file, so the caches of every
+    # kernel module go when any kernel source changes (a stored digest that
+    # differs from today's), and stay while it matches.
+    kernel = tmp_path / "stage_kernel.sphere_stage-452.py311.nbi"
+    data = tmp_path / "chain_model.points_into-601.py311.1.nbc"
+    other = tmp_path / "somebody_else.f-1.py311.nbi"
+    for path in (kernel, data, other):
+        path.write_bytes(b"cache")
+    assert float_kernel.drop_stale_caches(tmp_path)
+    assert not kernel.exists() and not data.exists() and other.exists()
+    stamp = tmp_path / float_kernel.CACHE_DIGEST_FILE
+    assert stamp.read_text() == float_kernel.kernel_digest()
+    kernel.write_bytes(b"cache")  # compiled from today's sources
+    assert not float_kernel.drop_stale_caches(tmp_path)
+    assert kernel.exists()
+    stamp.write_text("the digest of older sources")
+    assert float_kernel.drop_stale_caches(tmp_path)
+    assert not kernel.exists()
+    assert [p.name for p in tmp_path.iterdir() if ".digest." in p.name] == []
+
+
+def test_kernel_digest_covers_every_compiled_module():
+    # every module of systems/ with compiled functions is in the digest
+    folder = Path(float_kernel.__file__).parent
+    compiled = {
+        path.stem for path in folder.glob("*.py") if "compiled\n" in path.read_text()
+    }
+    assert compiled == set(float_kernel.KERNEL_MODULES)
