@@ -40,8 +40,6 @@ def one_process(scenario, duration: float) -> dict:
     _, handles = make_lcm_controller(scenario, DrakeLcm("memq://"))
     dut = handles.sampled
     context = dut.CreateDefaultContext()
-    plant = handles.plant
-    plant_context = plant.CreateDefaultContext()
     rows = {"t": [], "state": [], "torque": []}
     rows.update({name: [] for name in ("navigation_value", "path_parameter")})
     rows.update({name: [] for name in ("path_speed", "reference_state", "g")})
@@ -57,8 +55,7 @@ def one_process(scenario, duration: float) -> dict:
         dut.GetInputPort("sample_time").FixValue(context, [t])
         dut.ExecuteForcedEvents(context, publish=False)
         u = dut.GetOutputPort("generalized_force").Eval(context)
-        plant.SetPositions(plant_context, q)
-        tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+        tau_g = handles.controller.gravity_forces(q)  # the client's
         scale = ramp_scale(t, scenario.hardware.ramp_in_time)
         command = command_torque(u, tau_g, scale, includes_gravity=False)
         rows["t"].append(t)

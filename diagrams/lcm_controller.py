@@ -422,7 +422,6 @@ class _Loop:
         self._wall_start = None
         self._hardware = scenario.hardware
         self._effort = handles.plant.GetEffortUpperLimits()
-        self._gravity_context = handles.plant.CreateDefaultContext()
         self._monitor_context = MonitorContext(handles.monitor)
         self._sample_time = diagram.GetInputPort("sample_time").FixValue(
             self.context, [0.0]
@@ -432,6 +431,10 @@ class _Loop:
         )
         self._sampled_context = handles.sampled.GetMyMutableContextFromRoot(
             self.context
+        )
+        # the controller's own context inside the sampled controller's
+        self._controller_context = handles.controller.GetMyContextFromRoot(
+            handles.sampled.controller_context
         )
         self._publisher_context = handles.publisher.GetMyContextFromRoot(self.context)
         self._log_context = handles.log_publisher.GetMyContextFromRoot(self.context)
@@ -531,16 +534,18 @@ class _Loop:
             raise _Stop("duration", f"the duration {self.duration:g} s is over")
         # The controller first: its kinematics at q serve the free-space
         # check too (robot_points keeps the latest q's points).
-        self._sample_time.GetMutableData().get_mutable_value().SetFromVector([t])
+        self._sample_time.GetMutableData().get_mutable_value().SetAtIndex(0, t)
         try:
             self.diagram.ExecuteForcedEvents(self.context, publish=False)
         except Exception:
             self._check_free_space(t, q, v)  # outside F: the reason
             raise
-        self._check_free_space(t, q, v)
+        if not h.controller.all_factors_positive(self._controller_context, q):
+            # the controller's compiled stage at q did not establish that
+            # every factor of Psi is positive: the monitor tells
+            self._check_free_space(t, q, v)
         u = self.diagram.GetOutputPort("generalized_force").Eval(self.context)
-        h.plant.SetPositions(self._gravity_context, q)
-        tau_g = h.plant.CalcGravityGeneralizedForces(self._gravity_context)
+        tau_g = h.controller.gravity_forces(q)
         scale = ramp_scale(t, self._hardware.ramp_in_time)
         command = command_torque(
             u, tau_g, scale, includes_gravity=self._hardware.command_includes_gravity

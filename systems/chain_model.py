@@ -641,6 +641,16 @@ def dynamics_into(q, v, w, topology, geometry, reflected, gravity, M, Cw, tau_g)
 
 
 @compiled
+def gravity_into(q, topology, geometry, gravity, tau_g):
+    """tau_g(q) alone (dynamics_into's, with its kinematics)."""
+    nb = topology.shape[0]
+    R_WB, p_WB = np.empty((nb, 3, 3)), np.empty((nb, 3))
+    axis_W, origin_W, S = np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 6))
+    _kinematics(q, topology, geometry, R_WB, p_WB, axis_W, origin_W, S)
+    _gravity_into(topology, geometry, axis_W, origin_W, R_WB, p_WB, gravity, tau_g)
+
+
+@compiled
 def bias_into(q, v, topology, geometry, bodies, offsets, tau, accelerations):
     """C(q, v) v (tau, nv) and the points' Jdot v (accelerations, (count, d))."""
     nb = topology.shape[0]
@@ -1008,8 +1018,9 @@ class ChainModel:
 
     def gravity_forces(self, q) -> np.ndarray:
         """tau_g(q), as MultibodyPlant.CalcGravityGeneralizedForces."""
-        zero = np.zeros(self.nv)
-        return self.dynamics(q, zero, zero)[2]
+        tau_g = np.empty(self.nv)
+        gravity_into(_floats(q), self.topology, self.geometry, self.gravity, tau_g)
+        return tau_g
 
     def coriolis_product(self, q, v, w) -> np.ndarray:
         """B(v, w) = (b(v + w) - b(v - w)) / 4 with b = CalcBiasTerm."""

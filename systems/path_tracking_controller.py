@@ -583,6 +583,7 @@ class _StageValues:
         self.pending = None  # (ControlTerms, q, v) whose u is not computed
         self.terms = None  # EvalControlTerms' result, until the next inputs
         self.filtered = None  # a subclass's filtered force, likewise
+        self.compiled = False  # the compiled stage computed them to the end
 
     def __deepcopy__(self, memo):
         # a context's clone: new views of a copied array
@@ -590,7 +591,7 @@ class _StageValues:
         other.array[:] = self.array
         other.memory[:] = self.memory
         other.pending, other.terms = self.pending, self.terms
-        other.filtered = self.filtered
+        other.filtered, other.compiled = self.filtered, self.compiled
         return other
 
     def write(self, terms: "ControlTerms", r) -> None:
@@ -1139,7 +1140,8 @@ def PathTrackingController_(T):
                 self.kinematics_updates += computed
             self.rate_term_computations += 1
             values.terms = values.filtered = None
-            if stage is not None and code == stage_kernel.OK:
+            values.compiled = stage is not None and code == stage_kernel.OK
+            if values.compiled:
                 values.pending = None
                 return
             try:
@@ -1232,6 +1234,24 @@ def PathTrackingController_(T):
                 self._plant_positions = positions
                 self.kinematics_updates += 1
             self._plant.SetPositions(self._plant_context, q)
+
+        def all_factors_positive(self, context, q) -> bool:
+            """True where this controller's terms at `context` (T = float)
+            were computed at the positions q by the compiled stage to the
+            end, which it does only where every factor of Psi (every point
+            against every shape, and the joint limits) is positive: the
+            free-space monitor's condition for q inside F. False where that
+            is not known (the monitor must tell)."""
+            values = self._values.Eval(context)
+            return values.compiled and not (values.memory[4 : 4 + self._nq] != q).any()
+
+        def gravity_forces(self, q) -> np.ndarray:
+            """tau_g(q) (float), as MultibodyPlant.CalcGravityGeneralizedForces:
+            from the chain model where it serves, else from the plant."""
+            if self._chain is not None:
+                return self._chain.gravity_forces(q)
+            self._set_positions(np.asarray(q, dtype=float))
+            return self._plant.CalcGravityGeneralizedForces(self._plant_context)
 
         def robot_points(self, q) -> np.ndarray:
             """The points the world guards at q (float): the end effector,
