@@ -430,6 +430,8 @@ class SafetyFilterQp:
         n, m = num_inputs, num_rows
         self._n, self._m = n, m
         self._torque_limit = torque_limit
+        # the zero slack and duals of every solve that u_nom passes, shared
+        self._zero_rows, self._zero_limits = _read_only_zeros(m), _read_only_zeros(n)
         self._backend = make_backend(
             solver, n, m, torque_limit=torque_limit, slack_penalty=slack_penalty
         )
@@ -465,16 +467,15 @@ class SafetyFilterQp:
                 least-violation problem.
         """
         start = time.perf_counter()
-        n, m = self._n, self._m
         if self._admits(u_nom, A, b):
             # The unconstrained minimiser is feasible, hence the solution.
             self._guess = u_nom
             return QpSolution(
                 u=u_nom,
                 feasible=True,
-                slack=np.zeros(m),
-                duals=np.zeros(m),
-                limit_duals=np.zeros(n),
+                slack=self._zero_rows,
+                duals=self._zero_rows,
+                limit_duals=self._zero_limits,
                 solve_time_s=time.perf_counter() - start,
                 iterations=0,
             )
@@ -498,12 +499,15 @@ class SafetyFilterQp:
 
     def _admits(self, u_nom, A, b) -> bool:
         """Whether u_nom meets every row and the torque limits."""
-        if (
-            self._torque_limit is not None
-            and np.max(np.abs(u_nom)) > self._torque_limit
-        ):
+        if self._torque_limit is not None and np.abs(u_nom).max() > self._torque_limit:
             return False
-        return bool(np.all(A.dot(u_nom) >= b))
+        return bool((A.dot(u_nom) >= b).all())
+
+
+def _read_only_zeros(size: int) -> np.ndarray:
+    zeros = np.zeros(size)
+    zeros.flags.writeable = False
+    return zeros
 
 
 @dataclass
@@ -706,6 +710,7 @@ class CbfQpController(PathTrackingController_[float]):
             num_rows = len(world.pairs) + len(world.joint_limits)
         else:
             num_rows = 1 + world.obstacle_radii.size
+        self._num_rows = num_rows
         self._filter = SafetyFilterQp(
             plant.num_velocities(),
             num_rows,
@@ -713,6 +718,7 @@ class CbfQpController(PathTrackingController_[float]):
             slack_penalty=cbf.slack_penalty,
         )
         self._statistics = QpStatistics()
+        self._no_friction = _read_only_zeros(plant.num_velocities())
         if isinstance(world, ShapeWorld):
             # pairs_barrier_stage's arrays (with the chain model): the pairs'
             # (without the saturations: a row's h is O_m itself) and the
@@ -818,28 +824,16 @@ class CbfQpController(PathTrackingController_[float]):
         """barrier_rows (pair_barrier_rows for a ShapeWorld) from the chain
         model in one compiled call (stage_kernel.sphere_barrier_stage,
         pairs_barrier_stage), or None near a circle of a SphereWorld."""
-        chain, world, p = self._chain, self.world, self.params
-        n = q.size
-        if self._model_points is not None:
-            rows = len(world.pairs) + len(world.joint_limits)
-        else:
-            rows = world.centers.shape[0]
-        extra = np.zeros(n)
+        chain, p = self._chain, self.params
+        n, rows = q.size, self._num_rows
+        extra = self._no_friction
         if p.compensates_friction:
             extra = coulomb_friction_force(
                 v, p.friction_coefficients, p.friction_smoothing_velocity
             )
         A, b = np.empty((rows, n)), np.empty(rows)
         h, h_dot, h_ddot_free = np.empty(rows), np.empty(rows), np.empty(rows)
-        chain_arguments = (
-            chain.topology,
-            chain.geometry,
-            chain.reflected_inertia,
-            chain.gravity,
-            chain.point_bodies,
-            chain.point_offsets,
-            chain.dimension,
-        )
+        chain_arguments = chain.barrier_arguments
         if self._model_points is not None:
             stage_kernel.pairs_barrier_stage(
                 _floats(q),

@@ -810,6 +810,8 @@ class ChainModel:
             of the bias term).
         topology, geometry, reflected_inertia, gravity, point_bodies,
             point_offsets: the arrays the compiled functions take.
+        barrier_arguments: those and dimension, as the barrier stages of
+            systems/stage_kernel.py take them.
     """
 
     def __init__(
@@ -838,6 +840,16 @@ class ChainModel:
         self.dimension = int(dimension)
         if not 1 <= self.dimension <= 3:
             raise ValueError(f"dimension must be 1, 2 or 3, got {dimension}")
+        # the barrier stages' chain arguments (stage_kernel), in their order
+        self.barrier_arguments = (
+            self.topology,
+            self.geometry,
+            self.reflected_inertia,
+            self.gravity,
+            self.point_bodies,
+            self.point_offsets,
+            self.dimension,
+        )
 
     @classmethod
     def from_plant(
