@@ -840,7 +840,8 @@ class ChainModel:
         self.dimension = int(dimension)
         if not 1 <= self.dimension <= 3:
             raise ValueError(f"dimension must be 1, 2 or 3, got {dimension}")
-        # the barrier stages' chain arguments (stage_kernel), in their order
+        # the barrier stages' chain arguments (stage_kernel), in their order;
+        # stage_into takes them without the dimension
         self.barrier_arguments = (
             self.topology,
             self.geometry,
@@ -1078,17 +1079,7 @@ class ChainModel:
             np.empty((nv, nv)),
             np.empty(nv),
         )
-        stage_into(
-            _floats(q),
-            _floats(v),
-            self.topology,
-            self.geometry,
-            self.reflected_inertia,
-            self.gravity,
-            self.point_bodies,
-            self.point_offsets,
-            *terms,
-        )
+        stage_into(_floats(q), _floats(v), *self.barrier_arguments[:-1], *terms)
         return terms
 
 
