@@ -1042,6 +1042,16 @@ class Scenario:
         """A deep copy (dataclasses.replace cannot rebuild the `lambda` field)."""
         return copy.deepcopy(self)
 
+    def __deepcopy__(self, memo):
+        # Field by field: without this, deepcopy would take __reduce__'s YAML
+        # round trip (for pickling), which reads and checks the whole file
+        # again (60 to 115 ms for the Panda example).
+        other = object.__new__(type(self))
+        memo[id(self)] = other
+        for name, value in vars(self).items():
+            setattr(other, name, copy.deepcopy(value, memo))
+        return other
+
     def to_dict(self) -> dict:
         """The scenario as plain data, with the YAML's keys."""
         return dataclasses.asdict(

@@ -704,18 +704,27 @@ def sphere_clearances(points: np.ndarray, world: ShapeWorld) -> list[dict]:
         sample index of each least value ("boundary_index",
         "obstacle_indices").
     """
+    from systems.shapes import least_signed_distance, signed_distance
+
     result = []
     for j, sphere in enumerate(world.spheres):
-        clearance = shape_clearances(points[:, j + 1], world) - sphere.radius
-        entry = {
-            "boundary": (
-                float(clearance[:, 0].min()) if sphere.inside_boundary else None
-            ),
-            "obstacles": [float(c) for c in clearance[:, 1:].min(axis=0)],
-            "boundary_index": (
-                int(clearance[:, 0].argmin()) if sphere.inside_boundary else None
-            ),
-            "obstacle_indices": [int(i) for i in clearance[:, 1:].argmin(axis=0)],
-        }
-        result.append(entry)
+        p = points[:, j + 1]
+        boundary = boundary_index = None
+        if sphere.inside_boundary:
+            wall = -np.asarray(signed_distance(world.boundary, p)) - sphere.radius
+            boundary_index = int(wall.argmin())
+            boundary = float(wall[boundary_index])
+        # the least distance to each obstacle, evaluated exactly only where
+        # it can be the least (shapes.least_signed_distance)
+        least = [
+            least_signed_distance(shape, p, sphere.radius) for shape in world.obstacles
+        ]
+        result.append(
+            {
+                "boundary": boundary,
+                "obstacles": [value for value, _ in least],
+                "boundary_index": boundary_index,
+                "obstacle_indices": [index for _, index in least],
+            }
+        )
     return result

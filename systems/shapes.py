@@ -321,6 +321,64 @@ def signed_distance(shape: Shape, x) -> float | np.ndarray:
     return float(distances[0]) if points.ndim == 1 else distances
 
 
+def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
+    """min over the rows of signed_distance(shape, points) - offset, and the
+    first row where it is reached, as numpy's min and argmin of the whole
+    column give them; the exact distance is evaluated only at the rows that
+    can hold the least.
+
+    A superellipsoid lies in its box |y_j| <= a_j (y = R^T (x - c)), so the
+    distance of a row outside the box to the box is a lower bound of its
+    distance to the shape. The rows inside the box (no bound: they may be
+    inside the shape) are all evaluated; the others in order of their bound,
+    LEAST_DISTANCE_BLOCK at a time, until the bound of the next one exceeds
+    the least found. Every row whose bound does not exceed the final least
+    is evaluated, so ties keep the first row.
+
+    Args:
+        shape: the shape.
+        points: shape (m, d), m >= 1.
+        offset: subtracted from every distance (a collision sphere's radius).
+
+    Returns:
+        (least value, its row); every row is evaluated where any is not
+        finite (the least is then nan, as numpy's).
+    """
+    rows = np.atleast_2d(np.asarray(points, dtype=float))
+    if isinstance(shape, Sphere) or not np.all(np.isfinite(rows)):
+        values = signed_distance(shape, rows) - offset
+        index = int(np.argmin(values))
+        return float(values[index]), index
+    y = np.abs((rows - shape.center) @ shape.rotation)
+    box = np.sqrt(np.sum(np.maximum(y - shape.semi_axes, 0.0) ** 2, axis=1))
+    outside = np.flatnonzero(box > 0.0)
+    outside = outside[np.argsort(box[outside], kind="stable")]
+    bound = box - offset
+    least, least_row = math.inf, -1
+
+    def evaluate(block):
+        nonlocal least, least_row
+        values = signed_distance(shape, rows[block]) - offset
+        for row, value in zip(block.tolist(), values.tolist(), strict=True):
+            if value < least or (value == least and row < least_row):
+                least, least_row = value, row
+
+    inside_box = np.flatnonzero(box == 0.0)  # no bound: all of them
+    if inside_box.size:
+        evaluate(inside_box)
+    for start in range(0, outside.size, LEAST_DISTANCE_BLOCK):
+        block = outside[start : start + LEAST_DISTANCE_BLOCK]
+        block = block[bound[block] <= least]
+        if block.size == 0:
+            break
+        evaluate(block)
+    return float(least), int(least_row)
+
+
+LEAST_DISTANCE_BLOCK = 64
+"""Rows least_signed_distance evaluates at once."""
+
+
 def separation(a: Shape, b: Shape) -> float:
     """The Euclidean distance between two convex shapes, <= 0 when they overlap.
 

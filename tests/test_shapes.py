@@ -769,3 +769,33 @@ def test_shape_from_config():
     )
     assert shape_from_config([0.0, 0.0], semi_axes=[1.0, 2.0]).exponent == 2
     assert Superellipsoid.make([0.0, 0.0], [1.0, 2.0], 4.0, 0.3).exponent == 4
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.06])
+def test_least_signed_distance_is_the_whole_columns_min_and_argmin(offset):
+    # The pruned least (shapes.least_signed_distance) against the exact
+    # distance of every row: the same value to the last bit and the same
+    # first row, with points far, near, inside the box and inside the shape,
+    # and a tie (a repeated row).
+    rng = np.random.default_rng(3)
+    shape = shapes.Superellipsoid.make(
+        [0.5, 0.0, 0.17], [0.2, 0.25, 0.1], exponent=8, rotation=[0.3, -0.2, 0.5]
+    )
+    far = shape.center + rng.uniform(-1.0, 1.0, (300, 3))
+    near = shape.center + rng.uniform(-0.3, 0.3, (150, 3))
+    rows = np.concatenate([far, near, near[:1]])
+    values = shapes.signed_distance(shape, rows) - offset
+    assert (values < 0).any() and (values > 0.5).any()  # inside and far
+    least, row = shapes.least_signed_distance(shape, rows, offset)
+    assert least == values.min() and row == int(values.argmin())
+    # outside the box only: the least is the near rows', most rows unevaluated
+    outside = rows[values > 0.05]
+    least, row = shapes.least_signed_distance(shape, outside, offset)
+    expected = shapes.signed_distance(shape, outside) - offset
+    assert least == expected.min() and row == int(expected.argmin())
+    twice = np.concatenate([outside, outside])  # ties: the first row
+    assert shapes.least_signed_distance(shape, twice, offset) == (least, row)
+    with_nan = rows.copy()
+    with_nan[7] = np.nan
+    value, row = shapes.least_signed_distance(shape, with_nan, offset)
+    assert math.isnan(value) and row == 7  # numpy's min and argmin
