@@ -274,10 +274,18 @@ def start_from(scenario: Scenario, handles: LcmControllerHandles, q0) -> tuple:
         raise StartRefused(
             f"no lead-in from the first status's q: {error}; no command was published"
         ) from None
-    context = handles.controller_diagram.CreateDefaultContext()
+    diagram = handles.controller_diagram
+    context = diagram.CreateDefaultContext()
     handles.controller.SetInitialState(
         handles.controller.GetMyMutableContextFromRoot(context), q0, r0
     )
+    # What every cycle calls, once before the first: a compiled function's
+    # first call compiles it or loads its cache (up to seconds), which in the
+    # first cycle would trip the watchdog.
+    diagram.get_input_port().FixValue(context, np.concatenate([q0, np.zeros_like(q0)]))
+    diagram.EvalTimeDerivatives(context)
+    diagram.GetOutputPort("generalized_force").Eval(context)
+    handles.controller.gravity_forces(q0)
     return float(r0), context.get_continuous_state_vector().CopyToVector()
 
 
