@@ -286,6 +286,11 @@ def start_from(scenario: Scenario, handles: LcmControllerHandles, q0) -> tuple:
     diagram.EvalTimeDerivatives(context)
     diagram.GetOutputPort("generalized_force").Eval(context)
     handles.controller.gravity_forces(q0)
+    # and again, so that the run starts afresh (the cbf_qp law's QP
+    # statistics and warm start)
+    handles.controller.SetInitialState(
+        handles.controller.GetMyMutableContextFromRoot(context), q0, r0
+    )
     return float(r0), context.get_continuous_state_vector().CopyToVector()
 
 

@@ -88,7 +88,7 @@ def drop_stale_caches(cache_folder: Path) -> bool:
     try:
         if stamp.read_text() == digest:
             return False
-    except OSError:
+    except (OSError, ValueError):  # missing, unreadable or not text
         pass
     try:
         cache_folder.mkdir(parents=True, exist_ok=True)
@@ -105,7 +105,8 @@ def drop_stale_caches(cache_folder: Path) -> bool:
     return removed
 
 
-drop_stale_caches(_dot._cache._cache_path)
+if hasattr(_dot, "stats"):  # not under NUMBA_DISABLE_JIT (plain functions)
+    drop_stale_caches(_dot.stats.cache_path)
 
 
 @compiled
@@ -517,6 +518,7 @@ def pairs_interior(
             value = signs[m] * (squared_distance - sizes2[m])
         elif (
             signs[m] > 0.0
+            and saturations[m] > 0.0
             and _superellipsoid_lower_bound(
                 points, c, centers, rotations, inverse_axes, sizes2, m
             )

@@ -1241,7 +1241,10 @@ def PathTrackingController_(T):
             end, which it does only where every factor of Psi (every point
             against every shape, and the joint limits) is positive: the
             free-space monitor's condition for q inside F. False where that
-            is not known (the monitor must tell)."""
+            is not known (the monitor must tell): always for the quadratic
+            law (the cbf_qp law's nominal one), whose stage has no factors."""
+            if self._params.law == "quadratic":
+                return False
             values = self._values.Eval(context)
             return values.compiled and not (values.memory[4 : 4 + self._nq] != q).any()
 

@@ -332,8 +332,10 @@ def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
     distance to the shape. The rows inside the box (no bound: they may be
     inside the shape) are all evaluated; the others in order of their bound,
     LEAST_DISTANCE_BLOCK at a time, until the bound of the next one exceeds
-    the least found. Every row whose bound does not exceed the final least
-    is evaluated, so ties keep the first row.
+    the least found by more than 1e-9 times the shape's size (the bound and
+    the computed distance differ by rounding). Every row whose computed
+    distance can be the final least is evaluated, so ties keep the first
+    row.
 
     Args:
         shape: the shape.
@@ -345,7 +347,7 @@ def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
         finite (the least is then nan, as numpy's).
     """
     rows = np.atleast_2d(np.asarray(points, dtype=float))
-    if isinstance(shape, Sphere) or not np.all(np.isfinite(rows)):
+    if isinstance(shape, Sphere) or rows.size == 0 or not np.all(np.isfinite(rows)):
         values = signed_distance(shape, rows) - offset
         index = int(np.argmin(values))
         return float(values[index]), index
@@ -366,9 +368,13 @@ def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
     inside_box = np.flatnonzero(box == 0.0)  # no bound: all of them
     if inside_box.size:
         evaluate(inside_box)
+    # The bound and the computed distance round differently (a row beyond a
+    # tip has them equal to within ulps): a row is skipped only when its
+    # bound exceeds the least by far more than that.
+    size = float(np.max(shape.semi_axes))
     for start in range(0, outside.size, LEAST_DISTANCE_BLOCK):
         block = outside[start : start + LEAST_DISTANCE_BLOCK]
-        block = block[bound[block] <= least]
+        block = block[bound[block] <= least + 1e-9 * (abs(least) + size)]
         if block.size == 0:
             break
         evaluate(block)

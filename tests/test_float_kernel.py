@@ -7,6 +7,7 @@ the same formulas in a different order of floating-point operations, on
 values of order one.
 """
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -148,13 +149,37 @@ def test_stale_kernel_caches_are_dropped_once(tmp_path):
     stamp.write_text("the digest of older sources")
     assert float_kernel.drop_stale_caches(tmp_path)
     assert not kernel.exists()
+    kernel.write_bytes(b"cache")
+    stamp.write_bytes(b"\xff\xfe not text")  # a corrupt stamp is replaced
+    assert float_kernel.drop_stale_caches(tmp_path)
+    assert stamp.read_text() == float_kernel.kernel_digest()
     assert [p.name for p in tmp_path.iterdir() if ".digest." in p.name] == []
 
 
 def test_kernel_digest_covers_every_compiled_module():
     # every module of systems/ with compiled functions is in the digest
     folder = Path(float_kernel.__file__).parent
+    decorator = re.compile(r"^@(float_kernel\.)?compiled$", re.MULTILINE)
     compiled = {
-        path.stem for path in folder.glob("*.py") if "compiled\n" in path.read_text()
+        path.stem for path in folder.glob("*.py") if decorator.search(path.read_text())
     }
     assert compiled == set(float_kernel.KERNEL_MODULES)
+
+
+def test_the_kernels_import_without_compilation(tmp_path):
+    # NUMBA_DISABLE_JIT=1 (numba's switch for debugging) leaves plain
+    # functions, which have no cache to check
+    import os
+    import subprocess
+    import sys
+
+    environment = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    result = subprocess.run(
+        [sys.executable, "-c", "import systems.stage_kernel"],
+        cwd=Path(float_kernel.__file__).parents[1],
+        env=environment,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr

@@ -138,14 +138,9 @@ def test_sampled_controller_steps_the_controller_diagram_by_heun():
     assert z0[-1] == r0  # (g, r) come last, r(0) from initial.r0: nearest
 
 
-def test_the_controllers_stage_stands_in_for_the_monitor_only_where_it_can():
-    # The client skips the free-space monitor where the controller's compiled
-    # stage ran to the end at the measured q: it does so only where every
-    # factor of Psi is positive. At the start (inside F) both agree; at a q
-    # the stage did not see, or with the plant path, the monitor must tell.
-    from diagrams.lcm_controller import MonitorContext
-
-    scenario = load_scenario(PANDA_SCENARIO, check_navigation_function=False)
+def _evaluated_at_start(scenario):
+    """The client's handles and its controller's context evaluated at the
+    scenario's initial joints, at rest."""
     _, handles = make_lcm_controller(scenario, DrakeLcm("memq://"))
     controller = handles.controller
     q0 = np.array(scenario.initial.joints)
@@ -153,28 +148,43 @@ def test_the_controllers_stage_stands_in_for_the_monitor_only_where_it_can():
     controller.get_input_port().FixValue(context, np.concatenate([q0, np.zeros(7)]))
     context.SetContinuousState([0.0, start_from(scenario, handles, q0)[0]])
     controller.EvalTimeDerivatives(context)
+    return handles, context, q0
+
+
+def test_the_controllers_stage_stands_in_for_the_monitor_only_where_it_can():
+    # The client skips the free-space monitor where the controller's compiled
+    # stage ran to the end at the measured q: it does so only where every
+    # factor of Psi is positive. At the start (inside F) both agree; at a q
+    # the stage did not see, on the plant path, and for the cbf_qp law (its
+    # nominal quadratic stage has no factors) the monitor must tell.
+    from diagrams.lcm_controller import MonitorContext
+
+    scenario = load_scenario(PANDA_SCENARIO, check_navigation_function=False)
+    handles, context, q0 = _evaluated_at_start(scenario)
+    controller = handles.controller
     assert controller.uses_chain_model
     assert controller.all_factors_positive(context, q0)
     monitor = MonitorContext(handles.monitor)
     monitor.set_state(np.concatenate([q0, np.zeros(7)]))
     assert handles.monitor.check(monitor.context) is None
     assert not controller.all_factors_positive(context, q0 + 1e-9)
-    tau_g = controller.gravity_forces(q0)
     plant, plant_context = handles.plant, handles.plant.CreateDefaultContext()
     plant.SetPositions(plant_context, q0)
-    np.testing.assert_allclose(
-        tau_g, plant.CalcGravityGeneralizedForces(plant_context), rtol=0, atol=1e-12
-    )  # the chain model's gravity is the plant's to rounding (about 1e-14 N m)
-    # the plant path: the shortcut never stands in
-    scenario.implementation.chain_model = False
-    _, handles = make_lcm_controller(scenario, DrakeLcm("memq://"))
-    controller = handles.controller
-    context = controller.CreateDefaultContext()
-    controller.get_input_port().FixValue(context, np.concatenate([q0, np.zeros(7)]))
-    context.SetContinuousState([0.0, start_from(scenario, handles, q0)[0]])
-    controller.EvalTimeDerivatives(context)
-    assert not controller.uses_chain_model
-    assert not controller.all_factors_positive(context, q0)
-    np.testing.assert_array_equal(
-        controller.gravity_forces(q0), plant.CalcGravityGeneralizedForces(plant_context)
-    )
+    tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+    # the chain model's gravity is the plant's to rounding (about 1e-14 N m)
+    np.testing.assert_allclose(controller.gravity_forces(q0), tau_g, rtol=0, atol=1e-12)
+    for key, value, chain in (
+        ("chain_model", False, False),
+        ("law", "cbf_qp", True),
+    ):
+        variant = scenario.copy()
+        if key == "law":
+            variant.controller.law = value
+        else:
+            variant.implementation.chain_model = value
+        handles, context, q0 = _evaluated_at_start(variant)
+        assert handles.controller.uses_chain_model == chain
+        assert not handles.controller.all_factors_positive(context, q0)
+        np.testing.assert_allclose(
+            handles.controller.gravity_forces(q0), tau_g, rtol=0, atol=1e-12
+        )
