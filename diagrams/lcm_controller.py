@@ -34,6 +34,7 @@ import argparse
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -413,6 +414,7 @@ class _Loop:
         self.start_timeout = float(start_timeout)
         self.context = diagram.CreateDefaultContext()
         self.inbox = []
+        self._interrupted = False  # Ctrl-C, taken between cycles (run)
         lcm.Subscribe(handles.driver.status_channel, self._on_status)
         self.cycles = 0
         self.compute = []
@@ -456,8 +458,14 @@ class _Loop:
         self.inbox.append((time.perf_counter(), data))
 
     def run(self) -> None:
+        # Ctrl-C is taken between cycles: a cycle's row, its log entries and
+        # its command are all written, or none of them
+        restore = None
+        if threading.current_thread() is threading.main_thread():
+            restore = signal.signal(signal.SIGINT, self._on_interrupt)
         try:
             while True:
+                self._interrupt_point()
                 self._cycle()
         except _Stop as stop:
             if self._status_data is not None:  # the status it stopped at
@@ -475,6 +483,16 @@ class _Loop:
                 "message": "Ctrl-C",
                 "status_age": None,
             }
+        finally:
+            if restore is not None:
+                signal.signal(signal.SIGINT, restore)
+
+    def _on_interrupt(self, signum, frame) -> None:
+        self._interrupted = True
+
+    def _interrupt_point(self) -> None:
+        if self._interrupted:
+            raise KeyboardInterrupt
 
     def _wait(self):
         """The newest status's (arrival, bytes), the older ones counted late."""
@@ -483,6 +501,7 @@ class _Loop:
         else:
             deadline = self._last_arrival + self._hardware.status_timeout
         while not self.inbox:
+            self._interrupt_point()
             remaining = deadline - time.perf_counter()
             if remaining <= 0.0:
                 what = (
@@ -585,6 +604,7 @@ class _Loop:
                     f"{limits[j]:.6g} {unit}",
                 )
         self._torque_command.GetMutableData().get_mutable_value().SetFromVector(command)
+        self._interrupt_point()  # a Ctrl-C during the start publishes nothing
         stamp = time.time_ns() // 1000
         self.context.SetTime(stamp_time(stamp))
         h.publisher.ForcedPublish(self._publisher_context)
