@@ -620,9 +620,13 @@ def _dask_task(portable: tuple[str, str | None], task, item: dict) -> dict:
 _worker_scenario = None
 
 
-def _init_worker(portable: tuple[str, str | None]) -> None:
+def _init_worker(portable: tuple[str, str | None], parent: int) -> None:
+    """Runs first in each pool worker; parent is the pid of the process that
+    built the pool (given by that process: a worker's own os.getppid() at
+    this point may already be its new parent, if the pool's process died
+    while this worker imported its modules)."""
     global _worker_scenario
-    _watch_parent(os.getppid())
+    _watch_parent(parent)
     _worker_scenario = scenario_on_worker(portable)
     # Ctrl-C reaches the whole process group: the parent stops the pool and
     # reports; the workers stay quiet instead of each printing a traceback.
@@ -641,7 +645,8 @@ def _watch_parent(parent: int) -> None:
     A parent killed outright (SIGKILL, SIGTERM, a crash) cannot stop its
     pool, and a worker in the middle of a long simulation would otherwise run
     on, orphaned, until it finishes: a daemon thread checks the parent's pid
-    and exits the process when it has changed (the worker was re-parented).
+    and exits the process when it differs from parent (the worker was
+    re-parented), at once if it already does.
     """
 
     def watch():
@@ -742,7 +747,7 @@ def _run_local(scenario, pending, workers, task):
                 workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(portable_scenario(scenario),),
+                initargs=(portable_scenario(scenario), os.getpid()),
             )
             run = functools.partial(_pool_task, task)
             futures = [pool.submit(run, item) for item in pending]

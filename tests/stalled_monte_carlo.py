@@ -8,6 +8,9 @@ otherwise the real one: the signal interrupts a worker inside Drake's
 ``AdvanceTo``.
 ``NAVTRACK_STALL=figure``: every sample finishes, then writing monte_carlo.png
 waits forever.
+``NAVTRACK_STALL=import``: a pool worker, importing this module, waits
+until the file named by ``NAVTRACK_RELEASE`` exists (its initializer has not
+run yet); the samples then run as usual.
 ``NAVTRACK_STALL=crash``: sample 0 runs as usual; the process that runs
 sample 1 aborts (as a failed assertion in native code would), and every
 later sample stalls.
@@ -19,6 +22,7 @@ stall applies in them too.
 import os
 import sys
 import threading
+import time
 
 import diagrams.monte_carlo as monte_carlo
 
@@ -43,6 +47,10 @@ def save_figure(figure, path):
         threading.Event().wait()
     return _save_figure(figure, path)
 
+
+if STALL == "import" and __name__ == "__mp_main__":
+    while not os.path.exists(os.environ["NAVTRACK_RELEASE"]):
+        time.sleep(0.05)
 
 monte_carlo.run_sample = run_sample
 monte_carlo.save_figure = save_figure

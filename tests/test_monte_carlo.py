@@ -519,7 +519,9 @@ def test_workers_do_not_need_the_clients_model_file(tmp_path):
     shutil.rmtree(tmp_path / "model")
 
     context = multiprocessing.get_context("spawn")
-    with context.Pool(1, initializer=_init_worker, initargs=(portable,)) as pool:
+    with context.Pool(
+        1, initializer=_init_worker, initargs=(portable, os.getpid())
+    ) as pool:
         pooled = pool.starmap(_pool_task, [(_sample_task, sample)])
     assert without_wall_time({"samples": pooled}) == expected
     with (
@@ -611,48 +613,89 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc")
-def test_workers_do_not_outlive_a_killed_parent(tmp_path):
-    # A parent killed outright cannot stop its pool; its workers, in the
-    # middle of a simulation of 1e9 s, must notice and exit (they poll the
-    # parent's pid every PARENT_POLL_S = 1 s): all gone within a generous
-    # 30 s.
+def _pool_workers(pid: int) -> list[int]:
+    """The spawned pool workers among pid's children."""
+    return [
+        child
+        for child in _children(pid)
+        if "spawn_main" in open(f"/proc/{child}/cmdline").read()
+    ]
+
+
+def _stalled_run(tmp_path, env: dict) -> subprocess.Popen:
+    """The Monte Carlo command (4 samples, 2 workers) with a stall, in a
+    session of its own so that its whole group can be killed."""
     arguments = monte_carlo_arguments(
         short_scenario_file(tmp_path), tmp_path / "out", samples=4, workers=2
     )
-    process = subprocess.Popen(
+    return subprocess.Popen(
         [sys.executable, "-m", "tests.stalled_monte_carlo", *arguments],
         cwd=REPO,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env={**os.environ, "NAVTRACK_STALL": "sample"},
+        env={**os.environ, **env},
         start_new_session=True,
     )
+
+
+def _kill_and_wait_for_workers(process, workers, release=None) -> None:
+    """Kills the parent outright, then (after touching release, if given)
+    waits until none of its workers runs: a generous 30 s for workers that
+    poll their parent every PARENT_POLL_S = 1 s. Whatever is left of the
+    process group is killed in the end."""
+    try:
+        process.kill()
+        process.wait()
+        if release is not None:
+            release.touch()
+        deadline = time.monotonic() + 30.0
+        while any(_alive(pid) for pid in workers):
+            assert time.monotonic() < deadline, [p for p in workers if _alive(p)]
+            time.sleep(0.2)
+    finally:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)  # anything left
+        except ProcessLookupError:
+            pass
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc")
+def test_workers_started_after_their_parent_died_exit(tmp_path):
+    # The race of a parent killed while its workers still import their
+    # modules: when a worker's initializer runs, its own os.getppid() is
+    # already its new parent, so the worker must be told which pid to watch.
+    # The workers here wait in their imports until the test, having killed
+    # the parent, releases them; they must then exit (the watcher sees at
+    # once that the parent is gone), not wait forever on the dead parent's
+    # task queue.
+    release = tmp_path / "release"
+    process = _stalled_run(
+        tmp_path, {"NAVTRACK_STALL": "import", "NAVTRACK_RELEASE": str(release)}
+    )
+    workers = []
+    try:
+        while len(workers) < 2:
+            assert process.poll() is None, process.stderr.read()
+            time.sleep(0.05)
+            workers = _pool_workers(process.pid)
+    finally:
+        _kill_and_wait_for_workers(process, workers, release)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs Linux /proc")
+def test_workers_do_not_outlive_a_killed_parent(tmp_path):
+    # A parent killed outright cannot stop its pool; its workers, in the
+    # middle of a simulation of 1e9 s, must notice and exit.
+    process = _stalled_run(tmp_path, {"NAVTRACK_STALL": "sample"})
+    workers = []
     try:
         lines = []
         while not any(line.startswith("[1/4]") for line in lines):
             line = process.stdout.readline()
             assert line, "".join(lines) + process.stderr.read()
             lines.append(line)
-        workers = [
-            pid
-            for pid in _children(process.pid)
-            if "spawn_main" in open(f"/proc/{pid}/cmdline").read()
-        ]
+        workers = _pool_workers(process.pid)
         assert len(workers) == 2, workers
-        process.kill()
-        process.wait()
-        deadline = time.monotonic() + 30.0
-        while any(_alive(pid) for pid in workers):
-            assert time.monotonic() < deadline, [p for p in workers if _alive(p)]
-            time.sleep(0.2)
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
-        else:
-            try:
-                os.killpg(process.pid, signal.SIGKILL)  # anything left
-            except ProcessLookupError:
-                pass
+        _kill_and_wait_for_workers(process, workers)
