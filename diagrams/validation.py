@@ -1029,6 +1029,17 @@ def check_arm(scenario):
     )
 
 
+def _robot_point_rows(robot_points, plant, rows, dimension: int) -> np.ndarray:
+    """The robot's points (end effector first) at each row of joint
+    positions, shape (rows, points, dimension)."""
+    context = plant.CreateDefaultContext()
+    points = np.empty((rows.shape[0], robot_points.count, dimension))
+    for m, row in enumerate(rows):
+        plant.SetPositions(context, row)
+        points[m] = robot_points.positions(context)
+    return points
+
+
 def sphere_clearance_table(world, robot_points, plant, q) -> np.ndarray:
     """Each collision sphere's clearance to the wall (where it applies;
     +inf elsewhere) and each obstacle at the joint positions q, shape
@@ -1038,11 +1049,7 @@ def sphere_clearance_table(world, robot_points, plant, q) -> np.ndarray:
 
     q = np.asarray(q, dtype=float)
     rows = q.reshape(-1, q.shape[-1])
-    context = plant.CreateDefaultContext()
-    points = np.empty((rows.shape[0], robot_points.count, world.dimension))
-    for m, row in enumerate(rows):
-        plant.SetPositions(context, row)
-        points[m] = robot_points.positions(context)
+    points = _robot_point_rows(robot_points, plant, rows, world.dimension)
     count = len(world.spheres)
     # every sphere's centre at every q in one call per shape
     centres = points[:, 1:].reshape(-1, world.dimension)
@@ -1054,6 +1061,38 @@ def sphere_clearance_table(world, robot_points, plant, q) -> np.ndarray:
     ]
     table[:, outside, 0] = np.inf
     return table[0] if q.ndim == 1 else table
+
+
+def least_sphere_clearance(world, robot_points, plant, q) -> tuple[int, float]:
+    """(m, value): the least entry of sphere_clearance_table(world,
+    robot_points, plant, q) for joint positions q of shape (M, nq), and the
+    first m whose table holds it, as the whole table's min over spheres and
+    shapes, then argmin over m, give them; an obstacle's exact distances are
+    evaluated only where they can be the least
+    (systems.shapes.least_signed_distance, a sphere's radius as its offset)."""
+    from systems.shapes import least_signed_distance, signed_distance
+
+    rows = np.asarray(q, dtype=float)
+    points = _robot_point_rows(robot_points, plant, rows, world.dimension)
+    candidates = []  # (value, first m), per sphere and shape
+    for j, sphere in enumerate(world.spheres):
+        centres = np.ascontiguousarray(points[:, 1 + j])
+        if sphere.inside_boundary:
+            wall = -signed_distance(world.boundary, centres) - sphere.radius
+            m = int(np.argmin(wall))
+            candidates.append((float(wall[m]), m))
+        for shape in world.obstacles:
+            value, m = least_signed_distance(shape, centres, sphere.radius)
+            candidates.append((value, m))
+    values = np.array([value for value, _ in candidates])
+    if values.size == 0:  # the whole table is +inf
+        return 0, math.inf
+    if np.any(np.isnan(values)):  # numpy's nan rules: the whole table
+        table = sphere_clearance_table(world, robot_points, plant, rows)
+        m = int(np.argmin(table.min(axis=(1, 2))))
+        return m, float(table[m].min())
+    least = float(values.min())
+    return min(m for value, m in candidates if value == least), least
 
 
 def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
@@ -1095,10 +1134,10 @@ def _check_collision_spheres_clear(scenario, plant, path, q0) -> None:
         table = sphere_clearance_table(world, robot_points, plant, path.phi(float(s)))
         return float(np.min(table))
 
-    grid = sphere_clearance_table(
-        world, robot_points, plant, np.array([path.phi(float(s)) for s in r])
+    grid = np.array([path.phi(float(s)) for s in r])
+    r_min, value = minimize_over_r(
+        least, r, least=least_sphere_clearance(world, robot_points, plant, grid)
     )
-    r_min, value = minimize_over_r(least, r, values=grid.min(axis=(1, 2)))
     table = sphere_clearance_table(world, robot_points, plant, path.phi(float(r_min)))
     j, i = np.unravel_index(int(np.argmin(table)), table.shape)
     sphere, where = describe(j, i)

@@ -853,18 +853,26 @@ def _quintic_hermite_any(u, h, phi, dphi, ddphi, j):
 _quintic_hermite = float_kernel.compiled(_quintic_hermite_any)
 
 
-def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60, values=None):
+def minimize_over_r(
+    function, grid: np.ndarray, *, iterations: int = 60, values=None, least=None
+):
     """(r, function(r)) at the least of `function` over a path parameter.
 
     The least value on `grid` (evenly spaced), refined by golden-section
     search between its two neighbours; the grid point is kept if the search
     does not improve on it. `values`, when given, are function(grid),
-    computed by the caller (at once, where that is cheaper).
+    computed by the caller (at once, where that is cheaper); `least`, when
+    given instead, is (i, function(grid[i])) for the first grid index i
+    where function(grid) is least, found by the caller without every value.
     """
-    if values is None:
-        values = [function(float(r)) for r in grid]
-    values = list(values)
-    i = int(np.argmin(values))
+    if least is not None:
+        i, least_value = int(least[0]), least[1]
+    else:
+        if values is None:
+            values = [function(float(r)) for r in grid]
+        values = list(values)
+        i = int(np.argmin(values))
+        least_value = values[i]
     step = grid[1] - grid[0]
     lo, hi = grid[i] - step, grid[i] + step
     golden = (math.sqrt(5.0) - 1.0) / 2.0
@@ -876,9 +884,9 @@ def minimize_over_r(function, grid: np.ndarray, *, iterations: int = 60, values=
             lo = a
     best = 0.5 * (lo + hi)
     value = function(best)
-    if value <= values[i]:
+    if value <= least_value:
         return float(best), value
-    return float(grid[i]), values[i]
+    return float(grid[i]), least_value
 
 
 class PostureTaskPath(TaskSpacePath):

@@ -818,3 +818,39 @@ def test_the_largest_exponent_is_accepted_and_evaluates(tmp_path):
         else:
             assert np.sign(value) == sign, (local, value)
         assert np.linalg.norm(gradient) > 0.0
+
+
+def test_the_least_sphere_clearance_is_the_whole_tables():
+    # The path check's pruned least (only the rows that can hold it are
+    # evaluated exactly) against the whole table's min and first argmin, to
+    # the last bit: the same distances, evaluated fewer times. Panda along
+    # its path and at random joints near it (some spheres then inside the
+    # superellipsoid), and with the wall applying to half the spheres.
+    import dataclasses
+
+    from diagrams.robot import load_plant
+    from diagrams.validation import least_sphere_clearance, sphere_clearance_table
+    from systems.kinematics import RobotPoints
+    from tests.conftest import REPO
+
+    scenario = load_scenario(REPO / "models" / "panda.yaml")
+    plant = load_plant(scenario.arm.urdf)
+    rng = np.random.default_rng(3)
+    base = np.array(scenario.initial.joints)
+    q = base + rng.normal(0.0, 0.4, (400, base.size))
+    spheres = scenario.arm.collision_spheres_of_world()
+    halves = tuple(
+        dataclasses.replace(s, inside_boundary=bool(j % 2))
+        for j, s in enumerate(spheres)
+    )
+    for chosen in (spheres, halves):
+        world = scenario.workspace.shape_world(chosen)
+        points = RobotPoints(plant, scenario.arm.end_effector_frame, chosen, 3)
+        table = sphere_clearance_table(world, points, plant, q)
+        least = table.min(axis=(1, 2))
+        expected = (int(np.argmin(least)), float(least.min()))
+        assert expected[1] < 0.0  # some sphere inside an obstacle
+        assert least_sphere_clearance(world, points, plant, q) == expected
+        # a tie: the first row that holds the least is named
+        twice = np.concatenate([q, q])
+        assert least_sphere_clearance(world, points, plant, twice) == expected
