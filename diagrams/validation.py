@@ -1068,22 +1068,29 @@ def least_sphere_clearance(world, robot_points, plant, q) -> tuple[int, float]:
     robot_points, plant, q) for joint positions q of shape (M, nq), and the
     first m whose table holds it, as the whole table's min over spheres and
     shapes, then argmin over m, give them; an obstacle's exact distances are
-    evaluated only where they can be the least
-    (systems.shapes.least_signed_distance, a sphere's radius as its offset)."""
+    evaluated only where they can be the least over every sphere and m
+    (systems.shapes.least_signed_distance, each sphere's radius as its
+    row's offset)."""
     from systems.shapes import least_signed_distance, signed_distance
 
     rows = np.asarray(q, dtype=float)
     points = _robot_point_rows(robot_points, plant, rows, world.dimension)
-    candidates = []  # (value, first m), per sphere and shape
+    count = len(world.spheres)
+    candidates = []  # (value, first m), per shape (and the wall per sphere)
     for j, sphere in enumerate(world.spheres):
-        centres = np.ascontiguousarray(points[:, 1 + j])
         if sphere.inside_boundary:
+            centres = np.ascontiguousarray(points[:, 1 + j])
             wall = -signed_distance(world.boundary, centres) - sphere.radius
             m = int(np.argmin(wall))
             candidates.append((float(wall[m]), m))
+    if count:
+        # every sphere at every m, m-major: a shape's first least row is
+        # then at the least m
+        centres = points[:, 1:].reshape(-1, world.dimension)
+        radii = np.tile([sphere.radius for sphere in world.spheres], rows.shape[0])
         for shape in world.obstacles:
-            value, m = least_signed_distance(shape, centres, sphere.radius)
-            candidates.append((value, m))
+            value, row = least_signed_distance(shape, centres, radii)
+            candidates.append((value, row // count))
     values = np.array([value for value, _ in candidates])
     if values.size == 0:  # the whole table is +inf
         return 0, math.inf

@@ -321,7 +321,7 @@ def signed_distance(shape: Shape, x) -> float | np.ndarray:
     return float(distances[0]) if points.ndim == 1 else distances
 
 
-def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
+def least_signed_distance(shape: Shape, points, offset=0.0) -> tuple:
     """min over the rows of signed_distance(shape, points) - offset, and the
     first row where it is reached, as numpy's min and argmin of the whole
     column give them; the exact distance is evaluated only at the rows that
@@ -330,7 +330,8 @@ def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
     A superellipsoid lies in its box |y_j| <= a_j (y = R^T (x - c)), so the
     distance of a row outside the box to the box is a lower bound of its
     distance to the shape. The rows inside the box (no bound: they may be
-    inside the shape) are all evaluated; the others in order of their bound,
+    inside the shape) are all evaluated; the others in order of their bound
+    (less the row's offset),
     LEAST_DISTANCE_BLOCK at a time, until the bound of the next one exceeds
     the least found by more than 1e-9 times the shape's size (the bound and
     the computed distance differ by rounding). Every row whose computed
@@ -340,7 +341,8 @@ def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
     Args:
         shape: the shape.
         points: shape (m, d), m >= 1.
-        offset: subtracted from every distance (a collision sphere's radius).
+        offset: subtracted from every distance (a collision sphere's
+            radius), or shape (m,): one per row.
 
     Returns:
         (least value, its row); every row is evaluated where any is not
@@ -353,14 +355,15 @@ def least_signed_distance(shape: Shape, points, offset: float = 0.0) -> tuple:
         return float(values[index]), index
     y = np.abs((rows - shape.center) @ shape.rotation)
     box = np.sqrt(np.sum(np.maximum(y - shape.semi_axes, 0.0) ** 2, axis=1))
-    outside = np.flatnonzero(box > 0.0)
-    outside = outside[np.argsort(box[outside], kind="stable")]
+    offset = np.broadcast_to(np.asarray(offset, dtype=float), rows.shape[:1])
     bound = box - offset
+    outside = np.flatnonzero(box > 0.0)
+    outside = outside[np.argsort(bound[outside], kind="stable")]
     least, least_row = math.inf, -1
 
     def evaluate(block):
         nonlocal least, least_row
-        values = signed_distance(shape, rows[block]) - offset
+        values = signed_distance(shape, rows[block]) - offset[block]
         for row, value in zip(block.tolist(), values.tolist(), strict=True):
             if value < least or (value == least and row < least_row):
                 least, least_row = value, row

@@ -799,3 +799,14 @@ def test_least_signed_distance_is_the_whole_columns_min_and_argmin(offset):
     with_nan[7] = np.nan
     value, row = shapes.least_signed_distance(shape, with_nan, offset)
     assert math.isnan(value) and row == 7  # numpy's min and argmin
+    # an offset per row (spheres of different radii): here the tenth of the
+    # rows farthest from the box have large offsets and hold the least, past
+    # the rows between in the box's order, whose bounds exceed it
+    y = np.abs((outside - shape.center) @ shape.rotation)
+    box = np.linalg.norm(np.maximum(y - shape.semi_axes, 0.0), axis=1)
+    far = box > np.quantile(box, 0.9)
+    offsets = offset + np.where(far, 2.0 * box, 0.0) + rng.uniform(0, 0.01, box.size)
+    expected = shapes.signed_distance(shape, outside) - offsets
+    least, row = shapes.least_signed_distance(shape, outside, offsets)
+    assert least == expected.min() and row == int(expected.argmin())
+    assert box[row] > np.quantile(box, 0.9)
