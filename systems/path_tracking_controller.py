@@ -772,6 +772,7 @@ def PathTrackingController_(T):
             self._world_frame = self._plant.world_frame()
             self._path = path
             self._points = None  # RobotPoints of a ShapeWorld, see _potential_at
+            self._points_memo = (None, None)  # see _points_and_jacobians
             if isinstance(world, ShapeWorld):
                 if world.sphere_world is not None:
                     world = world.sphere_world
@@ -1018,9 +1019,15 @@ def PathTrackingController_(T):
 
         def _points_and_jacobians(self, q):
             """The guarded points at q and their Jacobians (ShapeWorld), from
-            the plant."""
+            the plant; the same arrays again while q stays (T = float: a
+            search over r at one q, as the start's, computes them once)."""
             self._set_positions(q)
-            return self._points.positions_and_jacobians(self._plant_context)
+            key = self._plant_positions  # a new list whenever q changes
+            if T is float and self._points_memo[0] is key is not None:
+                return self._points_memo[1]
+            result = self._points.positions_and_jacobians(self._plant_context)
+            self._points_memo = (key, result)
+            return result
 
         def _task_kinematics(self, q):
             """(p_WE, J_WE): the task point f(q), shape (d,), and df/dq, (d, n),

@@ -2,6 +2,8 @@
 rows, joint-space paths for nq > d, and the validation of the factors at the
 start (models/panda.yaml, models/panda_arm.urdf)."""
 
+import functools
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -207,3 +209,32 @@ def test_compare_runs_a_redundant_arm_from_its_sampled_joints():
     np.testing.assert_array_equal(
         outcome["trajectory"].q[0], np.asarray(sample["initial_joints"])
     )
+
+
+def test_a_search_over_r_at_one_q_computes_the_points_once():
+    # The potential at one q over many r (the start's searches) reuses the
+    # guarded points and Jacobians while q stays, and gives, to the last
+    # bit, what a controller that computes them afresh gives.
+    from diagrams import robot
+    from diagrams.validation import check_arm
+
+    scenario = load_scenario(REPO / "models" / "panda.yaml")
+    model = check_arm(scenario)
+    make = functools.partial(
+        robot.make_controller, scenario, model.plant, model.path, scenario.world()
+    )
+    memo, fresh = make(), make()
+    calls = []
+    original = memo._points.positions_and_jacobians
+    memo._points.positions_and_jacobians = lambda c: calls.append(1) or original(c)
+    rng = np.random.default_rng(5)
+    other = model.q0 + rng.normal(0.0, 0.05, model.q0.size)
+    for r in np.linspace(0.0, 6.0, 7):
+        for q in (model.q0, model.q0, other):
+            W, dW_dqbar, dW_dphi, _ = memo.potential(q, float(r))
+            fresh._points_memo = (None, None)  # afresh, every call
+            expected = fresh.potential(q, float(r))
+            assert W == expected[0]
+            assert np.array_equal(dW_dqbar, expected[1])
+            assert np.array_equal(dW_dphi, expected[2])
+    assert len(calls) == 7 * 2  # once per change of q
