@@ -195,7 +195,7 @@ class PlantKinematics:
         jacobian = self.jacobian(InitializeAutoDiff(q).reshape(-1))
         n = self.num_positions
         return np.array(
-            [[entry.derivatives() for entry in row] for row in jacobian]
+            [[_gradient(entry, n) for entry in row] for row in jacobian]
         ).reshape(self._dimension, n, n)
 
     def third_derivative_times(self, q, qdot) -> np.ndarray:
@@ -205,8 +205,9 @@ class PlantKinematics:
         q = _finite_vector(q, self.num_positions, "q")
         qdot = _finite_vector(qdot, self.num_positions, "qdot")
         bias = self.jacobian_dot_times(InitializeAutoDiff(q).reshape(-1), qdot)
-        return np.array([entry.derivatives() for entry in bias]).reshape(
-            self._dimension, self.num_positions
+        n = self.num_positions
+        return np.array([_gradient(entry, n) for entry in bias]).reshape(
+            self._dimension, n
         )
 
     def singular_values(self, q) -> np.ndarray:
@@ -338,6 +339,14 @@ class PlantKinematics:
             context, JacobianWrtVariable.kV, frame, self._origin, world, world
         )
         return jacobian[: self._dimension]
+
+
+def _gradient(entry: AutoDiffXd, n: int) -> np.ndarray:
+    """entry's derivatives, shape (n,): zeros for an entry that Drake left
+    without any (a constant, such as a Jacobian entry of a joint that does
+    not move the point: a side branch of a tree)."""
+    derivatives = entry.derivatives()
+    return derivatives if derivatives.size else np.zeros(n)
 
 
 def _vector(value, size: int, name: str) -> np.ndarray:

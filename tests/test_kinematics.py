@@ -436,3 +436,84 @@ def test_constructor_rejects_unsuitable_plants():
     twice.Finalize()
     with pytest.raises(ValueError, match=r"'tool' is not unique"):
         PlantKinematics(twice, "tool", 2)
+
+
+# A tree: a side branch (two joints) off the first link, declared before the
+# branch that carries the tool, with a prismatic joint between revolute ones
+# and tilted axes; the side branch's coordinates lie between the tool's.
+TREE_URDF = f"""<?xml version="1.0"?>
+<robot name="tree">
+  <link name="base">{_INERTIAL}</link>
+  <joint name="base_weld" type="fixed">
+    <parent link="world"/><child link="base"/>
+  </joint>
+  <link name="trunk">{_INERTIAL}</link>
+  <joint name="turn" type="continuous">
+    <parent link="base"/><child link="trunk"/><axis xyz="0 0 1"/>
+  </joint>
+  <link name="side">{_INERTIAL}</link>
+  <joint name="side_joint" type="continuous">
+    <parent link="trunk"/><child link="side"/>
+    <origin xyz="0.1 0.2 0.3"/><axis xyz="1 0 0"/>
+  </joint>
+  <link name="side_tip">{_INERTIAL}</link>
+  <joint name="side_slide" type="prismatic">
+    <parent link="side"/><child link="side_tip"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" effort="10" velocity="10"/>
+  </joint>
+  <link name="slider">{_INERTIAL}</link>
+  <joint name="slide" type="prismatic">
+    <parent link="trunk"/><child link="slider"/>
+    <origin xyz="0 0 0.4" rpy="0.3 -0.2 0.1"/><axis xyz="0.6 0 0.8"/>
+    <limit lower="-1" upper="1" effort="10" velocity="10"/>
+  </joint>
+  <link name="arm">{_INERTIAL}</link>
+  <joint name="shoulder" type="continuous">
+    <parent link="slider"/><child link="arm"/>
+    <origin xyz="0.2 -0.1 0.05" rpy="0.5 0 0"/><axis xyz="0 1 1"/>
+  </joint>
+  <link name="hand">{_INERTIAL}</link>
+  <joint name="wrist" type="continuous">
+    <parent link="arm"/><child link="hand"/>
+    <origin xyz="0.35 0 0"/><axis xyz="0 0 1"/>
+  </joint>
+  <frame name="tool" link="hand" xyz="0.1 0.05 -0.02" rpy="0 0 0"/>
+</robot>
+"""
+
+
+def test_hessians_of_a_tree_match_finite_differences():
+    # A side branch moves neither the tool nor its Jacobian: those entries
+    # are constants without derivatives in AutoDiffXd, and must read as 0.
+    # Reference: central differences of J and of Jdot qdot with h = 1e-6:
+    # truncation h^2/6 times a third derivative of O(1) (links under 1 m),
+    # about 2e-13, and rounding eps |J| / h, about 2e-10; tolerance 1e-8.
+    plant = plant_from_urdf(TREE_URDF)
+    dut = PlantKinematics(plant, "tool", 3)
+    n, h = dut.num_positions, 1e-6
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q, qdot = rng.uniform(-2.0, 2.0, n), rng.normal(0.0, 1.0, n)
+        H = dut.hessians(q)
+        T = dut.third_derivative_times(q, qdot)
+        for m in range(n):
+            step = np.zeros(n)
+            step[m] = h
+            dJ = (dut.jacobian(q + step) - dut.jacobian(q - step)) / (2 * h)
+            np.testing.assert_allclose(H[:, :, m], dJ, rtol=0, atol=1e-8)
+            dA = (
+                dut.jacobian_dot_times(q + step, qdot)
+                - dut.jacobian_dot_times(q - step, qdot)
+            ) / (2 * h)
+            np.testing.assert_allclose(T[:, m], dA, rtol=0, atol=1e-8)
+    side = [
+        plant.GetJointByName(name).position_start()
+        for name in ("side_joint", "side_slide")
+    ]
+    assert np.all(H[:, side, :] == 0.0) and np.all(H[:, :, side] == 0.0)
+    tool = [
+        plant.GetJointByName(name).position_start()
+        for name in ("turn", "slide", "shoulder", "wrist")
+    ]
+    assert min(tool) < min(side) and max(side) < max(tool)
+    assert np.abs(H).max() > 0.1  # the tool's own entries are not all zero
