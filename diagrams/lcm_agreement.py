@@ -54,7 +54,8 @@ def one_process(scenario, duration: float) -> dict:
         dut.GetInputPort("estimated_state").FixValue(context, np.concatenate([q, v]))
         dut.GetInputPort("sample_time").FixValue(context, [t])
         dut.ExecuteForcedEvents(context, publish=False)
-        u = dut.GetOutputPort("generalized_force").Eval(context)
+        u = dut.GetOutputPort("generalized_force").Eval(context).copy()
+        dut.complete_step(context)  # as the client does once u is out
         tau_g = handles.controller.gravity_forces(q)  # the client's
         scale = ramp_scale(t, scenario.hardware.ramp_in_time)
         command = command_torque(u, tau_g, scale, includes_gravity=False)

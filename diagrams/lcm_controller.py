@@ -629,6 +629,9 @@ class _Loop:
             raise _Stop("left_free_space", f"{_where(exit_)} left F")
 
     def _record(self, t, q, v, applied, command) -> None:
+        # the step's second evaluation, after the command: the controller's
+        # outputs logged are at (z_k, x_k)
+        self.handles.sampled.complete_step(self._sampled_context)
         rows = self._rows
         rows["t"].append(t)
         rows["state"].append(np.concatenate([q, v]))

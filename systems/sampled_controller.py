@@ -8,15 +8,19 @@ method (the explicit trapezoidal rule), with the derivative f(z, x) of the
 very controller diagram the continuous-time loop uses:
 
     z~_k = z_k-1 + h_k f(z_k-1, x_k-1)                   (predictor)
-    z_k  = z_k-1 + h_k / 2 (f(z_k-1, x_k-1) + f(z~_k, x_k)),   h_k = t_k - t_k-1,
+    z_k  = z_k-1 + h_k / 2 (f(z_k-1, x_k-1) + f(z~_k, x_k)),   h_k = t_k - t_k-1.
 
-and the torque is u_k = u(z_k, x_k). The corrector needs the measurement at
-the end of the step, x_k, which has just arrived, so the step from t_k-1 to
-t_k is completed when x_k arrives and before u_k is computed: two
-evaluations of the controller per cycle (f at the predictor, then u and f at
-z_k, which share their terms). The method is second order: its global
-error against the continuous integration of z with the measured x(t) is
-O(h^2) (the README gives the measured one).
+The corrector needs the measurement at the end of the step, x_k, which has
+just arrived. The torque answering x_k is u_k = u(z~_k, x_k), from the one
+evaluation at the predictor that the corrector needs anyway, so that a
+single evaluation of the controller stands between a sample's arrival and
+its torque. The second evaluation, f(z_k, x_k) for the next step's
+predictor, comes after the torque is out (complete_step), or else at the
+start of the next update: the same numbers either way. z~_k - z_k =
+h_k / 2 (f(z_k-1, x_k-1) - f(z~_k, x_k)) is O(h^2), as is the method's global
+error against the continuous integration of z with the measured x(t), so
+the torque keeps the method's second order (the documentation gives the
+measured error).
 
 The command then leaves gravity to the robot, as drivers in torque mode
 expect, and scales the law's torque in over a ramp-in (command_torque).
@@ -86,10 +90,10 @@ class SampledController(LeafSystem):
     A forced discrete update (``ExecuteForcedEvents``) takes the sample x_k
     at ``sample_time`` t_k [s]: it completes the step from the previous
     sample (none for the first, whose state is `initial_state`), then holds
-    u_k = u(z_k, x_k) on ``generalized_force`` and z_k on
-    ``controller_state``. It evaluates the wrapped diagram in a context of
-    its own, whose outputs (controller_context) are those at (z_k, x_k) after
-    each update.
+    u_k = u(z~_k, x_k) on ``generalized_force`` (z~_k = z_k for the first
+    sample) and z_k on ``controller_state``. It evaluates the wrapped
+    diagram in a context of its own (controller_context): at (z~_k, x_k)
+    after the update, at (z_k, x_k) after complete_step.
     """
 
     def __init__(self, controller_diagram, initial_state):
@@ -112,11 +116,11 @@ class SampledController(LeafSystem):
         # the input is fixed once and then written in place (FixValue
         # allocates)
         self._fixed_input = self._input.FixValue(self._context, np.zeros(nx))
-        self._sizes = (nz, nu)
+        self._sizes = (nz, nu, nx)
         self.DeclareVectorInputPort("estimated_state", nx)
         self.DeclareVectorInputPort("sample_time", 1)
-        # [samples so far, t_k, z_k, f(z_k, x_k), u_k]
-        self._state = self.DeclareDiscreteState(2 + 2 * nz + nu)
+        # [samples so far, t_k, f known, z_k, f(z_k, x_k) once known, u_k, x_k]
+        self._state = self.DeclareDiscreteState(3 + 2 * nz + nu + nx)
         self._initial = np.asarray(initial_state, dtype=float).copy()
         self.DeclareForcedDiscreteUpdateEvent(self._update)
         self.DeclareVectorOutputPort("generalized_force", nu, self._calc_force)
@@ -128,8 +132,31 @@ class SampledController(LeafSystem):
 
     @property
     def controller_context(self):
-        """The wrapped diagram's context at (z_k, x_k) of the last update."""
+        """The wrapped diagram's context of the last evaluation: at
+        (z~_k, x_k) after an update, at (z_k, x_k) after complete_step."""
         return self._context
+
+    def complete_step(self, context) -> None:
+        """Evaluates f(z_k, x_k), which the next sample's predictor needs,
+        unless it is known (the first sample's update knows it); afterwards
+        controller_context is at (z_k, x_k). A loop calls it once the torque
+        is out; an update that finds it not done does it first."""
+        state = context.get_mutable_discrete_state(0)
+        values = state.get_value()
+        if values[0] == 0 or values[2] == 1.0:
+            return
+        nz = self._sizes[0]
+        values = values.copy()
+        values[3 + nz : 3 + 2 * nz] = self._last_derivative(values)
+        values[2] = 1.0
+        state.set_value(values)
+
+    def _last_derivative(self, values) -> np.ndarray:
+        """f(z_k, x_k) of the stored sample k, evaluated if not known."""
+        nz, nu, _ = self._sizes
+        if values[2] == 1.0:
+            return values[3 + nz : 3 + 2 * nz]
+        return self._evaluate(values[3 : 3 + nz], values[3 + 2 * nz + nu :], values[1])
 
     def _evaluate(self, z, x, t):
         context = self._context
@@ -139,34 +166,42 @@ class SampledController(LeafSystem):
         return self._diagram.EvalTimeDerivatives(context).CopyToVector()
 
     def _update(self, context, discrete_state):
-        nz, nu = self._sizes
+        nz = self._sizes[0]
         x = self.get_input_port(0).Eval(context)
         t = float(self.get_input_port(1).Eval(context)[0])
         previous = context.get_discrete_state(0).get_value()
         count = previous[0]
         if count == 0:
             z = self._initial
+            f = self._evaluate(z, x, t)
+            known = 1.0
         else:
-            t_previous = previous[1]
-            z_previous = previous[2 : 2 + nz]
-            f_previous = previous[2 + nz : 2 + 2 * nz]
+            at_predictor = []  # f(z~_k, x_k), the one evaluation before u_k
+
+            def derivative(predictor):
+                at_predictor.append(self._evaluate(predictor, x, t))
+                return at_predictor[0]
+
             z = heun_step(
-                z_previous,
-                f_previous,
-                t - t_previous,
-                lambda zp: self._evaluate(zp, x, t),
+                previous[3 : 3 + nz],
+                self._last_derivative(previous),
+                t - previous[1],
+                derivative,
             )
-        f = self._evaluate(z, x, t)
+            f, known = at_predictor[0], 0.0
         u = self._force.Eval(self._context)
         discrete_state.get_mutable_vector(0).set_value(
-            np.concatenate([[count + 1, t], z, f, u])
+            np.concatenate([[count + 1, t, known], z, f, u, x])
         )
         return EventStatus.Succeeded()
 
     def _calc_force(self, context, output: BasicVector):
-        nz, nu = self._sizes
-        output.SetFromVector(context.get_discrete_state(0).get_value()[2 + 2 * nz :])
+        nz, nu, _ = self._sizes
+        start = 3 + 2 * nz
+        output.SetFromVector(
+            context.get_discrete_state(0).get_value()[start : start + nu]
+        )
 
     def _calc_z(self, context, output: BasicVector):
-        nz, _ = self._sizes
-        output.SetFromVector(context.get_discrete_state(0).get_value()[2 : 2 + nz])
+        nz, _, _ = self._sizes
+        output.SetFromVector(context.get_discrete_state(0).get_value()[3 : 3 + nz])

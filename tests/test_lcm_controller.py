@@ -99,14 +99,17 @@ def test_hardware_keys_default_and_refuse_bad_values():
 
 
 def test_sampled_controller_steps_the_controller_diagram_by_heun():
+    # Against an independent evaluation of the same controller diagram: z_1
+    # by the trapezoidal rule, the torque at the predictor z~_1 (the one
+    # evaluation before it), and the outputs at (z_1, x_1) after
+    # complete_step; a second step that skips complete_step gives the same
+    # numbers as one that calls it (the update then evaluates it first).
     scenario = load_scenario(PANDA_SCENARIO, check_navigation_function=False)
     _, handles = make_lcm_controller(scenario, DrakeLcm("memq://"))
     q0 = np.array(scenario.initial.joints)
     r0, z0 = start_from(scenario, handles, q0)
     dut = handles.sampled
     dut.set_initial_state(z0)
-    context = dut.CreateDefaultContext()
-    # an independent evaluation of the same controller diagram
     diagram = handles.controller_diagram
     reference = diagram.CreateDefaultContext()
 
@@ -116,25 +119,54 @@ def test_sampled_controller_steps_the_controller_diagram_by_heun():
         diagram.get_input_port().FixValue(reference, x)
         return diagram.EvalTimeDerivatives(reference).CopyToVector()
 
-    x0 = np.concatenate([q0, np.zeros(7)])
-    x1 = np.concatenate([q0 + 1e-3, np.full(7, 0.1)])
+    def force(z, x, t):
+        f(z, x, t)
+        return diagram.GetOutputPort("generalized_force").Eval(reference).copy()
+
     h = 1e-3
-    f0 = f(z0, x0, 0.0)
-    z1 = z0 + h / 2 * (f0 + f(z0 + h * f0, x1, h))
-    for t, x in ((0.0, x0), (h, x1)):
-        dut.GetInputPort("estimated_state").FixValue(context, x)
-        dut.GetInputPort("sample_time").FixValue(context, [t])
-        dut.ExecuteForcedEvents(context, publish=False)
-    np.testing.assert_allclose(
-        dut.GetOutputPort("controller_state").Eval(context), z1, rtol=0, atol=1e-15
-    )  # the same operations in the same order
-    f(z1, x1, h)
-    np.testing.assert_allclose(
-        dut.GetOutputPort("generalized_force").Eval(context),
-        diagram.GetOutputPort("generalized_force").Eval(reference),
-        rtol=0,
-        atol=1e-12,
-    )
+    x = [np.concatenate([q0 + k * 1e-3, np.full(7, 0.1 * k)]) for k in range(3)]
+    f0 = f(z0, x[0], 0.0)
+    z1_predictor = z0 + h * f0
+    z1 = z0 + h / 2 * (f0 + f(z1_predictor, x[1], h))
+    f1 = f(z1, x[1], h)
+    z2 = z1 + h / 2 * (f1 + f(z1 + h * f1, x[2], 2 * h))
+
+    def run(complete: bool):
+        context = dut.CreateDefaultContext()
+        outputs = []
+        for k in range(3):
+            dut.GetInputPort("estimated_state").FixValue(context, x[k])
+            dut.GetInputPort("sample_time").FixValue(context, [k * h])
+            dut.ExecuteForcedEvents(context, publish=False)
+            outputs.append(
+                (
+                    dut.GetOutputPort("controller_state").Eval(context).copy(),
+                    dut.GetOutputPort("generalized_force").Eval(context).copy(),
+                )
+            )
+            if complete:
+                dut.complete_step(context)
+                if k == 1:  # the controller's context is at (z_1, x_1)
+                    np.testing.assert_array_equal(
+                        dut.controller_context.get_continuous_state_vector().CopyToVector(),
+                        z1,
+                    )
+        return outputs
+
+    completed, skipped = run(True), run(False)
+    for (z_a, u_a), (z_b, u_b) in zip(completed, skipped, strict=True):
+        np.testing.assert_array_equal(z_a, z_b)
+        np.testing.assert_array_equal(u_a, u_b)
+    # the same operations in the same order: one rounding per operation
+    np.testing.assert_allclose(completed[1][0], z1, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(completed[2][0], z2, rtol=0, atol=1e-15)
+    # the diagram's force at the same z and x, through another context: the
+    # plant's and the compiled chain's rounding, 1e-12 N m
+    for k, z in ((0, z0), (1, z1_predictor), (2, z1 + h * f1)):
+        np.testing.assert_allclose(
+            completed[k][1], force(z, x[k], k * h), rtol=0, atol=1e-12
+        )
+    assert not np.array_equal(z1_predictor, z1)  # the torque's state is z~
     assert z0[-1] == r0  # (g, r) come last, r(0) from initial.r0: nearest
 
 
