@@ -630,8 +630,13 @@ class _Loop:
 
     def _record(self, t, q, v, applied, command) -> None:
         # the step's second evaluation, after the command: the controller's
-        # outputs logged are at (z_k, x_k)
-        self.handles.sampled.complete_step(self._sampled_context)
+        # outputs logged are at (z_k, x_k); should it fail, as the update's
+        # evaluation can, the monitor says whether q has left F
+        try:
+            self.handles.sampled.complete_step(self._sampled_context)
+        except Exception:
+            self._check_free_space(t, q, v)
+            raise
         rows = self._rows
         rows["t"].append(t)
         rows["state"].append(np.concatenate([q, v]))

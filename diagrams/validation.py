@@ -1076,20 +1076,22 @@ def least_sphere_clearance(world, robot_points, plant, q) -> tuple[int, float]:
     rows = np.asarray(q, dtype=float)
     points = _robot_point_rows(robot_points, plant, rows, world.dimension)
     count = len(world.spheres)
-    candidates = []  # (value, first m), per shape (and the wall per sphere)
-    for j, sphere in enumerate(world.spheres):
-        if sphere.inside_boundary:
-            centres = np.ascontiguousarray(points[:, 1 + j])
-            wall = -signed_distance(world.boundary, centres) - sphere.radius
-            m = int(np.argmin(wall))
-            candidates.append((float(wall[m]), m))
+    candidates = []  # (value, first m), per shape
     if count:
-        # every sphere at every m, m-major: a shape's first least row is
-        # then at the least m
+        # every sphere at every m, m-major as in the table (the same array,
+        # so the same bits): a shape's first least row is then at the least m
         centres = points[:, 1:].reshape(-1, world.dimension)
-        radii = np.tile([sphere.radius for sphere in world.spheres], rows.shape[0])
+        radii = np.array([sphere.radius for sphere in world.spheres])
+        inside = np.array([sphere.inside_boundary for sphere in world.spheres])
+        if inside.any():  # the wall: every centre in one call, as the table
+            wall = -signed_distance(world.boundary, centres).reshape(-1, count)
+            wall = np.where(inside, wall - radii, np.inf)
+            row = int(np.argmin(wall))
+            candidates.append((float(wall.flat[row]), row // count))
         for shape in world.obstacles:
-            value, row = least_signed_distance(shape, centres, radii)
+            value, row = least_signed_distance(
+                shape, centres, np.tile(radii, rows.shape[0])
+            )
             candidates.append((value, row // count))
     values = np.array([value for value, _ in candidates])
     if values.size == 0:  # the whole table is +inf

@@ -353,7 +353,7 @@ def least_signed_distance(shape: Shape, points, offset=0.0) -> tuple:
         values = signed_distance(shape, rows) - offset
         index = int(np.argmin(values))
         return float(values[index]), index
-    y = np.abs((rows - shape.center) @ shape.rotation)
+    y = _shape_frame(shape, rows)
     box = np.sqrt(np.sum(np.maximum(y - shape.semi_axes, 0.0) ** 2, axis=1))
     offset = np.broadcast_to(np.asarray(offset, dtype=float), rows.shape[:1])
     bound = box - offset
@@ -363,7 +363,10 @@ def least_signed_distance(shape: Shape, points, offset=0.0) -> tuple:
 
     def evaluate(block):
         nonlocal least, least_row
-        values = signed_distance(shape, rows[block]) - offset[block]
+        # from the whole set's y (see _shape_frame); the rows inside the box
+        # come in one batch, which holds every row inside the shape, as the
+        # whole column's evaluation does
+        values = _distance_in_shape_frame(shape, y[block]) - offset[block]
         for row, value in zip(block.tolist(), values.tolist(), strict=True):
             if value < least or (value == least and row < least_row):
                 least, least_row = value, row
@@ -562,7 +565,21 @@ def _power_norm(rows: np.ndarray, exponent: float) -> np.ndarray:
 
 
 def _superellipsoid_signed_distance(shape: Superellipsoid, rows: np.ndarray):
-    y = np.abs((rows - shape.center) @ shape.rotation)
+    return _distance_in_shape_frame(shape, _shape_frame(shape, rows))
+
+
+def _shape_frame(shape: Superellipsoid, rows: np.ndarray) -> np.ndarray:
+    """|R^T (x - c)| of each row. The product's rounding depends on the
+    number of rows (a single row takes another BLAS path), so a subset of
+    rows is evaluated from the whole set's y, not from its own product."""
+    return np.abs((rows - shape.center) @ shape.rotation)
+
+
+def _distance_in_shape_frame(shape: Superellipsoid, y: np.ndarray):
+    """The signed distances of the points whose _shape_frame is y. The inside
+    distance iterates a batch until every row of it converges, so a point
+    inside the shape gets the same bits only in the same batch of inside
+    points."""
     a = shape.semi_axes
     norms = _power_norm(y / a, shape.exponent)
     distances = np.where(np.isfinite(norms), 0.0, np.nan)

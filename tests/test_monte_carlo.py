@@ -614,12 +614,17 @@ def _alive(pid: int) -> bool:
 
 
 def _pool_workers(pid: int) -> list[int]:
-    """The spawned pool workers among pid's children."""
-    return [
-        child
-        for child in _children(pid)
-        if "spawn_main" in open(f"/proc/{child}/cmdline").read()
-    ]
+    """The spawned pool workers among pid's children (one that has just
+    ended is not)."""
+    workers = []
+    for child in _children(pid):
+        try:
+            command = open(f"/proc/{child}/cmdline").read()
+        except OSError:
+            continue
+        if "spawn_main" in command:
+            workers.append(child)
+    return workers
 
 
 def _stalled_run(tmp_path, env: dict) -> subprocess.Popen:
@@ -675,8 +680,12 @@ def test_workers_started_after_their_parent_died_exit(tmp_path):
     )
     workers = []
     try:
+        # a failure, not a hang, if the pool never starts: a generous 300 s
+        # for two processes to be spawned
+        deadline = time.monotonic() + 300.0
         while len(workers) < 2:
             assert process.poll() is None, process.stderr.read()
+            assert time.monotonic() < deadline, "the pool's workers never started"
             time.sleep(0.05)
             workers = _pool_workers(process.pid)
     finally:

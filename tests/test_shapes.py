@@ -810,3 +810,22 @@ def test_least_signed_distance_is_the_whole_columns_min_and_argmin(offset):
     least, row = shapes.least_signed_distance(shape, outside, offsets)
     assert least == expected.min() and row == int(expected.argmin())
     assert box[row] > np.quantile(box, 0.9)
+
+
+def test_least_signed_distance_of_a_lone_row_in_the_box_is_the_columns():
+    # A rotated shape: R^T (x - c) of one row rounds otherwise than the same
+    # row among many (another BLAS path). A single point inside the box among
+    # far ones is evaluated alone, from the whole set's product: the same
+    # bits as the whole column's distances, over many such points.
+    rng = np.random.default_rng(1)
+    shape = shapes.Superellipsoid.make(
+        [0.5, 0.0, 0.17], [0.2, 0.25, 0.1], exponent=8, rotation=[0.3, 0.5, 0.7]
+    )
+    far = shape.center + 1.0 + rng.uniform(0.0, 0.1, (20, 3))
+    for _ in range(300):
+        rows = np.vstack([far, shape.center + rng.uniform(-0.3, 0.3, 3)])
+        values = shapes.signed_distance(shape, rows)
+        assert shapes.least_signed_distance(shape, rows) == (
+            values.min(),
+            int(values.argmin()),
+        )

@@ -831,6 +831,8 @@ def test_the_least_sphere_clearance_is_the_whole_tables():
     from diagrams.robot import load_plant
     from diagrams.validation import least_sphere_clearance, sphere_clearance_table
     from systems.kinematics import RobotPoints
+    from systems.navigation_function import ShapeWorld
+    from systems.shapes import shape_from_config
     from tests.conftest import REPO
 
     scenario = load_scenario(REPO / "models" / "panda.yaml")
@@ -854,3 +856,91 @@ def test_the_least_sphere_clearance_is_the_whole_tables():
         # a tie: the first row that holds the least is named
         twice = np.concatenate([q, q])
         assert least_sphere_clearance(world, points, plant, twice) == expected
+    # A superellipsoid wall (its inside distance iterates a batch until all
+    # of it converges: the same bits need the table's one call over every
+    # centre) and a rotated obstacle (the rotation's product rounds by the
+    # number of rows: the pruned rows take the whole set's), with spheres
+    # near the wall and inside the obstacle.
+    wall = shape_from_config([0.5, 0.0, 0.4], semi_axes=[0.75, 0.7, 0.6], exponent=4)
+    rotated = shape_from_config(
+        [0.5, 0.0, 0.3],
+        semi_axes=[0.2, 0.25, 0.1],
+        exponent=8,
+        rotation=[0.3, 0.5, 0.7],
+    )
+    for obstacles in (
+        (rotated,),
+        (rotated, *scenario.workspace.shape_world().obstacles[1:]),
+    ):
+        world = ShapeWorld(boundary=wall, obstacles=obstacles, spheres=halves)
+        points = RobotPoints(plant, scenario.arm.end_effector_frame, halves, 3)
+        table = sphere_clearance_table(world, points, plant, q)
+        least = table.min(axis=(1, 2))
+        expected = (int(np.argmin(least)), float(least.min()))
+        assert least_sphere_clearance(world, points, plant, q) == expected
+        walls = table[:, 1::2, 0]
+        assert (walls < 0.05).any() and (table[:, :, 1] < 0).any()
+
+
+class _GivenPoints:
+    """A stand-in for the plant and its RobotPoints whose "joint positions"
+    are the points themselves (the end effector's first), so that a test
+    can place the spheres' centres where it wants."""
+
+    def __init__(self, spheres: int, dimension: int = 3):
+        self.count, self._shape = spheres + 1, (spheres + 1, dimension)
+
+    def CreateDefaultContext(self):
+        return {}
+
+    def SetPositions(self, context, row):
+        context["q"] = np.array(row)
+
+    def positions(self, context):
+        return context["q"].reshape(self._shape)
+
+
+def test_the_least_sphere_clearance_to_a_superellipsoid_wall_is_the_tables():
+    # The wall's inside distance iterates a batch until all of it converges,
+    # so a point's bits depend on the batch: the pruned least takes the
+    # table's one call over every centre. Sphere 0 stays at a point near an
+    # exponent-8 wall whose distance alone has other bits than among many
+    # points; sphere 1 moves about deeper inside, so sphere 0 holds the least.
+    from diagrams.validation import least_sphere_clearance, sphere_clearance_table
+    from systems.navigation_function import CollisionSphere, ShapeWorld
+    from systems.shapes import shape_from_config, signed_distance
+
+    wall = shape_from_config([0.0, 0.0, 0.0], semi_axes=[1.0, 0.8, 0.6], exponent=8)
+    sphere = CollisionSphere(frame="f", offset=np.zeros(3), radius=0.0)
+    sphere = CollisionSphere(**{**sphere.__dict__, "inside_boundary": True})
+    world = ShapeWorld(boundary=wall, obstacles=(), spheres=(sphere, sphere))
+    given = _GivenPoints(2)
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-1.0, 1.0, (4000, 3)) * [1.0, 0.8, 0.6]
+    depth = signed_distance(wall, points)
+
+    def centres_with(i):
+        centres = np.empty((50, 2, 3))
+        centres[:, 0] = points[i]
+        centres[:, 1] = 0.5 * np.delete(points, i, axis=0)[:50]
+        return centres
+
+    def by_sphere(centres):  # a call per sphere
+        return -signed_distance(wall, np.ascontiguousarray(centres[:, 0]))[0]
+
+    def together(centres):  # the table's one call over every centre
+        return -signed_distance(wall, centres.reshape(-1, 3))[0]
+
+    near = [i for i in range(len(points)) if -0.01 < depth[i] < 0.0]
+    differing = [
+        i for i in near if by_sphere(centres_with(i)) != together(centres_with(i))
+    ]
+    assert differing  # points whose bits depend on the batch exist
+    for i in differing[:5]:
+        centres = centres_with(i)
+        q = np.concatenate([np.zeros((50, 1, 3)), centres], axis=1).reshape(50, -1)
+        table = sphere_clearance_table(world, given, given, q)
+        least = table.min(axis=(1, 2))
+        expected = (int(np.argmin(least)), float(least.min()))
+        assert least_sphere_clearance(world, given, given, q) == expected
+        assert expected[1] == together(centres) != by_sphere(centres)
