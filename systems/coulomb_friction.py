@@ -6,6 +6,8 @@ plant (off unless coefficients are given); the controller's compensation
 term is :func:`coulomb_friction_force` with the sign flipped.
 """
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
@@ -27,7 +29,11 @@ def coulomb_friction_force(v, coefficients, smoothing_velocity: float):
     return -np.asarray(coefficients) * np.tanh(v / smoothing_velocity)
 
 
-@TemplateSystem.define("CoulombFriction_", T_list=[float, AutoDiffXd])
+# The scope given: otherwise pydrake finds this module with inspect.stack(),
+# which reads every frame's source (about 13 ms at import).
+@TemplateSystem.define(
+    "CoulombFriction_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def CoulombFriction_(T):
     class Impl(LeafSystem_[T]):
         """Joint Coulomb friction tau_f = -c tanh(v / v_s) of the plant state.

@@ -33,7 +33,12 @@ tolerance * max(1 m, ||x||) is converged.
 import numbers
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd, ExtractValue, InitializeAutoDiff
+from pydrake.autodiffutils import (
+    AutoDiffXd,
+    ExtractGradient,
+    ExtractValue,
+    InitializeAutoDiff,
+)
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 
@@ -194,9 +199,7 @@ class PlantKinematics:
         q = _finite_vector(q, self.num_positions, "q")
         jacobian = self.jacobian(InitializeAutoDiff(q).reshape(-1))
         n = self.num_positions
-        return np.array(
-            [[_gradient(entry, n) for entry in row] for row in jacobian]
-        ).reshape(self._dimension, n, n)
+        return _gradients(jacobian, n).reshape(self._dimension, n, n)
 
     def third_derivative_times(self, q, qdot) -> np.ndarray:
         """d/dq (D^2 f(q)[qdot, qdot]) at float q, qdot, shape (d, nq): row k
@@ -205,10 +208,7 @@ class PlantKinematics:
         q = _finite_vector(q, self.num_positions, "q")
         qdot = _finite_vector(qdot, self.num_positions, "qdot")
         bias = self.jacobian_dot_times(InitializeAutoDiff(q).reshape(-1), qdot)
-        n = self.num_positions
-        return np.array([_gradient(entry, n) for entry in bias]).reshape(
-            self._dimension, n
-        )
+        return _gradients(bias, self.num_positions)
 
     def singular_values(self, q) -> np.ndarray:
         """The singular values of J(q) (float), in descending order."""
@@ -341,12 +341,19 @@ class PlantKinematics:
         return jacobian[: self._dimension]
 
 
-def _gradient(entry: AutoDiffXd, n: int) -> np.ndarray:
-    """entry's derivatives, shape (n,): zeros for an entry that Drake left
-    without any (a constant, such as a Jacobian entry of a joint that does
-    not move the point: a side branch of a tree)."""
-    derivatives = entry.derivatives()
-    return derivatives if derivatives.size else np.zeros(n)
+def _gradients(entries: np.ndarray, n: int) -> np.ndarray:
+    """The derivatives of an AutoDiffXd array's entries, one row per entry
+    in row-major order, shape (entries.size, n). An entry that Drake left
+    without derivatives (a constant, such as a Jacobian entry of a joint
+    that does not move the point: a side branch of a tree) has a row of
+    zeros; ExtractGradient reads those so, and gives no columns at all when
+    every entry is such a constant."""
+    gradients = ExtractGradient(entries.reshape(-1))
+    if gradients.shape[1] == 0:
+        return np.zeros((entries.size, n))
+    # C order, as numpy builds from rows: products such as T^T mu then take
+    # the same path through BLAS, to the last bit.
+    return np.ascontiguousarray(gradients)
 
 
 def _vector(value, size: int, name: str) -> np.ndarray:

@@ -18,6 +18,7 @@ what one context needs once (see its docstring).
 
 import copy
 import math
+import sys
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import NamedTuple
@@ -655,7 +656,11 @@ class _StageValues:
         )
 
 
-@TemplateSystem.define("PathTrackingController_", T_list=[float, AutoDiffXd])
+# The scope given: otherwise pydrake finds this module with inspect.stack(),
+# which reads every frame's source (about 13 ms at import).
+@TemplateSystem.define(
+    "PathTrackingController_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def PathTrackingController_(T):
     class Impl(LeafSystem_[T]):
         """Path tracking with obstacle avoidance (Sakurama & Nakano, Theorem 1).

@@ -117,6 +117,9 @@ class PostureSolver:
             )
         self.kinematics = kinematics
         self.rule = rule
+        # (q bytes, J, H) of the last kkt_matrix: a solve's check and the
+        # derivatives at its solution ask for the same q. Read-only arrays.
+        self._last_jacobians = None
 
     def kkt_residual(self, q, mu, x) -> np.ndarray:
         """F(q, mu) for the target x, shape (n + d,)."""
@@ -133,9 +136,7 @@ class PostureSolver:
 
     def kkt_matrix(self, q, mu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K, J, H) at (q, mu)."""
-        kin = self.kinematics
-        J = kin.jacobian(q)
-        H = kin.hessians(q)
+        J, H = self._jacobian_and_hessians(q)
         A = np.diag(self.rule.weights) - np.einsum("k,kim->im", mu, H)
         n, d = J.shape[1], J.shape[0]
         K = np.zeros((n + d, n + d))
@@ -143,6 +144,19 @@ class PostureSolver:
         K[:n, n:] = -J.T
         K[n:, :n] = J
         return K, J, H
+
+    def _jacobian_and_hessians(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(J(q), H(q)), kept for the last q asked (read-only arrays)."""
+        key = np.asarray(q, dtype=float).tobytes()
+        last = self._last_jacobians
+        if last is not None and last[0] == key:
+            return last[1], last[2]
+        J = self.kinematics.jacobian(q)
+        H = self.kinematics.hessians(q)
+        J.setflags(write=False)
+        H.setflags(write=False)
+        self._last_jacobians = (key, J, H)
+        return J, H
 
     def check_minimum(self, q, mu) -> None:
         """Raises IKError unless q is a regular local minimum of the rule:

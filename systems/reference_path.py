@@ -928,7 +928,11 @@ class PostureTaskPath(TaskSpacePath):
         from systems.posture import PostureSolver
 
         self.solver = PostureSolver(kinematics, rule)
+        # phi'' at the table's points, found with their phi' (one KKT matrix
+        # for both), keyed by (phi bytes, r), until the table asks for it.
+        self._pending_second = {}
         super().__init__(curve=curve, kinematics=kinematics, guess=guess, **kwargs)
+        self._pending_second.clear()
 
     @property
     def num_positions(self) -> int:
@@ -955,10 +959,20 @@ class PostureTaskPath(TaskSpacePath):
             ) from None
 
     def _derivative(self, q, r: float) -> np.ndarray:
-        _, dx, _ = self.curve.evaluate(r)
-        return self.solver.derivatives(q, dx)[0]
+        # The second derivative at the same point costs one more solve with
+        # the same KKT matrix (and the third derivatives), so it is found
+        # here and kept for _second_derivative: the same function of (q, r),
+        # so the same bits as finding it there.
+        _, dx, ddx = self.curve.evaluate(r)
+        dq, _, ddq, _ = self.solver.derivatives(q, dx, ddx)
+        self._pending_second[(np.asarray(q, dtype=float).tobytes(), r)] = ddq
+        return dq
 
     def _second_derivative(self, q, dq, r: float) -> np.ndarray:
+        key = (np.asarray(q, dtype=float).tobytes(), r)
+        kept = self._pending_second.pop(key, None)
+        if kept is not None:
+            return kept
         _, dx, ddx = self.curve.evaluate(r)
         return self.solver.derivatives(q, dx, ddx)[2]
 

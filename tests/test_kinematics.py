@@ -517,3 +517,18 @@ def test_hessians_of_a_tree_match_finite_differences():
     ]
     assert min(tool) < min(side) and max(side) < max(tool)
     assert np.abs(H).max() > 0.1  # the tool's own entries are not all zero
+
+
+def test_gradients_of_constants_are_zeros():
+    # ExtractGradient gives no columns at all when no entry has derivatives
+    # (every entry a constant); the Hessians must still have n columns.
+    from pydrake.autodiffutils import AutoDiffXd
+
+    from systems.kinematics import _gradients
+
+    constants = np.array([[AutoDiffXd(1.0), AutoDiffXd(2.0)]] * 3, dtype=object)
+    got = _gradients(constants, 4)
+    assert got.shape == (6, 4) and np.all(got == 0.0)
+    mixed = np.array([AutoDiffXd(1.0, [1.0, 2.0]), AutoDiffXd(3.0)], dtype=object)
+    np.testing.assert_array_equal(_gradients(mixed, 2), [[1.0, 2.0], [0.0, 0.0]])
+    assert _gradients(mixed, 2).flags.c_contiguous

@@ -581,3 +581,36 @@ def test_the_solver_and_path_refuse_mismatched_sizes(three_link):
             rule=PostureRule.make(THREE_LINK_REST),
             speed=0.2,
         )
+
+
+def test_the_table_rows_are_the_derivatives_computed_afresh(panda_path, panda):
+    # The table keeps each row's phi'' from the call that found its phi'
+    # (one KKT matrix for both), and the solver keeps the last q's J and H.
+    # Both are caches of pure functions of (q, r), so every row must equal,
+    # bit for bit, a fresh solver's derivatives at the row (the last row of
+    # a closed path is the first one a lap later, stored as such).
+    fresh = PostureSolver(panda, panda_path.solver.rule)
+    rows = len(panda_path._r) - (1 if panda_path.period is not None else 0)
+    for j in range(rows):
+        q, r = panda_path._phi[j], float(panda_path._r[j])
+        _, dx, ddx = panda_path.curve.evaluate(r)
+        dq, _, ddq, _ = fresh.derivatives(q, dx, ddx)
+        np.testing.assert_array_equal(panda_path._dphi[j], dq)
+        np.testing.assert_array_equal(panda_path._ddphi[j], ddq)
+    assert not panda_path._pending_second  # nothing kept past the table
+
+
+def test_the_kept_jacobians_are_those_of_the_q_asked(panda):
+    # A solver asked at q1, q2, then q1 again returns for each exactly what a
+    # solver that never saw the others returns, and its kept arrays cannot
+    # be written through.
+    rule = PostureRule.make(READY)
+    dut = PostureSolver(panda, rule)
+    q1, q2 = READY, READY + 0.1
+    mu = np.array([0.3, -0.2, 0.1])
+    for q in (q1, q2, q1, q1):
+        K, J, H = dut.kkt_matrix(q, mu)
+        K0, J0, H0 = PostureSolver(panda, rule).kkt_matrix(q, mu)
+        for got, want in ((K, K0), (J, J0), (H, H0)):
+            np.testing.assert_array_equal(got, want)
+        assert not J.flags.writeable and not H.flags.writeable
