@@ -44,16 +44,12 @@ from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
 from systems.lead_in_path import LeadInPath
 from systems.navigation_function import ShapeWorld, SphereWorld
+from systems.path_tracking_controller import LOGGED_OUTPUTS
 from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
-CONTROLLER_LOGS = (
-    "navigation_value",
-    "path_parameter",
-    "path_speed",
-    "reference_state",
-    "g",
-)
-"""The controller outputs that the diagram logs (besides state and torque)."""
+CONTROLLER_LOGS = LOGGED_OUTPUTS
+"""The controller outputs that the diagram logs (besides state and torque),
+in the order of its port ``logged_outputs``."""
 
 
 @dataclass
@@ -239,8 +235,17 @@ def make_path_tracking_diagram(
         "state": LogVectorOutput(state, builder),
         "torque": LogVectorOutput(torque, builder),
     }
-    for name in CONTROLLER_LOGS:
-        loggers[name] = LogVectorOutput(controller.GetOutputPort(name), builder)
+    # One Python output for the five loggers, split in C++ (one call into
+    # the controller's Python per step, not five): the same numbers.
+    split = builder.AddNamedSystem(
+        "controller_log_split",
+        Demultiplexer(
+            [controller.GetOutputPort(name).size() for name in CONTROLLER_LOGS]
+        ),
+    )
+    builder.Connect(controller.GetOutputPort("logged_outputs"), split.get_input_port())
+    for i, name in enumerate(CONTROLLER_LOGS):
+        loggers[name] = LogVectorOutput(split.get_output_port(i), builder)
     for name, logger in loggers.items():
         logger.set_name(f"{name}_log")
 

@@ -45,6 +45,17 @@ from systems.navigation_function import (
 from systems.reference_path import CirclePath, PathPoint, ReferencePath, TaskSpacePath
 
 LAWS = ("proposed", "naive", "quadratic")
+
+LOGGED_OUTPUTS = (
+    "navigation_value",
+    "path_parameter",
+    "path_speed",
+    "reference_state",
+    "g",
+)
+"""The outputs that the port ``logged_outputs`` joins, in this order: one
+Python output for a logger, where five would cost five calls into Python
+per step (the diagram splits it with Drake's Demultiplexer)."""
 """proposed: (33); naive: rdot = v(r) with the navigation function (Section
 4.1, the dashed curve of Fig. 3); quadratic: rdot = v(r) with U = ||qbar||^2,
 the free-space tracking controller of Section 3.2."""
@@ -681,6 +692,7 @@ def PathTrackingController_(T):
             - path_speed
             - reference_state
             - g
+            - logged_outputs
 
         The continuous state is exactly (g, r). With qbar = q - phi(r) and
         W = k U(qbar, phi(r)) the navigation function (26) scaled by k
@@ -890,6 +902,12 @@ def PathTrackingController_(T):
                         name, size, self._float_output(name), tickets
                     )
                 self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
+                self.DeclareVectorOutputPort(
+                    "logged_outputs",
+                    nq + nv + 5,
+                    self._calc_float_logged,
+                    tickets | {self.xc_ticket()},
+                )
                 return
             self._rate_terms = self.DeclareCacheEntry(
                 description="path rate terms",
@@ -924,6 +942,12 @@ def PathTrackingController_(T):
                 "reference_state", nq + nv, self._calc_reference_state, rate_ticket
             )
             self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
+            self.DeclareVectorOutputPort(
+                "logged_outputs",
+                nq + nv + 5,
+                self._calc_logged,
+                rate_ticket | {self.xc_ticket()},
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, *other._init_args, converter=converter)
@@ -1232,6 +1256,16 @@ def PathTrackingController_(T):
 
             return calc
 
+        def _calc_float_logged(self, context, output):
+            """LOGGED_OUTPUTS joined: copies of the same views (_StageValues)."""
+            values = self._values.Eval(context)
+            row = output.get_mutable_value()
+            row[0] = values.navigation_value[0]
+            row[1:3] = values.path_parameter
+            row[3] = values.path_speed[0]
+            row[4:-1] = values.reference_state
+            row[-1] = context.get_continuous_state_vector().GetAtIndex(0)
+
         def _set_positions(self, q) -> None:
             """Writes q into the plant context unless it holds q already.
 
@@ -1375,6 +1409,21 @@ def PathTrackingController_(T):
 
         def _calc_g(self, context, output):
             output.SetAtIndex(0, context.get_continuous_state_vector().GetAtIndex(0))
+
+        def _calc_logged(self, context, output):
+            """LOGGED_OUTPUTS joined, each as its own port gives it."""
+            terms = self._rate_terms.Eval(context)
+            g = context.get_continuous_state_vector().GetAtIndex(0)
+            output.SetFromVector(
+                np.concatenate(
+                    [
+                        [terms.W, terms.inputs.r, terms.rdot, terms.point.v],
+                        terms.phi,
+                        terms.phi_dot,
+                        [g],
+                    ]
+                )
+            )
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             if T is float:

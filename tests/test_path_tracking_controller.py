@@ -6,6 +6,7 @@ from pydrake.autodiffutils import AutoDiffXd
 
 from systems.navigation_function import SphereWorld
 from systems.path_tracking_controller import (
+    LOGGED_OUTPUTS,
     ControllerParameters,
     PathTrackingController,
     PathTrackingController_,
@@ -53,7 +54,28 @@ def test_ports_and_state():
         "path_speed",
         "reference_state",
         "g",
+        "logged_outputs",
     ]
+
+
+@pytest.mark.parametrize("scalar", ["float", "autodiff"])
+def test_the_logged_outputs_are_the_five_ports_joined(scalar):
+    # The diagram logs one port (split in C++ into the five loggers); it must
+    # hold, bit for bit, what the five ports give, in LOGGED_OUTPUTS' order.
+    dut = make_dut()
+    if scalar == "autodiff":
+        dut = dut.ToAutoDiffXd()
+    for t, q, v, g, r in STATES:
+        context = dut.CreateDefaultContext()
+        context.SetTime(t)
+        context.SetContinuousState([g, r])
+        dut.get_input_port().FixValue(context, np.concatenate([q, v]))
+        joined = dut.GetOutputPort("logged_outputs").Eval(context)
+        parts = [dut.GetOutputPort(name).Eval(context) for name in LOGGED_OUTPUTS]
+        if scalar == "autodiff":
+            joined = [x.value() for x in joined]
+            parts = [[x.value() for x in part] for part in parts]
+        np.testing.assert_array_equal(joined, np.concatenate(parts))
 
 
 def test_beta_is_c1():
