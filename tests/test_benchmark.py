@@ -10,6 +10,7 @@ import pytest
 from diagrams.benchmark import (
     joint_trajectory,
     make_inverse_dynamics_diagram,
+    own_cost_per_step,
     time_inverse_dynamics,
     time_path_tracking,
 )
@@ -85,6 +86,10 @@ def test_command_line_quick(tmp_path):
     )
     assert details["experiment"]["reading_floor_ratio"] > 0.0
     assert "| floor: the C++ twin plus a Python LeafSystem" in completed.stdout
+    for key in ("experiment", "continuous"):
+        figures = details[key]
+        assert figures["own_cost_per_step"] == own_cost_per_step(figures)
+    assert "| own cost per step: (ours per step - floor per step)" in (completed.stdout)
     # the plain-plant loop's floor: the same steps with and without the
     # ReadingFloor (it has no dynamics of its own to change them)
     for plain in details["plain_plant_floor"].values():
@@ -151,3 +156,20 @@ def test_the_reading_floor_takes_the_twin_s_steps():
         )
     assert runs[0].steps == runs[1].steps
     np.testing.assert_array_equal(runs[0].x, runs[1].x)
+
+
+def test_own_cost_per_step_is_the_issue_s_measure():
+    # The performance issue's own example: our continuous run at 7.42 times
+    # the twin's wall time, in 17839 steps against the twin's 13639, beside
+    # a floor of 1.94: 7.42 x 13639 / 17839 - 1.94 = 3.733 (its "about 3.7").
+    figures = {
+        "wall_time_s": 7.42,
+        "steps": 17839,
+        "cpp_wall_time_s": 1.0,
+        "cpp_steps": 13639,
+        "reading_floor_ratio": 1.94,
+    }
+    assert own_cost_per_step(figures) == pytest.approx(
+        7.42 * 13639 / 17839 - 1.94, rel=1e-12
+    )
+    assert own_cost_per_step(figures) == pytest.approx(3.733, abs=5e-4)
