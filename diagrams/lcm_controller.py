@@ -136,7 +136,7 @@ def make_controller_diagram(scenario: Scenario, controller, nq: int, nv: int):
     )
     builder.AddNamedSystem("controller", controller)
     builder.Connect(estimated, controller.get_input_port())
-    for name in ("generalized_force", *CONTROLLER_LOGS):
+    for name in ("generalized_force", *CONTROLLER_LOGS, "logged_outputs"):
         builder.ExportOutput(controller.GetOutputPort(name), name)
     diagram = builder.Build()
     diagram.set_name("sampled_controller_diagram")
@@ -426,8 +426,15 @@ class _Loop:
         self.q0 = None
         self.r0 = None
         self._rows = {name: [] for name in ("t", "state", "torque", "command")}
+        # CONTROLLER_LOGS' slices of the port logged_outputs (one evaluation
+        # a cycle for the five)
+        self._log_slices = []
+        start = 0
         for name in CONTROLLER_LOGS:
             self._rows[name] = []
+            size = handles.controller.GetOutputPort(name).size()
+            self._log_slices.append((name, start, start + size))
+            start += size
         self._utime0 = None
         self._last_utime = None
         self._last_command = None
@@ -438,6 +445,9 @@ class _Loop:
         self._hardware = scenario.hardware
         self._effort = handles.plant.GetEffortUpperLimits()
         self._monitor_context = MonitorContext(handles.monitor)
+        self._logged_outputs = handles.controller_diagram.GetOutputPort(
+            "logged_outputs"
+        )
         self._sample_time = diagram.GetInputPort("sample_time").FixValue(
             self.context, [0.0]
         )
@@ -643,9 +653,9 @@ class _Loop:
         rows["torque"].append(np.array(applied))
         rows["command"].append(np.array(command))
         context = self.handles.sampled.controller_context
-        diagram = self.handles.controller_diagram
-        for name in CONTROLLER_LOGS:
-            rows[name].append(diagram.GetOutputPort(name).Eval(context).copy())
+        joined = self._logged_outputs.Eval(context)
+        for name, start, stop in self._log_slices:
+            rows[name].append(joined[start:stop].copy())
 
     def _log_controller(self, t: float) -> None:
         outputs = {name: self._rows[name][-1] for name in CONTROLLER_LOGS}
