@@ -26,8 +26,28 @@ The command then leaves gravity to the robot, as drivers in torque mode
 expect, and scales the law's torque in over a ramp-in (command_torque).
 """
 
+from typing import NamedTuple
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+_COUNT, _TIME, _KNOWN = 0, 1, 2
+"""The discrete state's first entries: samples so far, t_k, and whether
+f(z_k, x_k) is known (1.0) or not yet evaluated (0.0)."""
+
+
+class _StateSlices(NamedTuple):
+    """Where z_k, f(z_k, x_k), u_k and x_k lie in the discrete state."""
+
+    z: slice
+    f: slice
+    u: slice
+    x: slice
+
+    @classmethod
+    def make(cls, nz: int, nu: int, nx: int) -> "_StateSlices":
+        ends = np.cumsum([_KNOWN + 1, nz, nz, nu, nx]).tolist()
+        return cls(*(slice(a, b) for a, b in zip(ends[:-1], ends[1:], strict=True)))
 
 
 def heun_step(z, f_previous, h: float, derivative) -> np.ndarray:
@@ -116,11 +136,11 @@ class SampledController(LeafSystem):
         # the input is fixed once and then written in place (FixValue
         # allocates)
         self._fixed_input = self._input.FixValue(self._context, np.zeros(nx))
-        self._sizes = (nz, nu, nx)
+        self._slices = _StateSlices.make(nz, nu, nx)
         self.DeclareVectorInputPort("estimated_state", nx)
         self.DeclareVectorInputPort("sample_time", 1)
         # [samples so far, t_k, f known, z_k, f(z_k, x_k) once known, u_k, x_k]
-        self._state = self.DeclareDiscreteState(3 + 2 * nz + nu + nx)
+        self._state = self.DeclareDiscreteState(self._slices.x.stop)
         self._initial = np.asarray(initial_state, dtype=float).copy()
         self.DeclareForcedDiscreteUpdateEvent(self._update)
         self.DeclareVectorOutputPort("generalized_force", nu, self._calc_force)
@@ -143,20 +163,19 @@ class SampledController(LeafSystem):
         is out; an update that finds it not done does it first."""
         state = context.get_mutable_discrete_state(0)
         values = state.get_value()
-        if values[0] == 0 or values[2] == 1.0:
+        if values[_COUNT] == 0 or values[_KNOWN] == 1.0:
             return
-        nz = self._sizes[0]
         values = values.copy()
-        values[3 + nz : 3 + 2 * nz] = self._last_derivative(values)
-        values[2] = 1.0
+        values[self._slices.f] = self._last_derivative(values)
+        values[_KNOWN] = 1.0
         state.set_value(values)
 
     def _last_derivative(self, values) -> np.ndarray:
         """f(z_k, x_k) of the stored sample k, evaluated if not known."""
-        nz, nu, _ = self._sizes
-        if values[2] == 1.0:
-            return values[3 + nz : 3 + 2 * nz]
-        return self._evaluate(values[3 : 3 + nz], values[3 + 2 * nz + nu :], values[1])
+        where = self._slices
+        if values[_KNOWN] == 1.0:
+            return values[where.f]
+        return self._evaluate(values[where.z], values[where.x], values[_TIME])
 
     def _evaluate(self, z, x, t):
         context = self._context
@@ -166,11 +185,10 @@ class SampledController(LeafSystem):
         return self._diagram.EvalTimeDerivatives(context).CopyToVector()
 
     def _update(self, context, discrete_state):
-        nz = self._sizes[0]
         x = self.get_input_port(0).Eval(context)
         t = float(self.get_input_port(1).Eval(context)[0])
         previous = context.get_discrete_state(0).get_value()
-        count = previous[0]
+        count = previous[_COUNT]
         if count == 0:
             z = self._initial
             f = self._evaluate(z, x, t)
@@ -183,9 +201,9 @@ class SampledController(LeafSystem):
                 return at_predictor[0]
 
             z = heun_step(
-                previous[3 : 3 + nz],
+                previous[self._slices.z],
                 self._last_derivative(previous),
-                t - previous[1],
+                t - previous[_TIME],
                 derivative,
             )
             f, known = at_predictor[0], 0.0
@@ -196,12 +214,7 @@ class SampledController(LeafSystem):
         return EventStatus.Succeeded()
 
     def _calc_force(self, context, output: BasicVector):
-        nz, nu, _ = self._sizes
-        start = 3 + 2 * nz
-        output.SetFromVector(
-            context.get_discrete_state(0).get_value()[start : start + nu]
-        )
+        output.SetFromVector(context.get_discrete_state(0).get_value()[self._slices.u])
 
     def _calc_z(self, context, output: BasicVector):
-        nz, _, _ = self._sizes
-        output.SetFromVector(context.get_discrete_state(0).get_value()[3 : 3 + nz])
+        output.SetFromVector(context.get_discrete_state(0).get_value()[self._slices.z])

@@ -911,8 +911,9 @@ def test_the_least_sphere_clearance_to_a_superellipsoid_wall_is_the_tables():
     from systems.shapes import shape_from_config, signed_distance
 
     wall = shape_from_config([0.0, 0.0, 0.0], semi_axes=[1.0, 0.8, 0.6], exponent=8)
-    sphere = CollisionSphere(frame="f", offset=np.zeros(3), radius=0.0)
-    sphere = CollisionSphere(**{**sphere.__dict__, "inside_boundary": True})
+    sphere = CollisionSphere(
+        frame="f", offset=np.zeros(3), radius=0.0, inside_boundary=True
+    )
     world = ShapeWorld(boundary=wall, obstacles=(), spheres=(sphere, sphere))
     given = _GivenPoints(2)
     rng = np.random.default_rng(0)
