@@ -74,6 +74,7 @@ from diagrams.robot_drivers import (
 from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import model_joint_limits
+from systems.path_tracking_controller import logged_output_sizes
 from systems.sampled_controller import (
     SampledController,
     command_torque,
@@ -428,13 +429,13 @@ class _Loop:
         self._rows = {name: [] for name in ("t", "state", "torque", "command")}
         # CONTROLLER_LOGS' slices of the port logged_outputs (one evaluation
         # a cycle for the five)
-        self._log_slices = []
-        start = 0
+        plant = handles.plant
+        ends = np.cumsum(
+            [0, *logged_output_sizes(plant.num_positions(), plant.num_velocities())]
+        ).tolist()
+        self._log_slices = list(zip(CONTROLLER_LOGS, ends[:-1], ends[1:], strict=True))
         for name in CONTROLLER_LOGS:
             self._rows[name] = []
-            size = handles.controller.GetOutputPort(name).size()
-            self._log_slices.append((name, start, start + size))
-            start += size
         self._utime0 = None
         self._last_utime = None
         self._last_command = None

@@ -44,7 +44,7 @@ from systems.free_space_monitor import FreeSpaceMonitor
 from systems.kinematics import PlantKinematics
 from systems.lead_in_path import LeadInPath
 from systems.navigation_function import ShapeWorld, SphereWorld
-from systems.path_tracking_controller import LOGGED_OUTPUTS
+from systems.path_tracking_controller import LOGGED_OUTPUTS, logged_output_sizes
 from systems.reference_path import ReferencePath, TwoLinkKinematics, minimize_over_r
 
 CONTROLLER_LOGS = LOGGED_OUTPUTS
@@ -239,9 +239,7 @@ def make_path_tracking_diagram(
     # the controller's Python per step, not five): the same numbers.
     split = builder.AddNamedSystem(
         "controller_log_split",
-        Demultiplexer(
-            [controller.GetOutputPort(name).size() for name in CONTROLLER_LOGS]
-        ),
+        Demultiplexer(list(logged_output_sizes(nq, nv))),
     )
     builder.Connect(controller.GetOutputPort("logged_outputs"), split.get_input_port())
     for i, name in enumerate(CONTROLLER_LOGS):

@@ -45,6 +45,9 @@ from systems.navigation_function import (
 from systems.reference_path import CirclePath, PathPoint, ReferencePath, TaskSpacePath
 
 LAWS = ("proposed", "naive", "quadratic")
+"""proposed: (33); naive: rdot = v(r) with the navigation function (Section
+4.1, the dashed curve of Fig. 3); quadratic: rdot = v(r) with U = ||qbar||^2,
+the free-space tracking controller of Section 3.2."""
 
 LOGGED_OUTPUTS = (
     "navigation_value",
@@ -56,9 +59,11 @@ LOGGED_OUTPUTS = (
 """The outputs that the port ``logged_outputs`` joins, in this order: one
 Python output for a logger, where five would cost five calls into Python
 per step (the diagram splits it with Drake's Demultiplexer)."""
-"""proposed: (33); naive: rdot = v(r) with the navigation function (Section
-4.1, the dashed curve of Fig. 3); quadratic: rdot = v(r) with U = ||qbar||^2,
-the free-space tracking controller of Section 3.2."""
+
+
+def logged_output_sizes(nq: int, nv: int) -> tuple[int, ...]:
+    """The sizes of LOGGED_OUTPUTS, in order: the parts of ``logged_outputs``."""
+    return (1, 2, 1, nq + nv, 1)
 
 
 @dataclass(frozen=True)
@@ -904,7 +909,7 @@ def PathTrackingController_(T):
                 self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
                 self.DeclareVectorOutputPort(
                     "logged_outputs",
-                    nq + nv + 5,
+                    sum(logged_output_sizes(nq, nv)),
                     self._calc_float_logged,
                     tickets | {self.xc_ticket()},
                 )
@@ -944,7 +949,7 @@ def PathTrackingController_(T):
             self.DeclareVectorOutputPort("g", 1, self._calc_g, {self.xc_ticket()})
             self.DeclareVectorOutputPort(
                 "logged_outputs",
-                nq + nv + 5,
+                sum(logged_output_sizes(nq, nv)),
                 self._calc_logged,
                 rate_ticket | {self.xc_ticket()},
             )

@@ -11,6 +11,7 @@ from systems.path_tracking_controller import (
     PathTrackingController,
     PathTrackingController_,
     beta,
+    logged_output_sizes,
 )
 from systems.reference_path import CirclePath, TwoLinkKinematics
 from tests import paper_model
@@ -65,6 +66,8 @@ def test_the_logged_outputs_are_the_five_ports_joined(scalar):
     dut = make_dut()
     if scalar == "autodiff":
         dut = dut.ToAutoDiffXd()
+    sizes = [dut.GetOutputPort(name).size() for name in LOGGED_OUTPUTS]
+    assert sizes == list(logged_output_sizes(2, 2))  # the two-link arm
     for t, q, v, g, r in STATES:
         context = dut.CreateDefaultContext()
         context.SetTime(t)
